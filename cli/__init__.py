@@ -1,0 +1,1 @@
+"""The ``sfop`` command line (installed as the ``sfop_cli`` package)."""

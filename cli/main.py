@@ -1,0 +1,214 @@
+"""``sfop``: a thin click layer over the sfop library.
+
+User errors (``sfop.InputError``) print one line ``sfop: error: ...`` on stderr
+and exit with status 1; usage errors exit with status 2 (click's convention).
+"""
+import functools
+import json
+import logging
+import sys
+import time
+
+import click
+
+_T0 = time.perf_counter()
+log = logging.getLogger("sfop")
+
+
+def _setup_logging(verbose, quiet):
+    level = logging.ERROR if quiet else (logging.INFO if verbose else logging.WARNING)
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("sfop: %(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(level)
+    log.propagate = False
+
+
+def _user_errors(fn):
+    """Turn sfop.InputError into one stderr line and exit status 1."""
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from sfop.errors import InputError
+        try:
+            return fn(*args, **kwargs)
+        except InputError as exc:
+            click.echo(f"sfop: error: {exc}", err=True)
+            sys.exit(1)
+        except MemoryError:
+            click.echo("sfop: error: out of memory", err=True)
+            sys.exit(1)
+    return wrapper
+
+
+def _verbosity(fn):
+    fn = click.option("-q", "--quiet", is_flag=True, help="Print errors only.")(fn)
+    fn = click.option("-v", "--verbose", is_flag=True, help="Print progress and per-stage timings.")(fn)
+    return fn
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="sfop")
+def main():
+    """sfop: dense correspondences between non-rigid 3D shapes.
+
+    \b
+    Examples:
+      sfop match examples/a.off examples/b.off -o map.txt
+      sfop match a.off b.off -o map.txt --preset zoomout --one-based
+      sfop match a.off b.off -o map.txt --filters examples/custom_bank.json
+      sfop eval a.off b.off map.txt --gt-a a.vts --gt-b b.vts
+      sfop presets
+    """
+
+
+@main.command("match")
+@click.argument("source", type=click.Path(dir_okay=False))
+@click.argument("target", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Map file: line i holds the vertex of TARGET matched to vertex i of SOURCE.")
+@click.option("-p", "--preset", default=None, help="Refinement preset (see `sfop presets`). Default: default.")
+@click.option("-f", "--filters", "filters_file", default=None, type=click.Path(dir_okay=False),
+              help="Filter-bank schedule as a JSON file (format in the README).")
+@click.option("-k", "k", type=click.IntRange(min=2), default=None,
+              help="Eigenpairs per shape (default: what the schedule needs, 200 for the default).")
+@click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+@click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
+              help="Also write the final functional map (k x k, text).")
+@_verbosity
+@_user_errors
+def match_cmd(source, target, output, preset, filters_file, k, one_based, fmap_out, verbose, quiet):
+    """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
+
+    \b
+    Examples:
+      sfop match examples/a.off examples/b.off -o map.txt
+      sfop match a.ply b.ply -o map.txt --preset meyer -k 128 --fmap C.txt -v
+      sfop match a.off b.off -o map.txt --filters my_bank.json --one-based
+    """
+    _setup_logging(verbose, quiet)
+    if preset and filters_file:
+        raise click.UsageError("give either --preset or --filters, not both")
+    import sfop
+    from sfop import io
+    schedule = sfop.get_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
+    io.check_writable(output)
+    if fmap_out:
+        io.check_writable(fmap_out)
+    res = sfop.match(source, target, filters=schedule, k=k)
+    t = time.perf_counter()
+    io.write_map(output, res.p2p, one_based=one_based)
+    if fmap_out:
+        io.write_matrix(fmap_out, res.fmap)
+    res.timings["write"] = time.perf_counter() - t
+    for name, sec in res.timings.items():
+        log.info("%-11s %7.3f s", name, sec)
+    log.info("%-11s %7.3f s (since the command started)", "wall", time.perf_counter() - _T0)
+
+
+def _read_indices(path, base, what):
+    """Read a ground-truth index file (one or two integer columns)."""
+    import numpy as np
+    from sfop.errors import InputError
+    try:
+        with open(path) as fh:
+            rows = [ln.split() for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    if not rows:
+        raise InputError(f"{path}: empty {what} file")
+    ncol = len(rows[0])
+    for i, r in enumerate(rows):
+        if len(r) != ncol or ncol > 2:
+            raise InputError(f"{path}, line {i + 1}: expected {min(ncol, 2)} integer column(s)")
+        if not all(t.lstrip("-").isdigit() for t in r):
+            raise InputError(f"{path}, line {i + 1}: expected integer vertex indices, got '{' '.join(r)[:30]}'")
+    if base == "auto":
+        base = 1 if path.endswith(".vts") else 0
+    return np.array(rows, dtype=np.int64) - int(base)
+
+
+@main.command("eval")
+@click.argument("source", type=click.Path(dir_okay=False))
+@click.argument("target", type=click.Path(dir_okay=False))
+@click.argument("map_file", metavar="MAP", type=click.Path(dir_okay=False))
+@click.option("--gt-a", type=click.Path(dir_okay=False), help="Ground-truth points on SOURCE (e.g. FAUST_r .vts).")
+@click.option("--gt-b", type=click.Path(dir_okay=False), help="Corresponding points on TARGET, row by row.")
+@click.option("--gt", "gt_pairs", type=click.Path(dir_okay=False),
+              help="Ground truth in one file: two columns (source vertex, target vertex), or one "
+                   "column whose line i is the target vertex of source vertex i.")
+@click.option("--gt-b-sym", type=click.Path(dir_okay=False),
+              help="Mirrored ground truth on TARGET (e.g. *.sym.vts), to detect symmetric flips.")
+@click.option("--gt-base", type=click.Choice(["auto", "0", "1"]), default="auto", show_default=True,
+              help="Index base of ground-truth files; auto: 1 for .vts, else 0.")
+@click.option("--one-based", is_flag=True, help="MAP holds 1-based indices.")
+@click.option("--normalize", type=click.Choice(["area", "diameter"]), default="area", show_default=True,
+              help="Divide geodesic distances by sqrt(area of TARGET) or by its geodesic diameter.")
+@click.option("--json", "as_json", is_flag=True, help="Print per-point statistics and the cumulative curve as JSON.")
+@_verbosity
+@_user_errors
+def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, one_based, normalize,
+             as_json, verbose, quiet):
+    """Mean geodesic error of MAP (SOURCE -> TARGET) against ground truth.
+
+    Geodesics are heat-method distances on TARGET, from the ground-truth points only.
+    Errors are printed x100 (the published tables' unit).
+
+    \b
+    Examples:
+      sfop eval examples/a.off examples/b.off map.txt --gt examples/gt.txt
+      sfop eval tr_reg_080.off tr_reg_081.off map.txt --gt-a tr_reg_080.vts \\
+          --gt-b tr_reg_081.vts --gt-b-sym tr_reg_081.sym.vts --json
+    """
+    _setup_logging(verbose, quiet)
+    import numpy as np
+    import sfop
+    from sfop.errors import InputError
+    from sfop.evaluate import geodesic_error
+    if gt_pairs and (gt_a or gt_b):
+        raise click.UsageError("give either --gt or --gt-a/--gt-b, not both")
+    if not gt_pairs and not (gt_a and gt_b):
+        raise click.UsageError("ground truth needed: --gt PAIRS or both --gt-a and --gt-b")
+    Va, _ = sfop.read_mesh(source)
+    Vb, Fb = sfop.read_mesh(target)
+    p2p = sfop.read_map(map_file, len(Va), len(Vb), one_based=one_based)
+    if gt_pairs:
+        g = _read_indices(gt_pairs, gt_base, "ground truth")
+        ia, ib = (np.arange(len(g)), g[:, 0]) if g.shape[1] == 1 else (g[:, 0], g[:, 1])
+        where_a = where_b = gt_pairs
+    else:
+        ia = _read_indices(gt_a, gt_base, "ground truth")[:, 0]
+        ib = _read_indices(gt_b, gt_base, "ground truth")[:, 0]
+        where_a, where_b = gt_a, gt_b
+        if len(ia) != len(ib):
+            raise InputError(f"{gt_b}: {len(ib)} ground-truth rows but {gt_a} has {len(ia)}")
+    if ia.min() < 0 or ia.max() >= len(Va):
+        raise InputError(f"{where_a}: ground-truth index out of range for {source} ({len(Va)} vertices)")
+    if ib.min() < 0 or ib.max() >= len(Vb):
+        raise InputError(f"{where_b}: ground-truth index out of range for {target} ({len(Vb)} vertices)")
+    isym = None
+    if gt_b_sym:
+        isym = _read_indices(gt_b_sym, gt_base, "mirrored ground truth")[:, 0]
+        if len(isym) != len(ib) or isym.min() < 0 or isym.max() >= len(Vb):
+            raise InputError(f"{gt_b_sym}: expected {len(ib)} in-range rows like the ground truth")
+    ev = geodesic_error(p2p, Vb, Fb, ia, ib, gt_b_sym=isym, normalize=normalize)
+    if as_json:
+        click.echo(json.dumps(ev.summary(), indent=1))
+        return
+    click.echo(f"mean geodesic error {100 * ev.mean:.3f} (x100, normalised by "
+               f"{'sqrt(area)' if normalize == 'area' else 'geodesic diameter'}; "
+               f"{len(ia)} points, heat-method geodesics)")
+    if isym is not None:
+        verdict = "a symmetric flip" if ev.is_flip else "not a symmetric flip"
+        click.echo(f"mirrored ground truth: mean error {100 * ev.errors_sym.mean():.3f}; {verdict}")
+
+
+@main.command("presets")
+def presets_cmd():
+    """List the shipped refinement presets, one line each."""
+    import sfop
+    for name in sfop.preset_names():
+        click.echo(f"{name:<10} {sfop.load_preset(name).description}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

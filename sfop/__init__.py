@@ -1,0 +1,21 @@
+"""sfop: classical non-rigid shape matching by Spectral Filter Operator Preservation.
+
+Data flow, one module per step::
+
+    io.read_mesh -> spectrum.spectrum -> descriptors.wks -> fmap.descriptor_fmap
+    -> pointmap.pointmap_from_fmap -> refine.refine (filters.Schedule) -> io.write_map
+
+``pipeline.match`` runs it all.
+"""
+from .errors import InputError, MeshError, FilterBankError, SpectrumError
+from .io import read_mesh, validate_mesh, write_map, read_map
+from .spectrum import Spectrum, spectrum, laplacian
+from .descriptors import wks
+from .fmap import descriptor_fmap, orientation_operators
+from .pointmap import nearest_neighbors, pointmap_from_fmap, fmap_from_pointmap
+from .filters import (Schedule, Stage, load_schedule, load_preset, preset_names,
+                      get_schedule, meyer, heat, jacobi_basis, pcd_coefficients)
+from .refine import sfop_mask, refine
+from .pipeline import Shape, MatchResult, prepare, initial_fmap, match
+
+__version__ = "0.1.0"

@@ -1,0 +1,124 @@
+"""Step 2b: the descriptor-preserving functional map (the initial map).
+
+Minimises, over C (k0, k0) mapping coefficients on b to coefficients on a,
+
+    w_d ||C P_b - P_a||^2                          descriptor preservation
+  + w_l sum_ij C_ij^2 (lambda^b_j - lambda^a_i)^2   Laplacian commutativity
+  + w_c sum_f ||C X_b,f - X_a,f C||^2               descriptor commutativity
+  + w_o sum_f ||C Q_b,f - s Q_a,f C||^2             orientation (Ren et al. 2018)
+
+with P = Phi^+ D, X_f = Phi^+ diag(f) Phi and Q_f = Phi^+ O_f Phi where O_f is
+g -> <n x grad f, grad g>; s = +1 preserves orientation, s = -1 reverses it.
+Each term is divided by the mean of its Hessian's diagonal (its average value on
+unit-norm C), so only the ratios of the weights matter. The energy is quadratic,
+so the exact minimiser is one dense SPD solve in the k0^2 entries of C.
+
+Matrices are vectorised row-major: ``vec(A X B) = kron(A, B^T) vec(X)``.
+"""
+import numpy as np
+import scipy.linalg
+
+DEFAULT_WEIGHTS = {"descriptor": 1.0, "laplacian": 1e-2, "commutativity": 1e-1,
+                   "orientation": 1.0}
+
+
+def face_gradients(V, F, U):
+    """Per-face gradients of per-vertex functions.
+
+    V (n, 3), F (m, 3), U (n, d) -> (m, 3, d): the gradient of each column of U,
+    constant on each face. Also returns unit face normals (m, 3) and areas (m,).
+    """
+    v0, v1, v2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    cross = np.cross(v1 - v0, v2 - v0)
+    dbl = np.linalg.norm(cross, axis=1)
+    normals = cross / dbl[:, None]
+    # grad(phi_i) = (n x e_i) / (2 area) with e_i the edge opposite corner i (ccw).
+    g0 = np.cross(normals, v2 - v1) / dbl[:, None]
+    g1 = np.cross(normals, v0 - v2) / dbl[:, None]
+    g2 = np.cross(normals, v1 - v0) / dbl[:, None]
+    grad = (g0[:, :, None] * U[F[:, 0]][:, None, :] + g1[:, :, None] * U[F[:, 1]][:, None, :]
+            + g2[:, :, None] * U[F[:, 2]][:, None, :])
+    return grad, normals, 0.5 * dbl
+
+
+def orientation_operators(V, F, evecs, D):
+    """Reduced orientation operators Q_f = Phi^T Fv O_f Phi, one per descriptor.
+
+    V (n, 3), F (m, 3), evecs (n, k0), D (n, d) -> (d, k0, k0). The vertex
+    averaging of O_f by face areas cancels the mass matrix of Phi^+.
+    """
+    grad_phi, normals, areas = face_gradients(V, F, evecs)      # (m, 3, k0)
+    grad_d, _, _ = face_gradients(V, F, D)                      # (m, 3, d)
+    rot = np.cross(normals[:, :, None], grad_d, axis=1)          # n x grad f, (m, 3, d)
+    B = (areas / 3.0)[:, None] * (evecs[F[:, 0]] + evecs[F[:, 1]] + evecs[F[:, 2]])  # (m, k0)
+    Q = np.empty((D.shape[1], evecs.shape[1], evecs.shape[1]))
+    for f in range(D.shape[1]):
+        E = np.einsum("tc,tck->tk", rot[:, :, f], grad_phi)
+        Q[f] = B.T @ E
+    return Q
+
+
+def multiplication_operators(evecs, mass, D):
+    """Reduced multiplication operators X_f = Phi^T A diag(f) Phi: (d, k0, k0)."""
+    Pw = evecs * mass[:, None]
+    return np.stack([Pw.T @ (evecs * D[:, [f]]) for f in range(D.shape[1])])
+
+
+def _commutator_hessian(Ob, Oa, sign=1.0):
+    """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C)."""
+    k_a, k_b = Oa.shape[1], Ob.shape[1]
+    Ib, Ia = np.eye(k_b), np.eye(k_a)
+    H = np.kron(Ia, np.einsum("fij,fkj->ik", Ob, Ob))
+    H += np.kron(np.einsum("fji,fjk->ik", Oa, Oa), Ib)
+    cross = np.zeros((k_a * k_b, k_a * k_b))
+    for f in range(Oa.shape[0]):
+        cross += np.kron(Oa[f], Ob[f])
+    H -= sign * (cross + cross.T)
+    return H
+
+
+def descriptor_fmap(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
+                    weights=None, orientation_sign=1.0):
+    """Solve the quadratic functional-map energy exactly.
+
+    Parameters
+    ----------
+    evals_a (k_a,), evals_b (k_b,) : eigenvalues.
+    Pa (k_a, d), Pb (k_b, d) : descriptor coefficients Phi^+ D.
+    Xa, Xb : (d', k, k) multiplication operators, or None to skip that term.
+    Qa, Qb : (d', k, k) orientation operators, or None to skip that term.
+    weights : dict with keys of ``DEFAULT_WEIGHTS``; missing keys take defaults.
+
+    Returns
+    -------
+    C : (k_a, k_b) float64.
+    """
+    w = dict(DEFAULT_WEIGHTS)
+    w.update(weights or {})
+    k_a, k_b = len(evals_a), len(evals_b)
+    n = k_a * k_b
+    H = np.zeros((n, n))
+    rhs = np.zeros(n)
+
+    def add(Hterm, weight, lin=None):
+        scale = np.trace(Hterm) / n if np.ndim(Hterm) == 2 else np.mean(Hterm)
+        if weight == 0 or scale <= 0:
+            return
+        if np.ndim(Hterm) == 1:
+            H[np.diag_indices(n)] += weight / scale * Hterm
+        else:
+            H[...] += (weight / scale) * Hterm
+        if lin is not None:
+            rhs[...] += (weight / scale) * lin
+
+    Hd = np.kron(np.eye(k_a), Pb @ Pb.T)
+    add(Hd, w["descriptor"], (Pa @ Pb.T).ravel())
+    lap = ((evals_b[None, :] - evals_a[:, None]) ** 2).ravel()
+    add(lap, w["laplacian"])
+    if Xa is not None and w["commutativity"]:
+        add(_commutator_hessian(Xb, Xa), w["commutativity"])
+    if Qa is not None and w["orientation"]:
+        add(_commutator_hessian(Qb, Qa, sign=orientation_sign), w["orientation"])
+    H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
+    c = scipy.linalg.solve(H, rhs, assume_a="pos", check_finite=False)
+    return c.reshape(k_a, k_b)

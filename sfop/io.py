@@ -1,0 +1,341 @@
+"""Step 0 and the last step of the data flow: read meshes, write maps.
+
+Meshes are read *without* merging or reordering vertices (maps are by vertex
+index). OFF and OBJ have readers of their own that report the offending line;
+PLY and STL go through trimesh. Every reader returns ``V`` (n, 3) float64 and
+``F`` (m, 3) int64, and every mesh passes :func:`validate_mesh` once.
+
+Outputs are written atomically: to a temporary file in the target directory,
+then renamed, so a failed run never leaves a partial or clobbered file.
+"""
+import logging
+import os
+import tempfile
+
+import numpy as np
+
+from .errors import InputError, MeshError
+
+log = logging.getLogger("sfop")
+
+MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl")
+
+
+def read_mesh(path):
+    """Read a triangle mesh from an OFF, OBJ, PLY or STL file.
+
+    Parameters
+    ----------
+    path : str or path-like
+
+    Returns
+    -------
+    V : (n, 3) float64 array of vertex positions, in file order.
+    F : (m, 3) int64 array of 0-based triangle indices. Polygons are
+        fan-triangulated (logged as a warning).
+
+    Raises
+    ------
+    MeshError
+        With a one-line message naming the file (and line) and the problem.
+    """
+    path = os.fspath(path)
+    name = os.path.basename(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in MESH_EXTENSIONS:
+        raise MeshError(f"{path}: unknown mesh extension '{ext or '(none)'}'; "
+                        f"expected one of {', '.join(MESH_EXTENSIONS)}")
+    if not os.path.exists(path):
+        raise MeshError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise MeshError(f"{path}: is a directory, not a mesh file")
+    try:
+        if ext in (".off", ".obj"):
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        else:
+            with open(path, "rb"):
+                pass
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot read file ({exc.strerror})") from None
+    if ext == ".off":
+        V, faces = _parse_off(raw, path)
+    elif ext == ".obj":
+        V, faces = _parse_obj(raw, path)
+    else:
+        V, faces = _load_trimesh(path, ext)
+    F = _triangulate(faces, path)
+    validate_mesh(V, F, name=path)
+    return V, F
+
+
+def _decode(raw, path):
+    if b"\x00" in raw[:4096]:
+        raise MeshError(f"{path}: binary data in a text mesh format")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def _content_lines(text):
+    """Yield (line_number, tokens) for non-empty lines, comments removed."""
+    for no, line in enumerate(text.splitlines(), start=1):
+        cut = line.find("#")
+        if cut >= 0:
+            line = line[:cut]
+        tokens = line.split()
+        if tokens:
+            yield no, tokens
+
+
+def _parse_off(raw, path):
+    text = _decode(raw, path)
+    lines = _content_lines(text)
+    try:
+        no, tokens = next(lines)
+    except StopIteration:
+        raise MeshError(f"{path}: empty file") from None
+    head = tokens[0]
+    if not head.upper().endswith("OFF"):
+        raise MeshError(f"{path}, line {no}: expected an OFF header, got '{head[:20]}'")
+    if "BINARY" in [t.upper() for t in tokens[1:]]:
+        raise MeshError(f"{path}, line {no}: binary OFF is not supported; convert to ASCII or PLY")
+    # COFF, NOFF, STOFF...: extra per-vertex columns (colours, normals) are ignored.
+    counts = tokens[1:]
+    if not counts:
+        try:
+            no, counts = next(lines)
+        except StopIteration:
+            raise MeshError(f"{path}: missing vertex/face counts after the header") from None
+    try:
+        nv, nf = int(counts[0]), int(counts[1])
+    except (ValueError, IndexError):
+        raise MeshError(f"{path}, line {no}: expected 'vertices faces edges' counts, "
+                        f"got '{' '.join(counts)[:40]}'") from None
+    if nv < 0 or nf < 0:
+        raise MeshError(f"{path}, line {no}: negative vertex or face count")
+    V = np.empty((nv, 3))
+    for i in range(nv):
+        try:
+            no, tokens = next(lines)
+        except StopIteration:
+            raise MeshError(f"{path}: file ends after {i} of {nv} vertices") from None
+        try:
+            V[i] = [float(tokens[0]), float(tokens[1]), float(tokens[2])]
+        except (ValueError, IndexError):
+            raise MeshError(f"{path}, line {no}: expected 3 vertex coordinates, "
+                            f"got '{' '.join(tokens)[:40]}'") from None
+    faces = []
+    for j in range(nf):
+        try:
+            no, tokens = next(lines)
+        except StopIteration:
+            raise MeshError(f"{path}: file ends after {j} of {nf} faces") from None
+        try:
+            n = int(tokens[0])
+            face = [int(t) for t in tokens[1:1 + n]]
+        except ValueError:
+            raise MeshError(f"{path}, line {no}: expected a face 'n i1 ... in', "
+                            f"got '{' '.join(tokens)[:40]}'") from None
+        if len(face) != n:
+            raise MeshError(f"{path}, line {no}: face announces {n} vertices but lists {len(face)}")
+        faces.append((no, face))
+    return V, faces
+
+
+def _parse_obj(raw, path):
+    text = _decode(raw, path)
+    verts, faces = [], []
+    for no, tokens in _content_lines(text):
+        key = tokens[0]
+        if key == "v":
+            try:
+                verts.append([float(tokens[1]), float(tokens[2]), float(tokens[3])])
+            except (ValueError, IndexError):
+                raise MeshError(f"{path}, line {no}: expected 'v x y z', "
+                                f"got '{' '.join(tokens)[:40]}'") from None
+        elif key == "f":
+            face = []
+            for tok in tokens[1:]:
+                try:
+                    idx = int(tok.split("/")[0])
+                except ValueError:
+                    raise MeshError(f"{path}, line {no}: bad face index '{tok}'") from None
+                if idx < 0:
+                    idx = len(verts) + idx + 1
+                face.append(idx - 1)
+            faces.append((no, face))
+    return np.asarray(verts, dtype=np.float64).reshape(-1, 3), faces
+
+
+def _load_trimesh(path, ext):
+    try:
+        import trimesh
+    except ImportError:  # pragma: no cover - trimesh is a hard dependency
+        raise MeshError(f"{path}: reading {ext} files needs trimesh") from None
+    try:
+        mesh = trimesh.load(path, process=False, force="mesh")
+    except Exception as exc:  # trimesh raises many types for malformed files
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MeshError(f"{path}: cannot parse {ext} file ({msg[:120]})") from None
+    V = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), dtype=np.int64).reshape(-1, 3)
+    if ext == ".stl" and len(V):
+        # STL stores a triangle soup without vertex indices: number the distinct
+        # positions in order of first appearance.
+        _, first, inverse = np.unique(V, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        V = V[first[order]]
+        F = rank[inverse.reshape(-1)][F]
+    return V, F
+
+
+def _triangulate(faces, path):
+    """Turn the parsed face list into an (m, 3) array, fan-triangulating polygons."""
+    if isinstance(faces, np.ndarray):
+        return faces.astype(np.int64).reshape(-1, 3)
+    tris = []
+    n_poly = 0
+    for no, face in faces:
+        if len(face) < 3:
+            where = f", line {no}" if no else ""
+            raise MeshError(f"{path}{where}: face with {len(face)} vertices (need at least 3)")
+        if len(face) > 3:
+            n_poly += 1
+            for t in range(1, len(face) - 1):
+                tris.append((face[0], face[t], face[t + 1]))
+        else:
+            tris.append(tuple(face))
+    if n_poly:
+        log.warning("%s: %d polygon faces with more than 3 vertices were fan-triangulated",
+                    path, n_poly)
+    return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+
+
+def validate_mesh(V, F, name="mesh"):
+    """Check that (V, F) is a triangle mesh fit for matching.
+
+    Refuses (``MeshError``): no vertices or faces, non-finite coordinates, face
+    indices out of range, faces that repeat a vertex, unreferenced vertices, zero
+    total area. Several connected components are allowed and logged.
+
+    Parameters
+    ----------
+    V : (n, 3) array_like of float
+    F : (m, 3) array_like of int
+    name : str, used in messages (the file name).
+    """
+    V = np.asarray(V)
+    F = np.asarray(F)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise MeshError(f"{name}: vertices must be an (n, 3) array, got shape {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise MeshError(f"{name}: faces must be an (m, 3) array of triangles, got shape {F.shape}")
+    if len(V) == 0 or len(F) == 0:
+        raise MeshError(f"{name}: empty mesh ({len(V)} vertices, {len(F)} faces)")
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        raise MeshError(f"{name}: non-finite coordinates at {bad.sum()} vertices "
+                        f"(first: vertex {np.flatnonzero(bad)[0]})")
+    out = (F < 0) | (F >= len(V))
+    if out.any():
+        j = int(np.flatnonzero(out.any(axis=1))[0])
+        raise MeshError(f"{name}: face {j} has vertex index {int(F[j][out[j]][0])} out of range "
+                        f"[0, {len(V) - 1}]")
+    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+    if rep.any():
+        raise MeshError(f"{name}: {rep.sum()} faces repeat a vertex (first: face "
+                        f"{np.flatnonzero(rep)[0]})")
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    if not used.all():
+        raise MeshError(f"{name}: {(~used).sum()} unreferenced vertices (first: vertex "
+                        f"{np.flatnonzero(~used)[0]}); maps are by vertex index, so remove them")
+    e1 = V[F[:, 1]] - V[F[:, 0]]
+    e2 = V[F[:, 2]] - V[F[:, 0]]
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    if not area.sum() > 0:
+        raise MeshError(f"{name}: total surface area is zero")
+    n_comp = n_components(F, len(V))
+    if n_comp > 1:
+        log.warning("%s: mesh has %d connected components; matching them together", name, n_comp)
+
+
+def n_components(F, n):
+    """Number of connected components of the vertex graph of faces ``F`` over ``n`` vertices."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    i = F[:, [0, 1, 2]].ravel()
+    j = F[:, [1, 2, 0]].ravel()
+    adj = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    return connected_components(adj, directed=False)[0]
+
+
+def check_writable(path):
+    """Fail early (``InputError``) if ``path`` cannot be created or replaced."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path):
+        raise InputError(f"{path}: output path is a directory")
+    if not os.path.isdir(folder):
+        raise InputError(f"{path}: cannot write output, directory '{folder}' does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{path}: cannot write output, directory '{folder}' is not writable")
+
+
+def write_atomic(path, write):
+    """Call ``write(fh)`` on a temporary text file next to ``path``, then rename it."""
+    path = os.fspath(path)
+    check_writable(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            write(fh)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError):
+            raise InputError(f"{path}: cannot write output ({exc.strerror})") from None
+        raise
+
+
+def write_map(path, p2p, one_based=False):
+    """Write a point map: line i holds the target vertex matched to source vertex i."""
+    p2p = np.asarray(p2p, dtype=np.int64) + (1 if one_based else 0)
+    write_atomic(path, lambda fh: np.savetxt(fh, p2p, fmt="%d"))
+
+
+def read_map(path, n_source=None, n_target=None, one_based=False):
+    """Read a point map written by :func:`write_map`; checks its length and range."""
+    path = os.fspath(path)
+    try:
+        with open(path) as fh:
+            lines = fh.read().split()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read map ({exc.strerror})") from None
+    try:
+        p2p = np.array([int(t) for t in lines], dtype=np.int64)
+    except ValueError:
+        bad = next(i for i, t in enumerate(lines) if not t.lstrip("-").isdigit())
+        raise InputError(f"{path}, line {bad + 1}: expected a vertex index, got '{lines[bad][:20]}'") from None
+    if one_based:
+        p2p -= 1
+    if n_source is not None and len(p2p) != n_source:
+        raise InputError(f"{path}: map has {len(p2p)} lines but the source mesh has {n_source} vertices")
+    if n_target is not None and len(p2p) and (p2p.min() < 0 or p2p.max() >= n_target):
+        i = int(np.flatnonzero((p2p < 0) | (p2p >= n_target))[0])
+        raise InputError(f"{path}, line {i + 1}: index out of range for a target with {n_target} vertices"
+                         + (" (is the map 1-based?)" if not one_based and p2p.max() == n_target else ""))
+    return p2p
+
+
+def write_matrix(path, C):
+    """Write a dense matrix as whitespace-separated text, atomically."""
+    write_atomic(path, lambda fh: np.savetxt(fh, np.asarray(C), fmt="%.10g"))

@@ -1,0 +1,83 @@
+"""Step 4b: SFOP refinement (Spectral Filter Operator Preservation).
+
+Given a point map, ``C_pi = Phi_a^+ Pi Phi_b``; the refined map is the exact
+least-squares minimiser of ``sum_s ||C h_s(L_b) - h_s(L_a) C_pi||_F^2``:
+
+    C = (sum_s h_s(L_a) C_pi h_s(L_b)) G(L_b)^-1,    G = sum_s h_s^2,
+
+i.e. the element-wise mask ``W_ij = sum_s h_s(l^a_i) h_s(l^b_j) / G(l^b_j)`` on
+``C_pi``. Then the point map is recomputed from C, and so on.
+"""
+import logging
+
+import numpy as np
+
+from .errors import FilterBankError
+from .pointmap import fmap_from_pointmap, pointmap_from_fmap
+
+log = logging.getLogger("sfop")
+
+G_RTOL = 1e-12
+
+
+def sfop_mask(Ha, Hb, where="filter bank"):
+    """The SFOP mask W (k_a, k_b) from filter values Ha (S, k_a) on a and Hb (S, k_b) on b.
+
+    Raises FilterBankError if G = sum_s Hb^2 vanishes (relative to its maximum)
+    at some eigenvalue of b: the refinement is then undefined.
+    """
+    Ha = np.atleast_2d(np.asarray(Ha, dtype=np.float64))
+    Hb = np.atleast_2d(np.asarray(Hb, dtype=np.float64))
+    G = np.sum(Hb ** 2, axis=0)
+    bad = ~np.isfinite(G) | (G <= G_RTOL * np.max(G, initial=0.0))
+    if bad.any() or not np.isfinite(Ha).all():
+        j = int(np.flatnonzero(bad)[0]) if bad.any() else -1
+        detail = (f"sum of squared filters G vanishes at eigenvalue index {j} of the target"
+                  if j >= 0 else "filter values are not finite")
+        raise FilterBankError(f"{where}: {detail}; every eigenvalue used needs some filter "
+                              f"that is non-zero there")
+    return (Ha.T @ Hb) / G[None, :]
+
+
+def stage_mask(stage, evals_a, evals_b, size, where="filter bank"):
+    """SFOP mask of ``stage`` at spectral ``size`` for the two spectra."""
+    lam_a, lam_b = stage.lam_max(evals_a, evals_b, size)
+    Ha = stage.bank(evals_a[:size], lam_a)
+    Hb = stage.bank(evals_b[:size], lam_b)
+    return sfop_mask(Ha, Hb, where=where)
+
+
+def refine(p2p, spec_a, spec_b, schedule, nn_method="auto"):
+    """Run a refinement schedule from an initial point map.
+
+    Parameters
+    ----------
+    p2p : (n_a,) int, initial map a -> b.
+    spec_a, spec_b : :class:`sfop.spectrum.Spectrum` with at least
+        ``schedule.k_max`` eigenpairs (larger sizes are clipped).
+    schedule : :class:`sfop.filters.Schedule`.
+
+    Returns
+    -------
+    p2p : (n_a,) int, the refined map. C : the last functional map (k, k).
+    """
+    k_avail = min(spec_a.k, spec_b.k)
+    masks = {}
+    C = None
+    fixed = None  # (stage, size) at which the map stopped changing
+    for stage, size in schedule.steps():
+        size = min(size, k_avail)
+        key = (id(stage), size)
+        if key == fixed:
+            continue
+        if key not in masks:
+            idx = schedule.stages.index(stage)
+            masks[key] = stage_mask(stage, spec_a.evals, spec_b.evals, size,
+                                    where=f"{schedule.name}: stages[{idx}]")
+        C_pi = fmap_from_pointmap(p2p, spec_a.evecs, spec_a.mass, spec_b.evecs, size, size)
+        C = C_pi * masks[key]
+        new = pointmap_from_fmap(C, spec_a.evecs, spec_b.evecs, method=nn_method)
+        if np.array_equal(new, p2p):
+            fixed = key
+        p2p = new
+    return p2p, C

@@ -1,0 +1,142 @@
+import os
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import sfop
+from sfop_cli.main import main
+
+
+@pytest.fixture
+def runner():
+    return CliRunner()
+
+
+def run(runner, *args):
+    return runner.invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.mark.parametrize("preset", sfop.preset_names())
+def test_each_preset_end_to_end(runner, tmp_path, example_paths, preset):
+    out = tmp_path / "map.txt"
+    r = run(runner, "match", *example_paths, "-o", out, "--preset", preset)
+    assert r.exit_code == 0, r.output
+    p2p = np.loadtxt(out, dtype=np.int64)
+    n_a = len(sfop.read_mesh(example_paths[0])[0])
+    n_b = len(sfop.read_mesh(example_paths[1])[0])
+    assert p2p.shape == (n_a,) and p2p.min() >= 0 and p2p.max() < n_b
+
+
+def test_one_based_fmap_and_custom_bank(runner, tmp_path, example_paths):
+    bank = os.path.join(os.path.dirname(example_paths[0]), "custom_bank.json")
+    r0 = run(runner, "match", *example_paths, "-o", tmp_path / "m0.txt", "-f", bank)
+    r1 = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "-f", bank,
+             "--one-based", "--fmap", tmp_path / "C.txt", "-k", "100")
+    assert r0.exit_code == 0 and r1.exit_code == 0, r0.output + r1.output
+    m0 = np.loadtxt(tmp_path / "m0.txt", dtype=int)
+    m1 = np.loadtxt(tmp_path / "m1.txt", dtype=int)
+    np.testing.assert_array_equal(m1, m0 + 1)
+    assert np.loadtxt(tmp_path / "C.txt").shape == (100, 100)
+
+
+def test_verbose_prints_timings(runner, tmp_path, example_paths):
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(tmp_path / "m.txt"), "-v",
+                             "--preset", "meyer"])
+    assert r.exit_code == 0
+    for stage in ("spectrum_a", "spectrum_b", "init", "refine", "write", "wall"):
+        assert f"sfop: {stage}" in r.output
+
+
+def test_presets_listing(runner):
+    r = run(runner, "presets")
+    lines = r.output.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == sfop.preset_names()
+    assert all(len(ln.split(None, 1)) == 2 for ln in lines)
+
+
+def test_help_shows_examples(runner):
+    r = run(runner, "match", "--help")
+    assert "sfop match examples/a.off examples/b.off -o map.txt" in r.output
+
+
+def _tet_off(path, extra=""):
+    path.write_text("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n" + extra)
+    return path
+
+
+BAD_CASES = {
+    "missing file": (lambda d, ex: [d / "nope.off", ex[1]], "nope.off: no such file"),
+    "unknown extension": (lambda d, ex: [(d / "m.xyz").write_text("x") and d / "m.xyz", ex[1]],
+                          "unknown mesh extension '.xyz'"),
+    "empty mesh": (lambda d, ex: [(d / "e.off").write_text("OFF\n0 0 0\n") and d / "e.off", ex[1]],
+                   "e.off: empty mesh"),
+    "nan": (lambda d, ex: [(d / "n.off").write_text(
+        "OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n") and d / "n.off", ex[1]], "non-finite coordinates"),
+    "index range": (lambda d, ex: [(d / "r.off").write_text(
+        "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n") and d / "r.off", ex[1]], "out of range"),
+    "too small for k": (lambda d, ex: [_tet_off(d / "t.off"), ex[1]], "t.off: mesh too small for k="),
+    "unreferenced": (lambda d, ex: [(d / "u.off").write_text(
+        "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n5 5 5\n3 0 1 2\n") and d / "u.off", ex[1]], "unreferenced vertices"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CASES))
+def test_bad_mesh_input(runner, tmp_path, example_paths, case):
+    make, msg = BAD_CASES[case]
+    src, tgt = make(tmp_path, example_paths)
+    out = tmp_path / "map.txt"
+    r = runner.invoke(main, ["match", str(src), str(tgt), "-o", str(out)])
+    assert r.exit_code == 1, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sfop: error: ") and msg in lines[0], r.output
+    assert "Traceback" not in r.output
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".map.txt")] == []
+
+
+def test_bad_filter_bank(runner, tmp_path, example_paths):
+    bank = tmp_path / "bank.json"
+    bank.write_text('{"stages": [{"family": "jacobi", "order": 8, "filters": 6, "sizes": 50,'
+                    ' "coefficients": [[0,0,0,0,0,0,0,0,0]]}]}')
+    out = tmp_path / "map.txt"
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(out), "-f", str(bank)])
+    assert r.exit_code == 1
+    assert r.output.strip() == (f"sfop: error: {bank}: stages[0].coefficients: "
+                                "expected 6 rows of 9 numbers, got 1 rows")
+    assert not out.exists()
+
+
+def test_inconsistent_bank_G_vanishes(runner, tmp_path, example_paths):
+    bank = tmp_path / "bank.json"
+    bank.write_text('{"stages": [{"family": "heat", "times": [1e6], "relative": true, "sizes": 40}]}')
+    out = tmp_path / "map.txt"
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(out), "-f", str(bank), "-k", "40"])
+    assert r.exit_code == 1
+    assert "stages[0]: sum of squared filters G vanishes" in r.output
+    assert not out.exists()
+
+
+def test_unwritable_output(runner, tmp_path, example_paths):
+    out = tmp_path / "no" / "map.txt"
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(out)])
+    assert r.exit_code == 1 and "cannot write output, directory" in r.output
+
+
+def test_failed_run_keeps_existing_output(runner, tmp_path, example_paths):
+    out = tmp_path / "map.txt"
+    out.write_text("precious\n")
+    r = runner.invoke(main, ["match", str(tmp_path / "nope.off"), example_paths[1], "-o", str(out)])
+    assert r.exit_code == 1 and out.read_text() == "precious\n"
+
+
+@pytest.mark.parametrize("args", [["match", "a.off"], ["match", "a.off", "b.off"],
+                                  ["match", "a.off", "b.off", "-o", "m.txt", "-p", "x", "-f", "y.json"],
+                                  ["match", "a.off", "b.off", "-o", "m.txt", "-k", "1"]])
+def test_usage_errors_exit_2(runner, args):
+    assert runner.invoke(main, args).exit_code == 2
+
+
+def test_unknown_preset_is_input_error(runner, tmp_path, example_paths):
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(tmp_path / "m.txt"), "-p", "nope"])
+    assert r.exit_code == 1 and "unknown preset 'nope'" in r.output

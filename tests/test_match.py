@@ -1,0 +1,42 @@
+import numpy as np
+import pytest
+
+import sfop
+from sfop.evaluate import geodesic_error
+
+
+def rotation(seed):
+    q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+def test_shuffled_copy_is_matched_back(mesh_a):
+    V, F = mesh_a
+    perm = np.random.default_rng(0).permutation(len(V))
+    inv = np.argsort(perm)                 # new vertex j is old vertex perm[j]
+    res = sfop.match((V, F), (V[perm], inv[F]))
+    truth = inv                            # old vertex i sits at new index inv[i]
+    assert (res.p2p == truth).mean() > 0.95
+    err = geodesic_error(res.p2p, V[perm], inv[F], np.arange(len(V)), truth)
+    assert err.mean < 0.005
+
+
+def test_rigid_motion_and_bend(mesh_a):
+    V, F = mesh_a
+    z = V[:, 2]
+    a = 0.3 * (z - z.min()) / np.ptp(z)    # a small twist: mildly non-rigid
+    Vb = np.c_[np.cos(a) * V[:, 0] - np.sin(a) * V[:, 1], np.sin(a) * V[:, 0] + np.cos(a) * V[:, 1], z]
+    Vb = Vb @ rotation(5).T * 2.0 + [3.0, -1.0, 0.5]
+    perm = np.random.default_rng(1).permutation(len(V))
+    inv = np.argsort(perm)
+    res = sfop.match((V, F), (Vb[perm], inv[F]))
+    err = geodesic_error(res.p2p, Vb[perm], inv[F], np.arange(len(V)), inv)
+    assert err.mean < 0.01
+
+
+def test_example_pair_accuracy(example_paths, example_gt):
+    Vb, Fb = sfop.read_mesh(example_paths[1])
+    res = sfop.match(*example_paths)
+    err = geodesic_error(res.p2p, Vb, Fb, np.arange(len(example_gt)), example_gt)
+    assert err.mean < 0.05
+    assert set(res.timings) >= {"spectrum_a", "spectrum_b", "init", "refine", "total"}
