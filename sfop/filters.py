@@ -274,7 +274,36 @@ _FAMILY_KEYS = {
     "laplacian": ({"shift"}, set()),
     "jacobi": ({"a", "b", "order", "filters", "coefficients", "pcd"}, {"order"}),
 }
-INIT_KEYS = {"k", "descriptors", "descriptor_step", "weights", "orientation", "candidates"}
+INIT_KEYS = {"k", "descriptor_step", "weights", "orientation", "candidates"}
+WEIGHT_KEYS = {"descriptor", "laplacian", "commutativity", "orientation"}
+
+
+def parse_init(d, path="init"):
+    """Validate the ``init`` block of a schedule (initial-map parameters)."""
+    _keys(d, path, INIT_KEYS)
+    out = {}
+    if "k" in d:
+        out["k"] = _integer(d["k"], f"{path}.k", 2)
+    if "descriptor_step" in d:
+        out["descriptor_step"] = _integer(d["descriptor_step"], f"{path}.descriptor_step", 1)
+    if "orientation" in d:
+        out["orientation"] = _number(d["orientation"], f"{path}.orientation")
+    if "weights" in d:
+        _keys(d["weights"], f"{path}.weights", WEIGHT_KEYS)
+        out["weights"] = {k: _number(v, f"{path}.weights.{k}", nonneg=True)
+                          for k, v in d["weights"].items()}
+    if "candidates" in d:
+        c = d["candidates"]
+        if not isinstance(c, list):
+            raise _err(f"{path}.candidates", "expected a list of {k, orientation} objects (empty: no search)")
+        out["candidates"] = []
+        for i, cand in enumerate(c):
+            where = f"{path}.candidates[{i}]"
+            _keys(cand, where, {"k", "orientation"}, {"k"})
+            out["candidates"].append({
+                "k": _integer(cand["k"], f"{where}.k", 2),
+                "orientation": _number(cand.get("orientation", 1.0), f"{where}.orientation")})
+    return out
 
 
 def parse_stage(d, path):
@@ -342,8 +371,7 @@ def parse_schedule(d, name="schedule"):
     if not isinstance(stages, list) or not stages:
         raise _err("stages", "expected a non-empty list of stages")
     parsed = [parse_stage(s, f"stages[{i}]") for i, s in enumerate(stages)]
-    init = d.get("init", {})
-    _keys(init, "init", INIT_KEYS)
+    init = parse_init(d.get("init", {}))
     nm = d.get("name", name)
     desc = d.get("description", "")
     if not isinstance(nm, str) or not isinstance(desc, str):

@@ -66,15 +66,59 @@ def multiplication_operators(evecs, mass, D):
 
 def _commutator_hessian(Ob, Oa, sign=1.0):
     """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C)."""
-    k_a, k_b = Oa.shape[1], Ob.shape[1]
-    Ib, Ia = np.eye(k_b), np.eye(k_a)
-    H = np.kron(Ia, np.einsum("fij,fkj->ik", Ob, Ob))
-    H += np.kron(np.einsum("fji,fjk->ik", Oa, Oa), Ib)
-    cross = np.zeros((k_a * k_b, k_a * k_b))
-    for f in range(Oa.shape[0]):
-        cross += np.kron(Oa[f], Ob[f])
+    d, k_a, k_b = Oa.shape[0], Oa.shape[1], Ob.shape[1]
+    H = np.kron(np.eye(k_a), np.einsum("fij,fkj->ik", Ob, Ob))
+    H += np.kron(np.einsum("fji,fjk->ik", Oa, Oa), np.eye(k_b))
+    # sum_f kron(Oa_f, Ob_f) as one matrix product: entry ((i,j),(k,l)) = sum_f Oa_f[i,k] Ob_f[j,l]
+    cross = (Oa.reshape(d, -1).T @ Ob.reshape(d, -1)).reshape(k_a, k_a, k_b, k_b)
+    cross = cross.transpose(0, 2, 1, 3).reshape(k_a * k_b, k_a * k_b)
     H -= sign * (cross + cross.T)
     return H
+
+
+def fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
+               orientation_sign=1.0):
+    """The normalised quadratic terms of the energy, to combine with weights.
+
+    Returns a dict name -> (H, g): the term is ``c^T H c - 2 g^T c + const`` in
+    the row-major vec c of C, with H scaled to unit mean diagonal. H is a vector
+    (its diagonal) for the Laplacian term; g is None for the homogeneous terms.
+    """
+    k_a, k_b = len(evals_a), len(evals_b)
+    n = k_a * k_b
+    terms = {}
+    Hd = np.kron(np.eye(k_a), Pb @ Pb.T)
+    s = np.trace(Hd) / n
+    terms["descriptor"] = (Hd / s, (Pa @ Pb.T).ravel() / s)
+    lap = ((evals_b[None, :] - evals_a[:, None]) ** 2).ravel()
+    terms["laplacian"] = (lap / lap.mean(), None)
+    if Xa is not None:
+        H = _commutator_hessian(Xb, Xa)
+        terms["commutativity"] = (H / (np.trace(H) / n), None)
+    if Qa is not None:
+        H = _commutator_hessian(Qb, Qa, sign=orientation_sign)
+        terms["orientation"] = (H / (np.trace(H) / n), None)
+    return terms
+
+
+def solve_fmap(terms, weights=None, shape=None):
+    """Minimise the weighted sum of ``fmap_terms``; returns C of the given (k_a, k_b) shape."""
+    w = dict(DEFAULT_WEIGHTS)
+    w.update(weights or {})
+    Hd, g = terms["descriptor"]
+    n = len(g)
+    H = w["descriptor"] * Hd
+    rhs = w["descriptor"] * g
+    for name, (Ht, _) in terms.items():
+        if name == "descriptor" or not w.get(name):
+            continue
+        if Ht.ndim == 1:
+            H[np.diag_indices(n)] += w[name] * Ht
+        else:
+            H += w[name] * Ht
+    H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
+    c = scipy.linalg.solve(H, rhs, assume_a="pos", check_finite=False)
+    return c.reshape(shape) if shape else c
 
 
 def descriptor_fmap(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
@@ -93,32 +137,5 @@ def descriptor_fmap(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None
     -------
     C : (k_a, k_b) float64.
     """
-    w = dict(DEFAULT_WEIGHTS)
-    w.update(weights or {})
-    k_a, k_b = len(evals_a), len(evals_b)
-    n = k_a * k_b
-    H = np.zeros((n, n))
-    rhs = np.zeros(n)
-
-    def add(Hterm, weight, lin=None):
-        scale = np.trace(Hterm) / n if np.ndim(Hterm) == 2 else np.mean(Hterm)
-        if weight == 0 or scale <= 0:
-            return
-        if np.ndim(Hterm) == 1:
-            H[np.diag_indices(n)] += weight / scale * Hterm
-        else:
-            H[...] += (weight / scale) * Hterm
-        if lin is not None:
-            rhs[...] += (weight / scale) * lin
-
-    Hd = np.kron(np.eye(k_a), Pb @ Pb.T)
-    add(Hd, w["descriptor"], (Pa @ Pb.T).ravel())
-    lap = ((evals_b[None, :] - evals_a[:, None]) ** 2).ravel()
-    add(lap, w["laplacian"])
-    if Xa is not None and w["commutativity"]:
-        add(_commutator_hessian(Xb, Xa), w["commutativity"])
-    if Qa is not None and w["orientation"]:
-        add(_commutator_hessian(Qb, Qa, sign=orientation_sign), w["orientation"])
-    H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
-    c = scipy.linalg.solve(H, rhs, assume_a="pos", check_finite=False)
-    return c.reshape(k_a, k_b)
+    terms = fmap_terms(evals_a, evals_b, Pa, Pb, Xa, Xb, Qa, Qb, orientation_sign)
+    return solve_fmap(terms, weights, shape=(len(evals_a), len(evals_b)))

@@ -12,16 +12,18 @@ from . import io
 from .descriptors import wks
 from .errors import InputError
 from .filters import get_schedule
-from .fmap import descriptor_fmap, multiplication_operators, orientation_operators
+from .fmap import fmap_terms, multiplication_operators, orientation_operators, solve_fmap
 from .pointmap import pointmap_from_fmap
 from .refine import refine
+from .sampling import farthest_point_sampling
 from .spectrum import Spectrum, spectrum
 
 log = logging.getLogger("sfop")
 
 DEFAULT_K = 200
-DEFAULT_INIT = {"k": 30, "descriptors": 100, "descriptor_step": 5, "orientation": 1.0,
-                "weights": {}}
+DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {},
+                # robust initialisation: 12 candidate initial maps, chosen without ground truth
+                "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 1.0, 3.0)]}
 
 
 @dataclasses.dataclass
@@ -71,29 +73,106 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
     return Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name)
 
 
-def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orientation=1.0):
+def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True):
+    """Reduced operators of a shape for the initial map: P (k0, d), X and Q (d, k0, k0).
+
+    Sub-blocks ``[:k, :k]`` are the operators for any smaller size k.
+    """
+    sp_ = shape.spectrum
+    E = sp_.evecs[:, :k0]
+    D = shape.descriptors[:, ::descriptor_step]
+    P = (E * sp_.mass[:, None]).T @ D
+    X = multiplication_operators(E, sp_.mass, D) if commutativity else None
+    Q = orientation_operators(sp_.vertices, sp_.faces, E, D) if orientation else None
+    return P, X, Q
+
+
+def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orientation=1.0,
+                 operators=None, terms_cache=None):
     """Descriptor-preserving functional map (k0, k0) between two prepared shapes.
 
-    Uses every ``descriptor_step``-th WKS descriptor; ``orientation`` is the sign
-    of the orientation term (+1 preserving, -1 reversing, 0 to drop it).
+    Uses every ``descriptor_step``-th WKS descriptor; ``orientation`` is the weight
+    of the orientation term, its sign the orientation wanted (+ preserving,
+    - reversing, 0 drops the term). ``operators``: precomputed
+    ``(fmap_operators(a), fmap_operators(b))`` of size >= k0.
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
     k0 = min(k0, sa.k, sb.k)
-    Da = shape_a.descriptors[:, ::descriptor_step]
-    Db = shape_b.descriptors[:, ::descriptor_step]
-    Pa = (sa.evecs[:, :k0] * sa.mass[:, None]).T @ Da
-    Pb = (sb.evecs[:, :k0] * sb.mass[:, None]).T @ Db
     w = dict(weights or {})
-    Xa = Xb = Qa = Qb = None
-    if w.get("commutativity", 0.1):
-        Xa = multiplication_operators(sa.evecs[:, :k0], sa.mass, Da)
-        Xb = multiplication_operators(sb.evecs[:, :k0], sb.mass, Db)
-    if orientation:
-        Qa = orientation_operators(sa.vertices, sa.faces, sa.evecs[:, :k0], Da)
-        Qb = orientation_operators(sb.vertices, sb.faces, sb.evecs[:, :k0], Db)
-        w.setdefault("orientation", abs(orientation))
-    return descriptor_fmap(sa.evals[:k0], sb.evals[:k0], Pa, Pb, Xa, Xb, Qa, Qb,
-                           weights=w, orientation_sign=float(np.sign(orientation) or 1.0))
+    w["orientation"] = abs(orientation)
+    if operators is None:
+        operators = (fmap_operators(shape_a, k0, descriptor_step, bool(orientation),
+                                    bool(w.get("commutativity", 0.1))),
+                     fmap_operators(shape_b, k0, descriptor_step, bool(orientation),
+                                    bool(w.get("commutativity", 0.1))))
+    (Pa, Xa, Qa), (Pb, Xb, Qb) = operators
+    cut = (lambda O: None if O is None else O[:, :k0, :k0])
+    sign = float(np.sign(orientation) or 1.0)
+    key = (k0, sign, bool(orientation))
+    terms = None if terms_cache is None else terms_cache.get(key)
+    if terms is None:
+        terms = fmap_terms(sa.evals[:k0], sb.evals[:k0], Pa[:k0], Pb[:k0], cut(Xa), cut(Xb),
+                           cut(Qa) if orientation else None, cut(Qb) if orientation else None,
+                           orientation_sign=sign)
+        if terms_cache is not None:
+            terms_cache[key] = terms
+    return solve_fmap(terms, w, shape=(k0, k0))
+
+
+PROBE = {"name": "probe", "stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 100, "step": 10}}]}
+
+
+def orthogonality_defect(C):
+    """||C^T C - I||_F / sqrt(k): 0 for an area-preserving (isometric) map."""
+    return float(np.linalg.norm(C.T @ C - np.eye(C.shape[1])) / np.sqrt(C.shape[1]))
+
+
+def orientation_ratio(C, Qa, Qb):
+    """E+ / (E+ + E-), E+- = sum_f ||C Qb_f -+ Qa_f C||^2: below 1/2 when C preserves orientation."""
+    k = min(C.shape[0], Qa.shape[1])
+    C = C[:k, :k]
+    CQ = np.einsum("ij,fjk->fik", C, Qb[:, :k, :k])
+    QC = np.einsum("fij,jk->fik", Qa[:, :k, :k], C)
+    plus, minus = np.sum((CQ - QC) ** 2), np.sum((CQ + QC) ** 2)
+    return float(plus / (plus + minus))
+
+
+def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
+                       n_samples=1000, nn_method="auto"):
+    """Pick the best of several initial functional maps, without ground truth.
+
+    Each candidate (k0, orientation weight) is solved exactly, refined briefly on
+    ``n_samples`` farthest-point samples (ZoomOut 20 -> 100) and scored: maps
+    that preserve orientation (:func:`orientation_ratio` below 1/2) rank first,
+    then the lowest orthogonality defect wins.
+
+    Returns ``(C0, p2p, scores)``: the winner's initial map, its refined dense
+    point map, and the list of (k0, orientation, score).
+    """
+    sa, sb = shape_a.spectrum, shape_b.spectrum
+    kmax = min(max(c[0] for c in candidates), sa.k, sb.k)
+    w = dict(weights or {})
+    use_comm = bool(w.get("commutativity", 0.1))
+    ops = (fmap_operators(shape_a, kmax, descriptor_step, True, use_comm),
+           fmap_operators(shape_b, kmax, descriptor_step, True, use_comm))
+    samples = (farthest_point_sampling(sa.vertices, n_samples),
+               farthest_point_sampling(sb.vertices, n_samples))
+    probe = get_schedule(PROBE)
+    best, scores, cache = None, [], {}
+    for k0, orient in candidates:
+        C0 = initial_fmap(shape_a, shape_b, k0=k0, weights=w, orientation=orient, operators=ops,
+                          terms_cache=cache)
+        ia, ib = samples
+        p2p_s = ib[pointmap_from_fmap(C0, sa.evecs[ia], sb.evecs[ib], method=nn_method)]
+        p2p, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples)
+        # a mirror-flipped map is as isometric as the right one: rank the candidates
+        # that preserve orientation first, then by how isometric they are
+        flipped = orientation_ratio(C, ops[0][2], ops[1][2]) > 0.5
+        score = (flipped, orthogonality_defect(C))
+        scores.append((k0, orient) + score)
+        if best is None or score < best[0]:
+            best = (score, C0, p2p)
+    return best[1], best[2], scores
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto"):
@@ -118,7 +197,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto"):
     params = dict(DEFAULT_INIT)
     params.update(schedule.init)
     params.update(init or {})
-    k0 = params["k"]
+    k0 = max([params["k"]] + [c["k"] for c in params.get("candidates") or []])
     need = max(schedule.k_max, k0)
     shapes = []
     for label, mesh in (("a", a), ("b", b)):
@@ -130,9 +209,15 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto"):
     if schedule.k_max > kk:
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, kk, kk)
     t = time.perf_counter()
-    C0 = initial_fmap(sa, sb, k0=params["k"], descriptor_step=params["descriptor_step"],
-                      weights=params["weights"], orientation=params["orientation"])
-    p2p = pointmap_from_fmap(C0, sa.spectrum.evecs, sb.spectrum.evecs, method=nn_method)
+    cands = params.get("candidates")
+    if cands:
+        cands = [(c["k"], c.get("orientation", params["orientation"])) for c in cands]
+        C0, p2p, _ = select_initial_map(sa, sb, cands, params["descriptor_step"], params["weights"],
+                                        nn_method=nn_method)
+    else:
+        C0 = initial_fmap(sa, sb, k0=params["k"], descriptor_step=params["descriptor_step"],
+                          weights=params["weights"], orientation=params["orientation"])
+        p2p = pointmap_from_fmap(C0, sa.spectrum.evecs, sb.spectrum.evecs, method=nn_method)
     timings["init"] = time.perf_counter() - t
     t = time.perf_counter()
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method)

@@ -31,11 +31,15 @@ def nearest_neighbors(X, Y, method="auto"):
         return cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
     if method != "blas":
         raise ValueError(f"unknown nearest-neighbour method {method!r}")
-    sq = np.einsum("ij,ij->i", Y, Y)
+    # single precision halves the cost; distances are only compared, never returned
+    Y32 = Y.astype(np.float32)
+    X32 = X.astype(np.float32)
+    sq = np.einsum("ij,ij->i", Y32, Y32)
     out = np.empty(len(X), dtype=np.int64)
     rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
+    Y = Y32
     for start in range(0, len(X), rows):
-        block = X[start:start + rows]
+        block = X32[start:start + rows]
         d2 = block @ Y.T
         d2 *= -2.0
         d2 += sq[None, :]

@@ -47,21 +47,43 @@ def stage_mask(stage, evals_a, evals_b, size, where="filter bank"):
     return sfop_mask(Ha, Hb, where=where)
 
 
-def refine(p2p, spec_a, spec_b, schedule, nn_method="auto"):
+def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
     """Run a refinement schedule from an initial point map.
 
     Parameters
     ----------
-    p2p : (n_a,) int, initial map a -> b.
+    p2p : (n_a,) int, initial map a -> b (vertex indices of b).
     spec_a, spec_b : :class:`sfop.spectrum.Spectrum` with at least
         ``schedule.k_max`` eigenpairs (larger sizes are clipped).
     schedule : :class:`sfop.filters.Schedule`.
+    samples : optional (idx_a, idx_b) vertex subsets. The iterations then run on
+        the samples only (``C_pi`` by least squares on the sampled rows, nearest
+        neighbours among the samples of b), and ``p2p`` may be given either
+        dense (n_a,) or on the samples (len(idx_a),); the map returned is
+        always dense, from the last C.
 
     Returns
     -------
     p2p : (n_a,) int, the refined map. C : the last functional map (k, k).
     """
     k_avail = min(spec_a.k, spec_b.k)
+    Ea, Eb = spec_a.evecs, spec_b.evecs
+    if samples is None:
+        ia, ib = None, None
+        cur = np.asarray(p2p, dtype=np.int64)
+    else:
+        ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
+        cur = np.asarray(p2p, dtype=np.int64)
+        if len(cur) == spec_a.n_vertices and len(ia) != spec_a.n_vertices:
+            cur = cur[ia]
+        # as indices into b's vertices: keep only those among the samples of b
+        pos = np.full(spec_b.n_vertices, -1, dtype=np.int64)
+        pos[ib] = np.arange(len(ib))
+        if (pos[cur] < 0).any():
+            # dense initial map onto non-sampled vertices: snap to the nearest sample of b
+            from .pointmap import nearest_neighbors
+            snap = nearest_neighbors(spec_b.vertices, spec_b.vertices[ib], "kdtree")
+            cur = ib[snap[cur]]
     masks = {}
     C = None
     fixed = None  # (stage, size) at which the map stopped changing
@@ -74,10 +96,19 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto"):
             idx = schedule.stages.index(stage)
             masks[key] = stage_mask(stage, spec_a.evals, spec_b.evals, size,
                                     where=f"{schedule.name}: stages[{idx}]")
-        C_pi = fmap_from_pointmap(p2p, spec_a.evecs, spec_a.mass, spec_b.evecs, size, size)
-        C = C_pi * masks[key]
-        new = pointmap_from_fmap(C, spec_a.evecs, spec_b.evecs, method=nn_method)
-        if np.array_equal(new, p2p):
+        if ia is None:
+            C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
+            C = C_pi * masks[key]
+            new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
+        else:
+            C_pi = np.linalg.lstsq(Ea[ia, :size], Eb[cur, :size], rcond=None)[0]
+            C = C_pi * masks[key]
+            new = ib[pointmap_from_fmap(C, Ea[ia], Eb[ib], method=nn_method)]
+        if np.array_equal(new, cur):
             fixed = key
-        p2p = new
-    return p2p, C
+        cur = new
+    if C is None:
+        return (np.asarray(p2p, dtype=np.int64), None) if ia is None else (None, None)
+    if ia is not None:
+        cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
+    return cur, C

@@ -1,0 +1,110 @@
+"""Accuracy benchmark on FAUST_r and TOSCA_r (prints figures; not a test).
+
+Mean geodesic error (x100, / sqrt(area of the target), heat-method geodesics),
+median, share of pairs above 10, and seconds per pair (matching only, spectra and
+descriptors excluded and reported apart), for each preset.
+
+    python benchmarks/accuracy.py [--data ../shared/data] [--datasets faust tosca_iso tosca_noniso]
+                                  [--presets default zoomout ...] [--jobs 2] [--limit N]
+
+FAUST_r: the 190 unordered pairs of tr_reg_080..099, matched in one direction
+(lower number -> higher). TOSCA_r: the pairs of bcicp_test_pairs.txt.
+Geodesic distances are computed once per target shape from its ground-truth
+points and shared by all presets.
+"""
+import argparse
+import itertools
+import os
+import sys
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import sfop  # noqa: E402
+from sfop.evaluate import HeatGeodesics  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+_SHAPES = {}
+
+
+def dataset(data, name):
+    """(off dir, corres dir, list of (a, b) pairs)."""
+    if name == "faust":
+        root = os.path.join(data, "FAUST_r")
+        names = [f"tr_reg_{i:03d}" for i in range(80, 100)]
+        pairs = list(itertools.combinations(names, 2))
+    else:
+        root = os.path.join(data, "TOSCA_r", "Isometric" if name == "tosca_iso" else "nonIsometric")
+        with open(os.path.join(root, "bcicp_test_pairs.txt")) as fh:
+            pairs = [tuple(ln.split()[:2]) for ln in fh if ln.strip()]
+    return os.path.join(root, "off"), os.path.join(root, "corres"), pairs
+
+
+def _shape(off, name):
+    if name not in _SHAPES:
+        _SHAPES[name] = sfop.prepare(os.path.join(off, name + ".off"))
+    return _SHAPES[name]
+
+
+def _match(job):
+    off, a, b, preset = job
+    A, B = _shape(off, a), _shape(off, b)
+    t = time.perf_counter()
+    res = sfop.match(A, B, preset)
+    return a, b, preset, res.p2p, time.perf_counter() - t
+
+
+def _distances(job):
+    off, corres, b = job
+    V, F = sfop.read_mesh(os.path.join(off, b + ".off"))
+    gt = np.loadtxt(os.path.join(corres, b + ".vts"), dtype=np.int64) - 1
+    geo = HeatGeodesics(V, F)
+    uniq = np.unique(gt)
+    D = np.vstack([geo.distances(uniq[i:i + 128]) for i in range(0, len(uniq), 128)]).astype(np.float32)
+    return b, uniq, D / np.sqrt(geo.area)
+
+
+def main():
+    ap = argparse.ArgumentParser(description="sfop accuracy benchmark")
+    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--datasets", nargs="+", default=["faust", "tosca_iso", "tosca_noniso"])
+    ap.add_argument("--presets", nargs="+", default=sfop.preset_names())
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--limit", type=int, default=None, help="first N pairs only (quick look)")
+    args = ap.parse_args()
+    from multiprocessing import Pool
+    print(f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}")
+    print("| dataset | preset | pairs | mean | median | pairs > 10 | s / pair |")
+    print("|---|---|---|---|---|---|---|")
+    for ds in args.datasets:
+        off, corres, pairs = dataset(args.data, ds)
+        if not os.path.isdir(off):
+            print(f"# {ds}: no data at {off}, skipped", file=sys.stderr)
+            continue
+        pairs = pairs[:args.limit] if args.limit else pairs
+        gt = {n: np.loadtxt(os.path.join(corres, n + ".vts"), dtype=np.int64) - 1
+              for n in {x for p in pairs for x in p}}
+        with Pool(args.jobs) as pool:
+            dist = {b: (u, D) for b, u, D in pool.imap_unordered(
+                _distances, [(off, corres, b) for b in sorted({p[1] for p in pairs})])}
+            jobs = [(off, a, b, pr) for pr in args.presets for a, b in pairs]
+            results = pool.map(_match, jobs, chunksize=4)
+        for pr in args.presets:
+            errs, secs = [], []
+            for a, b, p, p2p, sec in results:
+                if p != pr:
+                    continue
+                u, D = dist[b]
+                row = np.searchsorted(u, gt[b])
+                errs.append(100 * D[row, p2p[gt[a]]].mean())
+                secs.append(sec)
+            e = np.array(errs)
+            print(f"| {ds} | {pr} | {len(e)} | {e.mean():.2f} | {np.median(e):.2f} | "
+                  f"{100 * (e > 10).mean():.1f}% | {np.mean(secs):.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
