@@ -72,11 +72,13 @@ def main():
 @click.option("-k", "k", type=click.IntRange(min=2), default=None,
               help="Eigenpairs per shape (default: what the schedule needs, 200 for the default).")
 @click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
+              help="Folder of cached spectra (see `sfop prepare`); also $SFOP_CACHE.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
 @_verbosity
 @_user_errors
-def match_cmd(source, target, output, preset, filters_file, k, one_based, fmap_out, verbose, quiet):
+def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, fmap_out, verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -94,7 +96,7 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, fmap_o
     io.check_writable(output)
     if fmap_out:
         io.check_writable(fmap_out)
-    res = sfop.match(source, target, filters=schedule, k=k)
+    res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir)
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:
@@ -200,6 +202,30 @@ def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, 
     if isym is not None:
         verdict = "a symmetric flip" if ev.is_flip else "not a symmetric flip"
         click.echo(f"mirrored ground truth: mean error {100 * ev.errors_sym.mean():.3f}; {verdict}")
+
+
+@main.command("prepare")
+@click.argument("meshes", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--cache", "cache_dir", required=True, type=click.Path(file_okay=False), envvar="SFOP_CACHE",
+              help="Folder to store the spectra in (created if missing); also $SFOP_CACHE.")
+@click.option("-k", "k", type=click.IntRange(min=2), default=None,
+              help="Eigenpairs per shape (default 200, capped below the vertex count; use the same -k with match).")
+@_verbosity
+@_user_errors
+def prepare_cmd(meshes, cache_dir, k, verbose, quiet):
+    """Compute and cache the spectrum and descriptors of each mesh once.
+
+    \b
+    Examples:
+      sfop prepare shapes/*.off --cache spectra/
+      SFOP_CACHE=spectra/ sfop match shapes/a.off shapes/b.off -o map.txt
+    """
+    _setup_logging(verbose, quiet)
+    import sfop
+    for path in meshes:
+        t = time.perf_counter()
+        sfop.prepare(path, k=k, cache_dir=cache_dir)
+        log.info("%s: %.2f s", path, time.perf_counter() - t)
 
 
 @main.command("presets")

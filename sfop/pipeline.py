@@ -49,12 +49,13 @@ class MatchResult:
     timings: dict
 
 
-def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=2):
+def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=2, cache_dir=None):
     """Spectrum and descriptors of a mesh.
 
     mesh : a path, a (V, F) tuple, or an existing :class:`Shape` (returned as is).
     k : eigenpairs (must be below the vertex count); None takes ``k_default``
         capped below the vertex count, but never below ``k_min``.
+    cache_dir : optional folder of cached shapes (see :mod:`sfop.cache`).
     """
     if isinstance(mesh, Shape):
         return mesh
@@ -69,8 +70,23 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
         io.validate_mesh(V, F, name=name)
     if k is None:
         k = max(min(k_default, len(V) - 1), k_min)
+    key = None
+    if cache_dir is not None:
+        from . import cache
+        key = cache.shape_key(V, F, k, n_energies)
+        hit = cache.load(cache_dir, key)
+        if hit is not None:
+            log.info("%s: spectrum from cache %s", name, key)
+            hit.name = name
+            return hit
     spec = spectrum(V, F, k=k, name=name)
-    return Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name)
+    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name)
+    if key is not None:
+        try:
+            cache.store(cache_dir, key, shape)
+        except OSError as exc:
+            log.warning("%s: cannot write cache entry in %s (%s)", name, cache_dir, exc.strerror)
+    return shape
 
 
 def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True):
@@ -175,17 +191,18 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     return best[1], best[2], scores
 
 
-def match(a, b, filters="default", k=None, init=None, nn_method="auto"):
+def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None):
     """Match mesh a to mesh b.
 
     Parameters
     ----------
     a, b : path, (V, F) tuple or :class:`Shape`.
     filters : preset name, JSON path, dict or :class:`sfop.filters.Schedule`.
-    k : eigenpairs to compute (default: what the schedule needs, at most 200 or
-        below the vertex count). Spectral sizes above k are clipped to k.
+    k : eigenpairs to compute (default: 200, or what the schedule needs if more,
+        capped below the vertex count). Spectral sizes above k are clipped to k.
     init : dict overriding the schedule's ``init`` block (keys ``k``,
-        ``descriptor_step``, ``weights``, ``orientation``).
+        ``descriptor_step``, ``weights``, ``orientation``, ``candidates``).
+    cache_dir : optional folder of cached spectra (``sfop prepare``).
 
     Returns
     -------
@@ -198,11 +215,11 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto"):
     params.update(schedule.init)
     params.update(init or {})
     k0 = max([params["k"]] + [c["k"] for c in params.get("candidates") or []])
-    need = max(schedule.k_max, k0)
+    need = max(schedule.k_max, k0, DEFAULT_K)
     shapes = []
     for label, mesh in (("a", a), ("b", b)):
         t = time.perf_counter()
-        shapes.append(prepare(mesh, k=k, k_default=need, k_min=k0))
+        shapes.append(prepare(mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir))
         timings[f"spectrum_{label}"] = time.perf_counter() - t
     sa, sb = shapes
     kk = min(sa.spectrum.k, sb.spectrum.k)

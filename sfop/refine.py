@@ -107,8 +107,6 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
         if np.array_equal(new, cur):
             fixed = key
         cur = new
-    if C is None:
-        return (np.asarray(p2p, dtype=np.int64), None) if ia is None else (None, None)
     if ia is not None:
         cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
     return cur, C

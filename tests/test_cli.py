@@ -140,3 +140,33 @@ def test_usage_errors_exit_2(runner, args):
 def test_unknown_preset_is_input_error(runner, tmp_path, example_paths):
     r = runner.invoke(main, ["match", *example_paths, "-o", str(tmp_path / "m.txt"), "-p", "nope"])
     assert r.exit_code == 1 and "unknown preset 'nope'" in r.output
+
+
+def test_two_components_and_quads_are_reported_and_matched(runner, tmp_path):
+    import sys
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
+    from make_pair import icosphere
+    V, F = icosphere(3)
+    V2 = np.vstack([V * [1.0, 0.8, 1.3], V * 0.6 + [3.0, 0, 0]])
+    F2 = np.vstack([F, F + len(V)])
+    a, b, c = F2[0]
+    # the neighbour of face 0 across its edge c -> a holds the directed edge a -> c
+    g = next(i for i, f in enumerate(F2) for r in range(3)
+             if (f[r], f[(r + 1) % 3]) == (a, c))
+    d = next(v for v in F2[g] if v not in (a, c))
+    rest = np.delete(F2, [0, g], axis=0)
+    src = tmp_path / "two.off"
+    with open(src, "w") as fh:     # faces 0 and g written as one quad (a, b, c, d)
+        fh.write(f"OFF\n{len(V2)} {len(rest) + 1} 0\n")
+        np.savetxt(fh, V2)
+        fh.write(f"4 {a} {b} {c} {d}\n")
+        np.savetxt(fh, np.c_[np.full(len(rest), 3), rest], fmt="%d")
+    bank = tmp_path / "small.json"
+    bank.write_text('{"init": {"candidates": []}, "stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 40, "step": 10}}]}')
+    out = tmp_path / "map.txt"
+    r = runner.invoke(main, ["match", str(src), str(src), "-o", str(out), "-f", str(bank), "-k", "40"])
+    assert r.exit_code == 0, r.output
+    assert f"{src}: 1 polygon faces with more than 3 vertices were fan-triangulated" in r.output
+    assert f"{src}: mesh has 2 connected components; matching them together" in r.output
+    p2p = np.loadtxt(out, dtype=int)
+    assert p2p.shape == (len(V2),) and p2p.max() < len(V2)

@@ -1,0 +1,71 @@
+"""On-disk cache of prepared shapes (spectrum + descriptors).
+
+An entry is keyed by a hash of the mesh content (vertex and face arrays) and of
+every parameter that changes the result (k, WKS energies, cache format), so a
+stale entry is never used. Entries are written to a temporary file and renamed:
+racing writers or a killed process never leave a partial entry. A corrupt or
+foreign file is detected, reported as a warning and recomputed.
+"""
+import hashlib
+import logging
+import os
+import tempfile
+
+import numpy as np
+
+from .spectrum import Spectrum
+
+log = logging.getLogger("sfop")
+
+FORMAT = "sfop-shape-v1"
+
+
+def shape_key(V, F, k, n_energies):
+    """Hex digest identifying the prepared shape of (V, F) with these parameters."""
+    h = hashlib.sha256()
+    h.update(FORMAT.encode())
+    for arr in (np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64)):
+        h.update(str(arr.shape).encode())
+        h.update(arr.tobytes())
+    h.update(f"k={int(k)};E={int(n_energies)}".encode())
+    return h.hexdigest()[:32]
+
+
+def load(cache_dir, key):
+    """The cached Shape for ``key``, or None (missing, corrupt or foreign entry)."""
+    from .pipeline import Shape
+    path = os.path.join(cache_dir, key + ".npz")
+    if not os.path.exists(path):
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["format"]) != FORMAT or str(z["key"]) != key:
+                raise ValueError("foreign entry")
+            spec = Spectrum(vertices=z["vertices"], faces=z["faces"], evals=z["evals"],
+                            evecs=z["evecs"], mass=z["mass"], scale=float(z["scale"]))
+            shape = Shape(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]))
+        if spec.evecs.shape != (len(spec.vertices), len(spec.evals)):
+            raise ValueError("inconsistent arrays")
+        return shape
+    except Exception as exc:  # any unreadable entry is recomputed, never trusted
+        log.warning("cache entry %s is unreadable (%s); recomputing", path, str(exc)[:80] or type(exc).__name__)
+        return None
+
+
+def store(cache_dir, key, shape):
+    """Write ``shape`` under ``key`` atomically."""
+    os.makedirs(cache_dir, exist_ok=True)
+    s = shape.spectrum
+    fd, tmp = tempfile.mkstemp(prefix="." + key, suffix=".tmp", dir=cache_dir)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, format=FORMAT, key=key, name=shape.name, vertices=s.vertices, faces=s.faces,
+                     evals=s.evals, evecs=s.evecs, mass=s.mass, scale=s.scale,
+                     descriptors=shape.descriptors)
+        os.replace(tmp, os.path.join(cache_dir, key + ".npz"))
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
