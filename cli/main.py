@@ -6,6 +6,7 @@ and exit with status 1; usage errors exit with status 2 (click's convention).
 import functools
 import json
 import logging
+import os
 import sys
 import time
 
@@ -226,6 +227,77 @@ def prepare_cmd(meshes, cache_dir, k, verbose, quiet):
         t = time.perf_counter()
         sfop.prepare(path, k=k, cache_dir=cache_dir)
         log.info("%s: %.2f s", path, time.perf_counter() - t)
+
+
+@main.command("batch")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
+              help="Folder for the maps (NAME.txt) and summary.jsonl.")
+@click.option("--all-pairs", is_flag=True, help="INPUTS are meshes: match every unordered pair.")
+@click.option("--template", type=click.Path(dir_okay=False), default=None,
+              help="INPUTS are meshes: match each one to this template.")
+@click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Processes.")
+@click.option("--shard", default=None, help="Run only part I of N (1-based), e.g. --shard 3/8.")
+@click.option("-p", "--preset", default=None, help="Refinement preset (default: default).")
+@click.option("-f", "--filters", "filters_file", default=None, type=click.Path(dir_okay=False),
+              help="Filter-bank schedule JSON file.")
+@click.option("-k", "k", type=click.IntRange(min=2), default=None, help="Eigenpairs per shape.")
+@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
+              help="Folder of cached spectra; also $SFOP_CACHE.")
+@click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+@_verbosity
+@_user_errors
+def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters_file, k, cache_dir,
+              one_based, verbose, quiet):
+    """Match many pairs: from a pair list, all pairs, or against a template.
+
+    A pair list has one 'source target [name]' per line (spaces or commas; paths
+    relative to the list's folder). Pairs whose map exists are skipped, so a
+    killed batch resumes. A failing pair is recorded in OUT/summary.jsonl and
+    the batch goes on; the exit status is 1 if any pair failed.
+
+    \b
+    Examples:
+      sfop batch pairs.txt --out maps/ --jobs 2
+      sfop batch --all-pairs shapes/*.off --out maps/ --cache spectra/
+      sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
+    """
+    _setup_logging(verbose, quiet)
+    import sfop
+    from sfop import batch
+    if preset and filters_file:
+        raise click.UsageError("give either --preset or --filters, not both")
+    if all_pairs and template:
+        raise click.UsageError("give either --all-pairs or --template, not both")
+    if all_pairs:
+        pairs = batch.all_pairs(list(inputs))
+    elif template:
+        pairs = batch.template_pairs(template, list(inputs))
+    else:
+        if len(inputs) != 1:
+            raise click.UsageError("expected one pair-list file (or --all-pairs / --template with meshes)")
+        pairs = batch.read_pairs(inputs[0])
+    if shard:
+        pairs = batch.shard(pairs, shard)
+    schedule = sfop.get_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
+    show = not quiet and sys.stderr.isatty() or verbose
+
+    def progress(done, total, failures, eta):
+        if show:
+            click.echo(f"\r[{done}/{total}] failures {failures}, ETA {int(eta) // 60}m{int(eta) % 60:02d}s ",
+                       err=True, nl=False)
+
+    records, skipped = batch.run_batch(pairs, out_dir, schedule, k=k, cache_dir=cache_dir, jobs=jobs,
+                                       one_based=one_based, progress=progress)
+    if show:
+        click.echo("", err=True)
+    failed = [r for r in records if r["status"] != "ok"]
+    for r in failed:
+        click.echo(f"sfop: failed {r['pair']}: {r['error']}", err=True)
+    if not quiet:
+        click.echo(f"{len(records) - len(failed)} matched, {len(failed)} failed, {skipped} already done; "
+                   f"summary in {os.path.join(out_dir, batch.SUMMARY)}")
+    sys.exit(1 if failed else 0)
 
 
 @main.command("presets")

@@ -1,25 +1,29 @@
 #!/usr/bin/env bash
-# Match several pairs with `sfop match` from a shell loop.
-# Usage: examples/batch.sh [OUT_DIR]     (run from the repository root)
-# Each line of PAIRS is "source target"; the map of a pair goes to OUT_DIR/<src>__<tgt>.txt.
+# Match several pairs from a shell script, two ways.
+# Usage: examples/batch.sh [OUT_DIR]     (from anywhere; writes OUT_DIR/loop and OUT_DIR/batch)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 out=${1:-batch_out}
-mkdir -p "$out"
-pairs=$(cat <<PAIRS
-$here/a.off $here/b.off
-$here/b.off $here/a.off
-$here/a.off $here/a.off
-PAIRS
-)
+mkdir -p "$out/loop" "$out/batch"
+
+# 1. A plain loop over `sfop match`: one process per pair.
 fail=0
 while read -r src tgt; do
   name="$(basename "${src%.*}")__$(basename "${tgt%.*}")"
-  if sfop match "$src" "$tgt" -o "$out/$name.txt" --quiet; then
+  if sfop match "$here/$src" "$here/$tgt" -o "$out/loop/$name.txt" --quiet; then
     echo "ok   $name"
   else
     echo "FAIL $name" >&2
     fail=1
   fi
-done <<< "$pairs"
+done <<'PAIRS'
+a.off b.off
+b.off a.off
+PAIRS
+
+# 2. `sfop batch`: the same pairs from a list, 2 processes, spectra cached,
+#    resumable (re-running skips finished pairs), summary in summary.jsonl.
+printf 'a.off b.off\nb.off a.off\n' > "$here/.pairs.txt"
+sfop batch "$here/.pairs.txt" --out "$out/batch" --jobs 2 --cache "$out/cache" || fail=1
+rm -f "$here/.pairs.txt"
 exit $fail

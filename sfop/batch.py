@@ -1,0 +1,171 @@
+"""Batch matching: many pairs, several processes, resumable, with a summary.
+
+A pair list comes from a text/CSV file (``source target [name]`` per line,
+whitespace or comma separated, ``#`` comments; relative paths are relative to
+the file's folder), from all pairs of a list of meshes, or from a template
+against a list of meshes. Each pair's map is written atomically to
+``OUT/<name>.txt``; a pair whose output exists is skipped, so a killed run
+resumes where it stopped. Every finished pair appends one JSON line to
+``OUT/summary.jsonl``.
+"""
+import dataclasses
+import itertools
+import json
+import os
+import time
+
+from .errors import InputError
+
+SUMMARY = "summary.jsonl"
+
+
+@dataclasses.dataclass
+class Pair:
+    source: str
+    target: str
+    name: str
+
+
+def _stem(path):
+    return os.path.splitext(os.path.basename(path))[0]
+
+
+def _pair(src, tgt, name=None):
+    return Pair(src, tgt, name or f"{_stem(src)}__{_stem(tgt)}")
+
+
+def read_pairs(path):
+    """Pairs from a text or CSV file; errors name the file and line."""
+    path = os.fspath(path)
+    base = os.path.dirname(os.path.abspath(path))
+    try:
+        with open(path) as fh:
+            lines = fh.readlines()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read pair list ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: not a text file") from None
+    pairs = []
+    for no, line in enumerate(lines, start=1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = [p.strip() for p in (line.split(",") if "," in line else line.split())]
+        parts = [p for p in parts if p]
+        if len(parts) not in (2, 3):
+            raise InputError(f"{path}, line {no}: expected 'source target [name]', got {len(parts)} fields")
+        if no == 1 and parts[:2] == ["source", "target"]:
+            continue  # CSV header
+        src, tgt = (p if os.path.isabs(p) else os.path.join(base, p) for p in parts[:2])
+        pairs.append(_pair(src, tgt, parts[2] if len(parts) == 3 else None))
+    if not pairs:
+        raise InputError(f"{path}: no pairs")
+    return pairs
+
+
+def all_pairs(meshes):
+    """Every unordered pair (i < j) of ``meshes``, matched i -> j."""
+    return [_pair(a, b) for a, b in itertools.combinations(meshes, 2)]
+
+
+def template_pairs(template, meshes):
+    """Each mesh matched to the template (mesh -> template)."""
+    return [_pair(m, template) for m in meshes if os.path.abspath(m) != os.path.abspath(template)]
+
+
+def shard(pairs, spec):
+    """Keep the I-th of N interleaved parts; ``spec`` is "I/N" with 1 <= I <= N."""
+    try:
+        i, n = (int(x) for x in spec.split("/"))
+    except ValueError:
+        raise InputError(f"--shard: expected I/N (e.g. 2/8), got {spec!r}") from None
+    if n < 1 or not 1 <= i <= n:
+        raise InputError(f"--shard: need 1 <= I <= N, got {spec!r}")
+    return pairs[i - 1::n]
+
+
+def check_names(pairs):
+    seen = {}
+    for p in pairs:
+        if p.name in seen:
+            raise InputError(f"two pairs write the same output '{p.name}.txt': "
+                             f"{seen[p.name].source} -> {seen[p.name].target} and {p.source} -> {p.target}")
+        seen[p.name] = p
+
+
+_WORKER = {}
+
+
+def _init_worker(options):
+    _WORKER.clear()
+    _WORKER.update(options)
+    _WORKER["shapes"] = {}
+
+
+def _prepared(path):
+    from .pipeline import prepare
+    shapes = _WORKER["shapes"]
+    if path not in shapes:
+        if len(shapes) >= 32:
+            shapes.pop(next(iter(shapes)))
+        shapes[path] = prepare(path, k=_WORKER["k"], cache_dir=_WORKER["cache_dir"])
+    return shapes[path]
+
+
+def _run_pair(pair):
+    from .io import write_map
+    from .pipeline import match
+    t = time.perf_counter()
+    out = os.path.join(_WORKER["out"], pair.name + ".txt")
+    try:
+        res = match(_prepared(pair.source), _prepared(pair.target), filters=_WORKER["schedule"])
+        write_map(out, res.p2p, one_based=_WORKER["one_based"])
+        return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "ok",
+                "seconds": round(time.perf_counter() - t, 3), "output": out}
+    except InputError as exc:
+        return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "failed",
+                "seconds": round(time.perf_counter() - t, 3), "error": str(exc)}
+    except Exception as exc:  # a crash on one pair must not stop the batch
+        return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "failed",
+                "seconds": round(time.perf_counter() - t, 3), "error": f"{type(exc).__name__}: {exc}"}
+
+
+def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_based=False,
+              progress=None):
+    """Match every pair whose output is missing; returns the list of summary records.
+
+    ``progress(done, total, failures, eta_seconds)`` is called after each pair.
+    """
+    from .filters import get_schedule
+    schedule = get_schedule(schedule)
+    check_names(pairs)
+    os.makedirs(out_dir, exist_ok=True)
+    todo = [p for p in pairs if not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
+    skipped = len(pairs) - len(todo)
+    todo.sort(key=lambda p: (p.source, p.target))  # neighbours share prepared shapes
+    options = {"out": out_dir, "schedule": schedule, "k": k, "cache_dir": cache_dir,
+               "one_based": one_based}
+    records, failures, t0 = [], 0, time.perf_counter()
+    summary = os.path.join(out_dir, SUMMARY)
+    if jobs <= 1:
+        _init_worker(options)
+        results = map(_run_pair, todo)
+        pool = None
+    else:
+        import multiprocessing
+        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(options,))
+        results = pool.imap_unordered(_run_pair, todo)
+    try:
+        with open(summary, "a") as fh:
+            for i, rec in enumerate(results, start=1):
+                failures += rec["status"] != "ok"
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                records.append(rec)
+                if progress:
+                    el = time.perf_counter() - t0
+                    progress(i + skipped, len(pairs), failures, el / i * (len(todo) - i))
+    finally:
+        if pool is not None:
+            pool.terminate()
+    return records, skipped

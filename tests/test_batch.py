@@ -1,0 +1,101 @@
+import json
+import os
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from sfop import batch
+from sfop.errors import InputError
+from sfop_cli.main import main
+from conftest import write_off
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
+from make_pair import icosphere  # noqa: E402
+
+FAST = '{"init": {"candidates": []}, "stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 30, "step": 10}}]}'
+
+
+@pytest.fixture
+def meshes(tmp_path):
+    V, F = icosphere(3)
+    paths = []
+    for i, s in enumerate([(1, 0.8, 1.3), (1.1, 0.8, 1.2), (0.9, 0.9, 1.4)]):
+        paths.append(write_off(tmp_path / f"m{i}.off", V * s, F))
+    bank = tmp_path / "fast.json"
+    bank.write_text(FAST)
+    return paths, str(bank)
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def summary(out):
+    with open(os.path.join(out, "summary.jsonl")) as fh:
+        return [json.loads(ln) for ln in fh]
+
+
+def test_shard_partitions_exactly():
+    pairs = [batch.Pair(str(i), str(i + 1), f"p{i}") for i in range(23)]
+    parts = [batch.shard(pairs, f"{i}/5") for i in range(1, 6)]
+    names = [p.name for part in parts for p in part]
+    assert sorted(names) == sorted(p.name for p in pairs) and len(names) == len(set(names))
+    for bad in ("0/5", "6/5", "x", "1/0"):
+        with pytest.raises(InputError, match="--shard"):
+            batch.shard(pairs, bad)
+
+
+def test_pair_list_parsing(tmp_path):
+    p = tmp_path / "pairs.csv"
+    p.write_text("source,target\n# comment\na.off, b.off\nsub/c.off,/abs/d.off,named\n")
+    pairs = batch.read_pairs(str(p))
+    assert [(os.path.basename(x.source), x.target.startswith("/"), x.name) for x in pairs] == \
+        [("a.off", True, "a__b"), ("c.off", True, "named")]
+    assert pairs[1].target == "/abs/d.off"
+    p.write_text("a.off b.off c d\n")
+    with pytest.raises(InputError, match=r"pairs.csv, line 1: expected 'source target \[name\]'"):
+        batch.read_pairs(str(p))
+
+
+def test_batch_with_a_bad_mesh_finishes_the_others(tmp_path, meshes):
+    paths, bank = meshes
+    bad = tmp_path / "bad.off"
+    bad.write_text("OFF\n3 1 0\n0 0 0\n1 0 0\n")
+    out = tmp_path / "out"
+    r = run("batch", "--all-pairs", *paths, bad, "--out", out, "-f", bank, "-k", 30)
+    assert r.exit_code == 1
+    recs = summary(out)
+    ok = [x for x in recs if x["status"] == "ok"]
+    failed = [x for x in recs if x["status"] == "failed"]
+    assert len(ok) == 3 and len(failed) == 3
+    assert all("bad.off: file ends after 2 of 3 vertices" in x["error"] for x in failed)
+    for x in ok:
+        m = np.loadtxt(x["output"], dtype=int)
+        assert m.shape == (642,) and m.max() < 642
+    assert "3 matched, 3 failed, 0 already done" in r.output
+
+
+def test_killed_batch_resumes_without_redoing(tmp_path, meshes):
+    paths, bank = meshes
+    out = tmp_path / "out"
+    assert run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30).exit_code == 0
+    done = sorted(os.listdir(out))
+    stamps = {f: os.stat(out / f).st_mtime_ns for f in done if f != "summary.jsonl"}
+    os.remove(out / "m0__m2.txt")          # as if the run was killed while this pair was in flight
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30, "--jobs", 2)
+    assert r.exit_code == 0, r.output
+    assert "1 matched, 0 failed, 2 already done" in r.output
+    for f, t in stamps.items():
+        if f != "m0__m2.txt":
+            assert os.stat(out / f).st_mtime_ns == t
+
+
+def test_template_mode(tmp_path, meshes):
+    paths, bank = meshes
+    out = tmp_path / "out"
+    r = run("batch", "--template", paths[0], *paths, "--out", out, "-f", bank, "-k", 30, "--one-based")
+    assert r.exit_code == 0, r.output
+    assert sorted(f for f in os.listdir(out) if f.endswith(".txt")) == ["m1__m0.txt", "m2__m0.txt"]
+    assert np.loadtxt(out / "m1__m0.txt", dtype=int).min() >= 1
