@@ -14,6 +14,7 @@ points and shared by all presets.
 """
 import argparse
 import itertools
+import json
 import os
 import sys
 import time
@@ -74,6 +75,7 @@ def main():
     ap.add_argument("--presets", nargs="+", default=sfop.preset_names())
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="first N pairs only (quick look)")
+    ap.add_argument("--per-pair", default=None, help="also write one JSON line per pair to this file")
     args = ap.parse_args()
     from multiprocessing import Pool
     print(f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}")
@@ -101,6 +103,11 @@ def main():
                 row = np.searchsorted(u, gt[b])
                 errs.append(100 * D[row, p2p[gt[a]]].mean())
                 secs.append(sec)
+                if args.per_pair:
+                    with open(args.per_pair, "a") as fh:
+                        fh.write(json.dumps({"dataset": ds, "preset": pr, "source": a, "target": b,
+                                             "error": round(float(errs[-1]), 3),
+                                             "seconds": round(sec, 2)}) + "\n")
             e = np.array(errs)
             print(f"| {ds} | {pr} | {len(e)} | {e.mean():.2f} | {np.median(e):.2f} | "
                   f"{100 * (e > 10).mean():.1f}% | {np.mean(secs):.2f} |", flush=True)

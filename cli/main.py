@@ -75,11 +75,15 @@ def main():
 @click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
               help="Folder of cached spectra (see `sfop prepare`); also $SFOP_CACHE.")
+@click.option("--samples", default="auto", show_default=True,
+              help="Refine on N farthest-point samples per shape (0: all vertices; auto: 5000 "
+                   "above 20,000 vertices). The map written is always dense.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
 @_verbosity
 @_user_errors
-def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, fmap_out, verbose, quiet):
+def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, fmap_out,
+              verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -97,7 +101,12 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
     io.check_writable(output)
     if fmap_out:
         io.check_writable(fmap_out)
-    res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir)
+    if samples != "auto":
+        if not samples.isdigit():
+            raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {samples!r}",
+                                     param_hint="--samples")
+        samples = int(samples)
+    res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples)
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:

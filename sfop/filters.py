@@ -266,7 +266,7 @@ def _keys(d, path, allowed, required=()):
             raise _err(where, f"unknown key (expected one of {', '.join(sorted(allowed))})")
 
 
-_COMMON = {"family", "sizes", "k", "iterations", "lambda_max", "comment"}
+_COMMON = {"family", "sizes", "k", "iterations", "lambda_max", "bidirectional", "comment"}
 _FAMILY_KEYS = {
     "zoomout": (set(), set()),
     "heat": ({"times", "relative"}, {"times"}),
@@ -329,6 +329,10 @@ def parse_stage(d, path):
     if lm not in ("own", "mean"):
         lm = _number(lm, f"{path}.lambda_max", positive=True)
     params["lambda_max"] = lm
+    bidir = d.get("bidirectional", False)
+    if not isinstance(bidir, bool):
+        raise _err(f"{path}.bidirectional", "expected true or false")
+    params["bidirectional"] = bidir
     if fam == "heat":
         params["times"] = _vector(d["times"], f"{path}.times")
         for i, t in enumerate(params["times"]):

@@ -191,7 +191,12 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     return best[1], best[2], scores
 
 
-def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None):
+SAMPLE_THRESHOLD = 20000
+DEFAULT_SAMPLES = 5000
+
+
+def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
+          samples="auto"):
     """Match mesh a to mesh b.
 
     Parameters
@@ -203,6 +208,9 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     init : dict overriding the schedule's ``init`` block (keys ``k``,
         ``descriptor_step``, ``weights``, ``orientation``, ``candidates``).
     cache_dir : optional folder of cached spectra (``sfop prepare``).
+    samples : refinement on farthest-point samples: an int (0: dense), or
+        "auto" (5,000 samples when a mesh has more than 20,000 vertices). The
+        final point map is always dense.
 
     Returns
     -------
@@ -237,7 +245,17 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         p2p = pointmap_from_fmap(C0, sa.spectrum.evecs, sb.spectrum.evecs, method=nn_method)
     timings["init"] = time.perf_counter() - t
     t = time.perf_counter()
-    p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method)
+    if samples == "auto":
+        big = max(sa.spectrum.n_vertices, sb.spectrum.n_vertices) > SAMPLE_THRESHOLD
+        samples = DEFAULT_SAMPLES if big else 0
+    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
+        raise InputError(f"samples must be 'auto' or a non-negative integer, got {samples!r}")
+    subset = None
+    if samples:
+        subset = (farthest_point_sampling(sa.spectrum.vertices, samples),
+                  farthest_point_sampling(sb.spectrum.vertices, samples))
+        log.info("refining on %d samples per shape", len(subset[0]))
+    p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
     timings["refine"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C if C is not None else C0, fmap_init=C0, timings=timings)

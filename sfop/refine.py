@@ -87,6 +87,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
     masks = {}
     C = None
     fixed = None  # (stage, size) at which the map stopped changing
+    back = None   # the reverse map b -> a, for bidirectional stages
     for stage, size in schedule.steps():
         size = min(size, k_avail)
         key = (id(stage), size)
@@ -96,7 +97,17 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
             idx = schedule.stages.index(stage)
             masks[key] = stage_mask(stage, spec_a.evals, spec_b.evals, size,
                                     where=f"{schedule.name}: stages[{idx}]")
-        if ia is None:
+        if ia is None and stage.params.get("bidirectional"):
+            # average the map's functional map with the transpose of the reverse map's
+            if back is None:
+                back = pointmap_from_fmap(fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size).T,
+                                          Eb, Ea, method=nn_method)
+            C_pi = 0.5 * (fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
+                          + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
+            C = C_pi * masks[key]
+            new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
+            back = pointmap_from_fmap(C.T, Eb, Ea, method=nn_method)
+        elif ia is None:
             C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             C = C_pi * masks[key]
             new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)

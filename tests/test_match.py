@@ -40,3 +40,22 @@ def test_example_pair_accuracy(example_paths, example_gt):
     err = geodesic_error(res.p2p, Vb, Fb, np.arange(len(example_gt)), example_gt)
     assert err.mean < 0.05
     assert set(res.timings) >= {"spectrum_a", "spectrum_b", "init", "refine", "total"}
+
+
+def test_sampled_refinement_close_to_dense(example_paths, example_gt):
+    Vb, Fb = sfop.read_mesh(example_paths[1])
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    idx = np.arange(len(example_gt))
+    dense = geodesic_error(sfop.match(A, B, "meyer", samples=0).p2p, Vb, Fb, idx, example_gt).mean
+    res = sfop.match(A, B, "meyer", samples=800)
+    assert res.p2p.shape == (2562,)                     # always a dense map
+    sampled = geodesic_error(res.p2p, Vb, Fb, idx, example_gt).mean
+    assert sampled < 1.2 * dense and sampled < 0.05
+
+
+def test_bidirectional_stage_keeps_identity(mesh_a):
+    spec = sfop.spectrum(*mesh_a, k=30)
+    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": [20, 30], "bidirectional": True}]})
+    p2p, C = sfop.refine(np.arange(spec.n_vertices), spec, spec, sched)
+    np.testing.assert_array_equal(p2p, np.arange(spec.n_vertices))
+    np.testing.assert_allclose(C, np.eye(30), atol=1e-8)
