@@ -12,27 +12,9 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from .errors import InputError
-from .spectrum import laplacian
+from .spectrum import face_normals_areas, gradient_operator, laplacian
 
 THRESHOLDS = (0.01, 0.025, 0.05, 0.1, 0.25)
-
-
-def gradient_operator(V, F):
-    """Sparse (3m, n) per-face gradient: rows c*m + t hold component c on face t."""
-    m, n = len(F), len(V)
-    v0, v1, v2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    cross = np.cross(v1 - v0, v2 - v0)
-    dbl = np.linalg.norm(cross, axis=1)
-    nrm = cross / dbl[:, None]
-    rows, cols, vals = [], [], []
-    for corner, (p, q) in enumerate(((v1, v2), (v2, v0), (v0, v1))):
-        g = np.cross(nrm, q - p) / dbl[:, None]
-        for c in range(3):
-            rows.append(c * m + np.arange(m))
-            cols.append(F[:, corner])
-            vals.append(g[:, c])
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(3 * m, n))
 
 
 class HeatGeodesics:
@@ -53,7 +35,7 @@ class HeatGeodesics:
         self._poisson = splu(sp.csc_matrix(W + 1e-8 * A.sum() / len(A) / (h * h) * sp.diags(A)))
         self.area = float(A.sum())
         self._G = gradient_operator(self.V, self.F)
-        areas = 0.5 * np.linalg.norm(np.cross(e[:, 0], -e[:, 2]), axis=1)
+        areas = face_normals_areas(self.V, self.F)[1]
         self._div = (self._G.T @ sp.diags(np.tile(areas, 3))).tocsr()
 
     def distances(self, sources):

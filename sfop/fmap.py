@@ -18,6 +18,8 @@ Matrices are vectorised row-major: ``vec(A X B) = kron(A, B^T) vec(X)``.
 import numpy as np
 import scipy.linalg
 
+from .spectrum import face_normals_areas, gradient_operator
+
 DEFAULT_WEIGHTS = {"descriptor": 1.0, "laplacian": 1e-2, "commutativity": 1e-1,
                    "orientation": 1.0}
 
@@ -28,17 +30,9 @@ def face_gradients(V, F, U):
     V (n, 3), F (m, 3), U (n, d) -> (m, 3, d): the gradient of each column of U,
     constant on each face. Also returns unit face normals (m, 3) and areas (m,).
     """
-    v0, v1, v2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    cross = np.cross(v1 - v0, v2 - v0)
-    dbl = np.linalg.norm(cross, axis=1)
-    normals = cross / dbl[:, None]
-    # grad(phi_i) = (n x e_i) / (2 area) with e_i the edge opposite corner i (ccw).
-    g0 = np.cross(normals, v2 - v1) / dbl[:, None]
-    g1 = np.cross(normals, v0 - v2) / dbl[:, None]
-    g2 = np.cross(normals, v1 - v0) / dbl[:, None]
-    grad = (g0[:, :, None] * U[F[:, 0]][:, None, :] + g1[:, :, None] * U[F[:, 1]][:, None, :]
-            + g2[:, :, None] * U[F[:, 2]][:, None, :])
-    return grad, normals, 0.5 * dbl
+    normals, areas = face_normals_areas(V, F)
+    grad = (gradient_operator(V, F) @ U).reshape(3, len(F), -1).transpose(1, 0, 2)
+    return grad, normals, areas
 
 
 def orientation_operators(V, F, evecs, D):
