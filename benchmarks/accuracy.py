@@ -1,8 +1,10 @@
 """Accuracy benchmark on FAUST_r and TOSCA_r (prints figures; not a test).
 
 Mean geodesic error (x100, / sqrt(area of the target), heat-method geodesics),
-median, share of pairs above 10, and seconds per pair (matching only, spectra and
-descriptors excluded and reported apart), for each preset.
+median, share of pairs above 10, and seconds per pair (matching only: spectra and
+descriptors are computed once per shape, outside the timing), for each preset. All
+presets of a pair start from the same robust initial map (computed once, its time
+counted in every preset's seconds), as every preset's init block is the default one.
 
     python benchmarks/accuracy.py [--data ../shared/data] [--datasets faust tosca_iso tosca_noniso]
                                   [--presets default zoomout ...] [--jobs 2] [--limit N]
@@ -51,11 +53,21 @@ def _shape(off, name):
 
 
 def _match(job):
-    off, a, b, preset = job
+    """All presets on one pair, from one shared initial map (the presets differ only after it)."""
+    off, a, b, presets = job
     A, B = _shape(off, a), _shape(off, b)
     t = time.perf_counter()
-    res = sfop.match(A, B, preset)
-    return a, b, preset, res.p2p, time.perf_counter() - t
+    params = dict(sfop.pipeline.DEFAULT_INIT)
+    cands = [(c["k"], c["orientation"]) for c in params["candidates"]]
+    _, p2p0, _ = sfop.pipeline.select_initial_map(A, B, cands, params["descriptor_step"])
+    t_init = time.perf_counter() - t
+    out = []
+    for preset in presets:
+        t = time.perf_counter()
+        own_init = bool(sfop.load_preset(preset).init)   # a preset with its own init block
+        res = sfop.match(A, B, preset, p2p_init=None if own_init else p2p0)
+        out.append((a, b, preset, res.p2p, t_init + time.perf_counter() - t))
+    return out
 
 
 def _distances(job):
@@ -92,8 +104,8 @@ def main():
         with Pool(args.jobs) as pool:
             dist = {b: (u, D) for b, u, D in pool.imap_unordered(
                 _distances, [(off, corres, b) for b in sorted({p[1] for p in pairs})])}
-            jobs = [(off, a, b, pr) for pr in args.presets for a, b in pairs]
-            results = pool.map(_match, jobs, chunksize=4)
+            jobs = [(off, a, b, args.presets) for a, b in pairs]
+            results = [r for rs in pool.map(_match, jobs, chunksize=2) for r in rs]
         for pr in args.presets:
             errs, secs = [], []
             for a, b, p, p2p, sec in results:

@@ -40,7 +40,7 @@ class MatchResult:
 
     p2p : (n_a,) int64, the vertex of b matched to each vertex of a.
     fmap : (k, k) the final functional map (coefficients on b -> on a).
-    fmap_init : (k0, k0) the initial functional map.
+    fmap_init : (k0, k0) the initial functional map (None when p2p_init was given).
     timings : dict stage name -> seconds.
     """
     p2p: np.ndarray
@@ -196,7 +196,7 @@ DEFAULT_SAMPLES = 5000
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
-          samples="auto"):
+          samples="auto", p2p_init=None):
     """Match mesh a to mesh b.
 
     Parameters
@@ -211,6 +211,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     samples : refinement on farthest-point samples: an int (0: dense), or
         "auto" (5,000 samples when a mesh has more than 20,000 vertices). The
         final point map is always dense.
+    p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
+        method, or :func:`select_initial_map`); skips the initial-map step.
 
     Returns
     -------
@@ -235,7 +237,13 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, kk, kk)
     t = time.perf_counter()
     cands = params.get("candidates")
-    if cands:
+    if p2p_init is not None:
+        p2p = np.asarray(p2p_init, dtype=np.int64)
+        if p2p.shape != (sa.spectrum.n_vertices,) or p2p.min() < 0 or p2p.max() >= sb.spectrum.n_vertices:
+            raise InputError(f"p2p_init must hold one vertex of b (0..{sb.spectrum.n_vertices - 1}) "
+                             f"per vertex of a ({sa.spectrum.n_vertices})")
+        C0 = None
+    elif cands:
         cands = [(c["k"], c.get("orientation", params["orientation"])) for c in cands]
         C0, p2p, _ = select_initial_map(sa, sb, cands, params["descriptor_step"], params["weights"],
                                         nn_method=nn_method)
@@ -258,4 +266,4 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
     timings["refine"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
-    return MatchResult(p2p=p2p, fmap=C if C is not None else C0, fmap_init=C0, timings=timings)
+    return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings)

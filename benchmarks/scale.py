@@ -1,0 +1,63 @@
+"""Scale curve: a FAUST_r pair and its Loop subdivisions (prints figures).
+
+tr_reg_080 -> tr_reg_081, each subdivided 0..L times with libigl's Loop scheme
+(about 5K, 20K, 80K, 320K vertices). Subdivision keeps the original vertices
+first, so the FAUST_r ground truth carries over by index. Each size: `sfop match`
+(default preset, cold, process start to map written) under /usr/bin/time for wall
+time and peak memory, then `sfop eval` on the original ground-truth points.
+
+    python benchmarks/scale.py [--data ../shared/data] [--levels 0 1 2]
+"""
+import argparse
+import os
+import subprocess
+import tempfile
+
+import igl
+import numpy as np
+
+import sfop
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def write_off(path, V, F):
+    with open(path, "w") as fh:
+        fh.write(f"OFF\n{len(V)} {len(F)} 0\n")
+        np.savetxt(fh, V, fmt="%.7f")
+        np.savetxt(fh, np.c_[np.full(len(F), 3), F], fmt="%d")
+
+
+def main():
+    ap = argparse.ArgumentParser(description="sfop scale curve")
+    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2])
+    args = ap.parse_args()
+    root = os.path.join(args.data, "FAUST_r")
+    tmp = tempfile.mkdtemp()
+    print("| vertices (a / b) | wall s | peak MB | error x100 |")
+    print("|---|---|---|---|")
+    for level in args.levels:
+        paths = []
+        for name in ("tr_reg_080", "tr_reg_081"):
+            V, F = sfop.read_mesh(os.path.join(root, "off", name + ".off"))
+            if level:
+                V, F = igl.loop(V, F, level)
+            p = os.path.join(tmp, f"{name}_{level}.off")
+            write_off(p, V, F)
+            paths.append((p, len(V)))
+        out = os.path.join(tmp, f"map_{level}.txt")
+        tfile = os.path.join(tmp, "time.txt")
+        subprocess.run(["/usr/bin/time", "-o", tfile, "-f", "%e %M", "sfop", "match",
+                        paths[0][0], paths[1][0], "-o", out], check=True)
+        wall, kb = open(tfile).read().split()[-2:]
+        ev = subprocess.run(["sfop", "eval", paths[0][0], paths[1][0], out,
+                             "--gt-a", os.path.join(root, "corres", "tr_reg_080.vts"),
+                             "--gt-b", os.path.join(root, "corres", "tr_reg_081.vts")],
+                            check=True, capture_output=True, text=True).stdout
+        print(f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {float(kb) / 1024:.0f} | "
+              f"{float(ev.split()[3]):.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
