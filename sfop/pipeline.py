@@ -180,15 +180,16 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
                           terms_cache=cache)
         ia, ib = samples
         p2p_s = ib[pointmap_from_fmap(C0, sa.evecs[ia], sb.evecs[ib], method=nn_method)]
-        p2p, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples)
+        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False)
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
         flipped = orientation_ratio(C, ops[0][2], ops[1][2]) > 0.5
         score = (flipped, orthogonality_defect(C))
         scores.append((k0, orient) + score)
         if best is None or score < best[0]:
-            best = (score, C0, p2p)
-    return best[1], best[2], scores
+            best = (score, C0, C)
+    p2p = pointmap_from_fmap(best[2], sa.evecs, sb.evecs, method=nn_method)
+    return best[1], p2p, scores
 
 
 SAMPLE_THRESHOLD = 20000

@@ -47,7 +47,7 @@ def stage_mask(stage, evals_a, evals_b, size, where="filter bank"):
     return sfop_mask(Ha, Hb, where=where)
 
 
-def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
+def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True):
     """Run a refinement schedule from an initial point map.
 
     Parameters
@@ -60,7 +60,8 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
         the samples only (``C_pi`` by least squares on the sampled rows, nearest
         neighbours among the samples of b), and ``p2p`` may be given either
         dense (n_a,) or on the samples (len(idx_a),); the map returned is
-        always dense, from the last C.
+        dense, from the last C, unless ``dense`` is False (then it is the map of
+        the samples of a, as vertex indices of b).
 
     Returns
     -------
@@ -118,6 +119,6 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None):
         if np.array_equal(new, cur):
             fixed = key
         cur = new
-    if ia is not None:
+    if ia is not None and dense:
         cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
     return cur, C

@@ -21,7 +21,9 @@ def test_key_changes_with_parameters_and_content(mesh_a):
     assert k0 != cache.shape_key(V, F[:, [1, 2, 0]], 100, 100)
 
 
-def test_cache_roundtrip_and_corrupt_entry_recovered(tmp_path, example_paths, caplog):
+def test_cache_roundtrip_and_corrupt_entry_recovered(tmp_path, example_paths, caplog, monkeypatch):
+    import logging
+    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)  # CLI tests turn it off
     d = str(tmp_path / "c")
     s1 = sfop.prepare(example_paths[0], k=40, cache_dir=d)
     files = os.listdir(d)

@@ -30,7 +30,7 @@ def test_each_preset_end_to_end(runner, tmp_path, example_paths, preset):
 
 def test_one_based_fmap_and_custom_bank(runner, tmp_path, example_paths):
     bank = os.path.join(os.path.dirname(example_paths[0]), "custom_bank.json")
-    r0 = run(runner, "match", *example_paths, "-o", tmp_path / "m0.txt", "-f", bank)
+    r0 = run(runner, "match", *example_paths, "-o", tmp_path / "m0.txt", "-f", bank, "-k", "100")
     r1 = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "-f", bank,
              "--one-based", "--fmap", tmp_path / "C.txt", "-k", "100")
     assert r0.exit_code == 0 and r1.exit_code == 0, r0.output + r1.output
