@@ -309,6 +309,37 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
     sys.exit(1 if failed else 0)
 
 
+@main.command("check")
+@click.argument("mesh", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@_user_errors
+def check_cmd(mesh, as_json):
+    """Report a mesh's counts and defects; exit 0 if it is fit for matching, else 1.
+
+    \b
+    Examples:
+      sfop check scan.ply
+      sfop check scan.off --json
+    """
+    import sfop
+    from sfop.check import mesh_report
+    V, F = sfop.read_mesh(mesh, validate=False)
+    r = mesh_report(V, F)
+    if as_json:
+        click.echo(json.dumps(r, indent=1))
+    else:
+        click.echo(f"{mesh}: {r['vertices']} vertices, {r['faces']} faces, {r['edges']} edges, "
+                   f"{r['components']} component(s), Euler characteristic {r['euler_characteristic']}, "
+                   f"area {r['area']:.6g}")
+        click.echo(f"  boundary loops {r['boundary_loops']}, non-manifold edges {r['non_manifold_edges']}, "
+                   f"non-manifold vertices {r['non_manifold_vertices']}, duplicated faces "
+                   f"{r['duplicated_faces']}, degenerate faces {r['degenerate_faces']}, unreferenced "
+                   f"vertices {r['unreferenced_vertices']}")
+        verdict = "fit for matching" if r["fit"] else "NOT fit for matching: " + "; ".join(r["problems"])
+        click.echo(f"  {verdict}" + (f" (note: {'; '.join(r['warnings'])})" if r["warnings"] else ""))
+    sys.exit(0 if r["fit"] else 1)
+
+
 @main.command("presets")
 def presets_cmd():
     """List the shipped refinement presets, one line each."""

@@ -21,12 +21,13 @@ log = logging.getLogger("sfop")
 MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl")
 
 
-def read_mesh(path):
+def read_mesh(path, validate=True):
     """Read a triangle mesh from an OFF, OBJ, PLY or STL file.
 
     Parameters
     ----------
     path : str or path-like
+    validate : run :func:`validate_mesh` (default); False only parses.
 
     Returns
     -------
@@ -65,7 +66,8 @@ def read_mesh(path):
     else:
         V, faces = _load_trimesh(path, ext)
     F = _triangulate(faces, path)
-    validate_mesh(V, F, name=path)
+    if validate:
+        validate_mesh(V, F, name=path)
     return V, F
 
 

@@ -1,0 +1,103 @@
+"""Mesh check: the facts that decide whether a mesh is fit for matching."""
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .io import n_components
+
+
+def _edge_table(F):
+    """Undirected edges (e, 2), the face of each corner-edge, and its edge id."""
+    directed = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    und = np.sort(directed, axis=1)
+    edges, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    return edges, inv.reshape(-1), counts
+
+
+def _components(n, pairs):
+    if len(pairs) == 0:
+        return np.arange(n)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(g, directed=False)[1]
+
+
+def mesh_report(V, F):
+    """A dict of mesh statistics and problems; ``report["fit"]`` is True when sfop can match it.
+
+    V (n, 3) float, F (m, 3) int (as read, not validated).
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n, m = len(V), len(F)
+    r = {"vertices": n, "faces": m}
+    finite = np.isfinite(V).all(axis=1)
+    in_range = ((F >= 0) & (F < n)).all(axis=1) if m else np.zeros(0, bool)
+    r["non_finite_vertices"] = int((~finite).sum())
+    r["faces_out_of_range"] = int((~in_range).sum())
+    Fv = F[in_range]
+    used = np.zeros(n, bool)
+    used[Fv.ravel()] = True
+    r["unreferenced_vertices"] = int((~used).sum())
+    repeat = (Fv[:, 0] == Fv[:, 1]) | (Fv[:, 1] == Fv[:, 2]) | (Fv[:, 0] == Fv[:, 2])
+    Vs = np.where(finite[:, None], V, 0.0)
+    cross = np.cross(Vs[Fv[:, 1]] - Vs[Fv[:, 0]], Vs[Fv[:, 2]] - Vs[Fv[:, 0]])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    tiny = area <= 1e-12 * max(area.mean() if len(area) else 0.0, 1e-300)
+    r["degenerate_faces"] = int((repeat | tiny).sum())
+    r["duplicated_faces"] = int(len(Fv) - len(np.unique(np.sort(Fv, axis=1), axis=0))) if len(Fv) else 0
+    r["area"] = float(area.sum())
+    good = Fv[~repeat]
+    if len(good):
+        edges, inv, counts = _edge_table(good)
+        r["edges"] = int(len(edges))
+        r["boundary_edges"] = int((counts == 1).sum())
+        r["non_manifold_edges"] = int((counts > 2).sum())
+        bnd = edges[counts == 1]
+        if len(bnd):
+            comp = _components(n, bnd)
+            r["boundary_loops"] = int(len(np.unique(comp[np.unique(bnd.ravel())])))
+        else:
+            r["boundary_loops"] = 0
+        # non-manifold vertices: the faces around a vertex form more than one fan
+        mg = len(good)
+        face_of = np.tile(np.arange(mg), 3)
+        ends = np.concatenate([good[:, [0, 1]], good[:, [1, 2]], good[:, [2, 0]]])
+        order = np.argsort(inv, kind="stable")
+        i = np.flatnonzero(inv[order][1:] == inv[order][:-1])
+        e1, e2 = order[i], order[i + 1]
+        f1, f2 = face_of[e1], face_of[e2]
+        links = []
+        for end in (0, 1):  # corners of the shared edge's two end vertices, in both faces
+            v = ends[e1, end]
+            p1 = (good[f1] == v[:, None]).argmax(axis=1)
+            p2 = (good[f2] == v[:, None]).argmax(axis=1)
+            links.append(np.c_[f1 + mg * p1, f2 + mg * p2])
+        links = np.concatenate(links)
+        comp = _components(3 * mg, links)
+        vert_of_corner = np.concatenate([good[:, 0], good[:, 1], good[:, 2]])
+        fans = np.unique(np.c_[vert_of_corner, comp], axis=0)[:, 0]
+        r["non_manifold_vertices"] = int((np.bincount(fans, minlength=n) > 1).sum())
+        r["components"] = int(n_components(good, n) - (~used).sum())
+        r["euler_characteristic"] = int(used.sum() - len(edges) + len(good))
+    else:
+        r.update(edges=0, boundary_edges=0, non_manifold_edges=0, boundary_loops=0,
+                 non_manifold_vertices=0, components=0, euler_characteristic=0)
+    problems = []
+    if n == 0 or m == 0:
+        problems.append("empty mesh")
+    for key, what in (("non_finite_vertices", "vertices with non-finite coordinates"),
+                      ("faces_out_of_range", "faces with out-of-range indices"),
+                      ("unreferenced_vertices", "unreferenced vertices"),
+                      ("degenerate_faces", "degenerate (zero-area) faces")):
+        if r[key]:
+            problems.append(f"{r[key]} {what}")
+    warnings = []
+    for key, what in (("duplicated_faces", "duplicated faces"), ("non_manifold_edges", "non-manifold edges"),
+                      ("non_manifold_vertices", "non-manifold vertices"), ("boundary_loops", "boundary loops")):
+        if r[key]:
+            warnings.append(f"{r[key]} {what}")
+    if r["components"] > 1:
+        warnings.append(f"{r['components']} connected components")
+    r["problems"], r["warnings"] = problems, warnings
+    r["fit"] = not problems
+    return r

@@ -1,0 +1,56 @@
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from sfop.check import mesh_report
+from sfop_cli.main import main
+from conftest import write_off
+
+TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+
+
+def two_tets(shared_vertex=False):
+    V2 = TET_V + [3.0, 0, 0]
+    if shared_vertex:   # second tetrahedron moved so its vertex 0 is the first one's vertex 3
+        V2 = TET_V - TET_V[0] + TET_V[3]
+        V = np.vstack([TET_V, V2[1:]])
+        F2 = np.where(TET_F == 0, 3, TET_F + 3)
+        return V, np.vstack([TET_F, F2])
+    return np.vstack([TET_V, V2]), np.vstack([TET_F, TET_F + 4])
+
+
+CASES = {
+    "closed tetrahedron": (TET_V, TET_F, dict(fit=True, euler_characteristic=2, boundary_loops=0,
+                                               components=1)),
+    "open (one face removed)": (TET_V, TET_F[1:], dict(fit=True, boundary_loops=1, boundary_edges=3)),
+    "two components": (*two_tets(), dict(fit=True, components=2, euler_characteristic=4)),
+    "bow-tie vertex": (*two_tets(True), dict(fit=True, non_manifold_vertices=1, non_manifold_edges=0)),
+    "fin (three faces on an edge)": (np.vstack([TET_V, [[0.5, -1, 0.5]]]),
+                                     np.vstack([TET_F, [[0, 1, 4]]]), dict(non_manifold_edges=1)),
+    "duplicated face": (TET_V, np.vstack([TET_F, TET_F[:1]]), dict(duplicated_faces=1, fit=True)),
+    "zero-area face": (np.vstack([TET_V, [[0.5, 0, 0]]]), np.vstack([TET_F, [[0, 4, 1]]]),
+                       dict(degenerate_faces=1, fit=False)),
+    "unreferenced vertex": (np.vstack([TET_V, [[5, 5, 5]]]), TET_F, dict(unreferenced_vertices=1, fit=False)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_mesh_report(case):
+    V, F, expect = CASES[case]
+    r = mesh_report(V, F)
+    for key, value in expect.items():
+        assert r[key] == value, (key, r)
+
+
+def test_cli_check(tmp_path):
+    good = write_off(tmp_path / "t.off", TET_V, TET_F)
+    r = CliRunner().invoke(main, ["check", good])
+    assert r.exit_code == 0 and r.output.strip().endswith("fit for matching")
+    bad = write_off(tmp_path / "u.off", np.vstack([TET_V, [[5, 5, 5]]]), TET_F)
+    r = CliRunner().invoke(main, ["check", bad, "--json"])
+    assert r.exit_code == 1
+    out = json.loads(r.output)
+    assert out["fit"] is False and out["problems"] == ["1 unreferenced vertices"]
