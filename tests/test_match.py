@@ -59,3 +59,12 @@ def test_bidirectional_stage_keeps_identity(mesh_a):
     p2p, C = sfop.refine(np.arange(spec.n_vertices), spec, spec, sched)
     np.testing.assert_array_equal(p2p, np.arange(spec.n_vertices))
     np.testing.assert_allclose(C, np.eye(30), atol=1e-8)
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3])
+def test_scale_and_translation_do_not_change_the_map(example_paths, scale):
+    Va, Fa = sfop.read_mesh(example_paths[0])
+    Vb, Fb = sfop.read_mesh(example_paths[1])
+    ref = sfop.match((Va, Fa), (Vb, Fb), "meyer").p2p
+    moved = sfop.match((Va * scale + 7.0, Fa), (Vb * scale - 3.0, Fb), "meyer").p2p
+    assert (moved != ref).mean() < 0.001
