@@ -80,10 +80,12 @@ def main():
                    "above 20,000 vertices). The map written is always dense.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
+@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
+              help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
 @_verbosity
 @_user_errors
 def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, fmap_out,
-              verbose, quiet):
+              laplacian, verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -106,7 +108,8 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
             raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {samples!r}",
                                      param_hint="--samples")
         samples = int(samples)
-    res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples)
+    res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples,
+                     laplacian=laplacian)
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:
@@ -220,9 +223,11 @@ def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, 
               help="Folder to store the spectra in (created if missing); also $SFOP_CACHE.")
 @click.option("-k", "k", type=click.IntRange(min=2), default=None,
               help="Eigenpairs per shape (default 200, capped below the vertex count; use the same -k with match).")
+@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
+              help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
 @_verbosity
 @_user_errors
-def prepare_cmd(meshes, cache_dir, k, verbose, quiet):
+def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
     """Compute and cache the spectrum and descriptors of each mesh once.
 
     \b
@@ -234,7 +239,7 @@ def prepare_cmd(meshes, cache_dir, k, verbose, quiet):
     import sfop
     for path in meshes:
         t = time.perf_counter()
-        sfop.prepare(path, k=k, cache_dir=cache_dir)
+        sfop.prepare(path, k=k, cache_dir=cache_dir, laplacian=laplacian)
         log.info("%s: %.2f s", path, time.perf_counter() - t)
 
 
@@ -254,10 +259,12 @@ def prepare_cmd(meshes, cache_dir, k, verbose, quiet):
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
               help="Folder of cached spectra; also $SFOP_CACHE.")
 @click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
+              help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
 @_verbosity
 @_user_errors
 def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters_file, k, cache_dir,
-              one_based, verbose, quiet):
+              one_based, laplacian, verbose, quiet):
     """Match many pairs: from a pair list, all pairs, or against a template.
 
     A pair list has one 'source target [name]' per line (spaces or commas; paths
@@ -297,7 +304,7 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
                        err=True, nl=False)
 
     records, skipped = batch.run_batch(pairs, out_dir, schedule, k=k, cache_dir=cache_dir, jobs=jobs,
-                                       one_based=one_based, progress=progress)
+                                       one_based=one_based, progress=progress, laplacian=laplacian)
     if show:
         click.echo("", err=True)
     failed = [r for r in records if r["status"] != "ok"]

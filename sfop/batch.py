@@ -108,7 +108,8 @@ def _prepared(path):
     if path not in shapes:
         if len(shapes) >= 32:
             shapes.pop(next(iter(shapes)))
-        shapes[path] = prepare(path, k=_WORKER["k"], cache_dir=_WORKER["cache_dir"])
+        shapes[path] = prepare(path, k=_WORKER["k"], cache_dir=_WORKER["cache_dir"],
+                               laplacian=_WORKER["laplacian"])
     return shapes[path]
 
 
@@ -131,7 +132,7 @@ def _run_pair(pair):
 
 
 def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_based=False,
-              progress=None):
+              progress=None, laplacian="auto"):
     """Match every pair whose output is missing; returns the list of summary records.
 
     ``progress(done, total, failures, eta_seconds)`` is called after each pair.
@@ -144,7 +145,7 @@ def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_base
     skipped = len(pairs) - len(todo)
     todo.sort(key=lambda p: (p.source, p.target))  # neighbours share prepared shapes
     options = {"out": out_dir, "schedule": schedule, "k": k, "cache_dir": cache_dir,
-               "one_based": one_based}
+               "one_based": one_based, "laplacian": laplacian}
     records, failures, t0 = [], 0, time.perf_counter()
     summary = os.path.join(out_dir, SUMMARY)
     if jobs <= 1:

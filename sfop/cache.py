@@ -20,14 +20,14 @@ log = logging.getLogger("sfop")
 FORMAT = "sfop-shape-v1"
 
 
-def shape_key(V, F, k, n_energies):
+def shape_key(V, F, k, n_energies, laplacian="auto"):
     """Hex digest identifying the prepared shape of (V, F) with these parameters."""
     h = hashlib.sha256()
     h.update(FORMAT.encode())
     for arr in (np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64)):
         h.update(str(arr.shape).encode())
         h.update(arr.tobytes())
-    h.update(f"k={int(k)};E={int(n_energies)}".encode())
+    h.update(f"k={int(k)};E={int(n_energies)};L={laplacian}".encode())
     return h.hexdigest()[:32]
 
 

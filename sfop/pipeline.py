@@ -49,13 +49,15 @@ class MatchResult:
     timings: dict
 
 
-def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=2, cache_dir=None):
+def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=2, cache_dir=None,
+            laplacian="auto"):
     """Spectrum and descriptors of a mesh.
 
     mesh : a path, a (V, F) tuple, or an existing :class:`Shape` (returned as is).
     k : eigenpairs (must be below the vertex count); None takes ``k_default``
         capped below the vertex count, but never below ``k_min``.
     cache_dir : optional folder of cached shapes (see :mod:`sfop.cache`).
+    laplacian : "auto", "cotan" or "robust" (see :func:`sfop.spectrum.spectrum`).
     """
     if isinstance(mesh, Shape):
         return mesh
@@ -73,13 +75,13 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
     key = None
     if cache_dir is not None:
         from . import cache
-        key = cache.shape_key(V, F, k, n_energies)
+        key = cache.shape_key(V, F, k, n_energies, laplacian)
         hit = cache.load(cache_dir, key)
         if hit is not None:
             log.info("%s: spectrum from cache %s", name, key)
             hit.name = name
             return hit
-    spec = spectrum(V, F, k=k, name=name)
+    spec = spectrum(V, F, k=k, name=name, laplacian_kind=laplacian)
     shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name)
     if key is not None:
         try:
@@ -197,7 +199,7 @@ DEFAULT_SAMPLES = 5000
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
-          samples="auto", p2p_init=None):
+          samples="auto", p2p_init=None, laplacian="auto"):
     """Match mesh a to mesh b.
 
     Parameters
@@ -209,6 +211,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     init : dict overriding the schedule's ``init`` block (keys ``k``,
         ``descriptor_step``, ``weights``, ``orientation``, ``candidates``).
     cache_dir : optional folder of cached spectra (``sfop prepare``).
+    laplacian : "auto" (cotangent, robust where it is not valid), "cotan", "robust".
     samples : refinement on farthest-point samples: an int (0: dense), or
         "auto" (5,000 samples when a mesh has more than 20,000 vertices). The
         final point map is always dense.
@@ -230,7 +233,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     shapes = []
     for label, mesh in (("a", a), ("b", b)):
         t = time.perf_counter()
-        shapes.append(prepare(mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir))
+        shapes.append(prepare(mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir,
+                              laplacian=laplacian))
         timings[f"spectrum_{label}"] = time.perf_counter() - t
     sa, sb = shapes
     kk = min(sa.spectrum.k, sb.spectrum.k)

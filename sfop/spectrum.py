@@ -46,14 +46,45 @@ class Spectrum:
         return self.evals.shape[0]
 
 
-def laplacian(V, F):
-    """Cotangent stiffness ``W`` (n, n, PSD, csc) and lumped Voronoi mass ``A`` (n,) of (V, F)."""
+LAPLACIANS = ("auto", "cotan", "robust")
+
+
+def laplacian(V, F, kind="cotan"):
+    """Stiffness ``W`` (n, n, PSD, csc) and lumped mass ``A`` (n,) of (V, F).
+
+    kind : "cotan" (cotangent weights, Voronoi mass) or "robust": the same
+        operator built from intrinsic edge lengths after *intrinsic
+        mollification* (Sharp & Crane 2020): every length grows by the smallest
+        delta that makes each triangle strictly satisfy the triangle inequality
+        by 1e-4 of the mean edge, so zero-area and needle faces get finite weights
+        and positive areas. Same vertices, same order.
+    """
     import igl
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
-    W = -igl.cotmatrix(V, F)
-    A = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal()
+    if kind == "cotan":
+        W = -igl.cotmatrix(V, F)
+        A = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal()
+    elif kind == "robust":
+        l = igl.edge_lengths(V, F)                                   # (m, 3), opposite each corner
+        margin = l.sum(axis=1, keepdims=True) - 2.0 * l             # l_j + l_k - l_i
+        delta = max(0.0, 1e-4 * l.mean() - margin.min())
+        l = np.ascontiguousarray(l + delta)
+        W = -igl.cotmatrix_intrinsic(l, F)
+        A = igl.massmatrix_intrinsic(l, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).diagonal()
+    else:
+        raise InputError(f"laplacian must be 'cotan' or 'robust', got {kind!r}")
     return sp.csc_matrix(W), np.asarray(A, dtype=np.float64)
+
+
+def _valid(W, A):
+    """Finite weights, positive mass and a non-negative diagonal.
+
+    Negative cotangent weights on single edges (obtuse triangles) are common and
+    harmless, so they alone do not count as invalid.
+    """
+    return bool(np.isfinite(W.data).all() and np.isfinite(A).all() and (A > 0).all()
+                and (W.diagonal() >= 0).all())
 
 
 def face_normals_areas(V, F):
@@ -96,7 +127,7 @@ def unit_area(V, F):
     return (V - centre) * s, s
 
 
-def spectrum(V, F, k=200, name="mesh"):
+def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
     """Compute the first ``k`` Laplace-Beltrami eigenpairs of a mesh.
 
     Parameters
@@ -104,6 +135,10 @@ def spectrum(V, F, k=200, name="mesh"):
     V : (n, 3) float array. F : (m, 3) int array (validated by ``io.validate_mesh``).
     k : number of eigenpairs; must be below the vertex count.
     name : used in error messages.
+    laplacian_kind : "cotan", "robust", or "auto": cotangent, switching to the
+        robust (mollified intrinsic) Laplacian (with a warning) when the cotangent one has
+        non-finite weights, zero-area vertices or a negative diagonal. The
+        vertices and their order never change.
 
     Returns
     -------
@@ -115,11 +150,18 @@ def spectrum(V, F, k=200, name="mesh"):
     if k >= n:
         raise InputError(f"{name}: mesh too small for k={k}: it has {n} vertices "
                          f"(k must be below the vertex count)")
+    if laplacian_kind not in LAPLACIANS:
+        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian_kind!r}")
     Vn, s = unit_area(V, F)
-    W, A = laplacian(Vn, F)
+    kind = "cotan" if laplacian_kind == "auto" else laplacian_kind
+    W, A = laplacian(Vn, F, kind)
+    if laplacian_kind == "auto" and not _valid(W, A):
+        log.warning("%s: cotangent Laplacian is not valid (non-finite weights or zero-area "
+                    "vertices); using the robust (mollified intrinsic) Laplacian", name)
+        W, A = laplacian(Vn, F, "robust")
     if not np.isfinite(W.data).all() or not np.isfinite(A).all() or (A <= 0).any():
-        raise SpectrumError(f"{name}: the cotangent Laplacian is not finite "
-                            f"(degenerate faces?)")
+        raise SpectrumError(f"{name}: the {kind if laplacian_kind != 'auto' else 'robust'} "
+                            f"Laplacian is not finite or has zero-area vertices (degenerate faces?)")
     M = sp.diags(A).tocsc()
     try:
         evals, evecs = eigsh(W, k=int(k), M=M, sigma=-0.01, which="LM", tol=0)

@@ -41,3 +41,27 @@ def test_wks_shape_and_norm(spec):
     assert D.shape == (spec.n_vertices, 50)
     np.testing.assert_allclose(spec.mass @ D ** 2, 1.0)
     assert (D >= 0).all()
+
+
+def test_collapsed_faces_switch_to_robust_laplacian(mesh_a, caplog, monkeypatch):
+    import logging
+    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
+    V, F = mesh_a
+    ref = sfop.spectrum(V, F, k=20)
+    V2 = V.copy()
+    for f in np.random.default_rng(0).choice(len(F), 10, replace=False):
+        V2[F[f, 1]] = V2[F[f, 0]]            # collapse the face to zero area, indices unchanged
+    from sfop.spectrum import unit_area
+    W, A = sfop.laplacian(unit_area(V2, F)[0], F)
+    assert not (np.isfinite(W.data).all() and (A > 0).all())
+    s = sfop.spectrum(V2, F, k=20, name="c.off")
+    assert "c.off: cotangent Laplacian is not valid" in caplog.text
+    assert s.n_vertices == len(V) and np.isfinite(s.evecs).all()
+    np.testing.assert_allclose(s.evals[1:], ref.evals[1:], rtol=0.05)
+
+
+def test_robust_equals_cotan_on_a_clean_mesh(mesh_a):
+    V, F = mesh_a
+    a = sfop.spectrum(V, F, k=15, laplacian_kind="cotan").evals
+    b = sfop.spectrum(V, F, k=15, laplacian_kind="robust").evals
+    np.testing.assert_allclose(b[1:], a[1:], rtol=1e-2)
