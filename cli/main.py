@@ -347,6 +347,48 @@ def check_cmd(mesh, as_json):
     sys.exit(0 if r["fit"] else 1)
 
 
+@main.command("show")
+@click.argument("source", type=click.Path(dir_okay=False))
+@click.argument("target", type=click.Path(dir_okay=False))
+@click.argument("map_file", metavar="MAP", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+@click.option("--one-based", is_flag=True, help="MAP holds 1-based indices.")
+@click.option("--gt", "gt_pairs", type=click.Path(dir_okay=False), default=None,
+              help="Ground truth (as for `sfop eval --gt`): adds a panel of per-point geodesic error.")
+@click.option("--view", nargs=2, type=float, default=(10.0, -90.0), show_default=True,
+              help="Camera elevation and azimuth in degrees.")
+@_user_errors
+def show_cmd(source, target, map_file, output, one_based, gt_pairs, view):
+    """Picture of a map: TARGET coloured by position, SOURCE through MAP, side by side.
+
+    Rendered off-screen (needs matplotlib: pip install 'sfop[viz]'). A correct map
+    shows the same colours at the same body parts; a flip shows them mirrored.
+
+    \b
+    Examples:
+      sfop show examples/a.off examples/b.off map.txt -o pair.png
+      sfop show a.off b.off map.txt -o pair.png --gt gt.txt --view 20 -60
+    """
+    import numpy as np
+    import sfop
+    from sfop import viz
+    from sfop.spectrum import unit_area
+    Va, Fa = sfop.read_mesh(source)
+    Vb, Fb = sfop.read_mesh(target)
+    p2p = sfop.read_map(map_file, len(Va), len(Vb), one_based=one_based)
+    sfop.io.check_writable(output)
+    Na, Nb = unit_area(Va, Fa)[0], unit_area(Vb, Fb)[0]
+    cb = viz.position_colors(Nb)
+    panels = [("source (through the map)", Na, Fa, viz.transfer_colors(p2p, cb)), ("target", Nb, Fb, cb)]
+    if gt_pairs:
+        from sfop.evaluate import geodesic_error
+        g = _read_indices(gt_pairs, "auto", "ground truth")
+        ia, ib = (np.arange(len(g)), g[:, 0]) if g.shape[1] == 1 else (g[:, 0], g[:, 1])
+        ev = geodesic_error(p2p, Vb, Fb, ia, ib)
+        panels.append((f"error (mean {100 * ev.mean:.2f})", Na, Fa, viz.error_colors(len(Va), ia, ev.errors)))
+    viz.render_panels(panels, output, elev=view[0], azim=view[1])
+
+
 @main.command("presets")
 def presets_cmd():
     """List the shipped refinement presets, one line each."""

@@ -288,14 +288,14 @@ def check_writable(path):
         raise InputError(f"{path}: cannot write output, directory '{folder}' is not writable")
 
 
-def write_atomic(path, write):
-    """Call ``write(fh)`` on a temporary text file next to ``path``, then rename it."""
+def write_atomic(path, write, binary=False):
+    """Call ``write(fh)`` on a temporary file next to ``path`` (text, or binary), then rename it."""
     path = os.fspath(path)
     check_writable(path)
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     try:
-        with os.fdopen(fd, "w") as fh:
+        with os.fdopen(fd, "wb" if binary else "w") as fh:
             write(fh)
         os.replace(tmp, path)
     except BaseException as exc:
