@@ -355,7 +355,7 @@ def check_cmd(mesh, as_json):
 @click.option("--one-based", is_flag=True, help="MAP holds 1-based indices.")
 @click.option("--gt", "gt_pairs", type=click.Path(dir_okay=False), default=None,
               help="Ground truth (as for `sfop eval --gt`): adds a panel of per-point geodesic error.")
-@click.option("--view", nargs=2, type=float, default=(10.0, -90.0), show_default=True,
+@click.option("--view", nargs=2, type=float, default=(10.0, 0.0), show_default=True,
               help="Camera elevation and azimuth in degrees.")
 @_user_errors
 def show_cmd(source, target, map_file, output, one_based, gt_pairs, view):

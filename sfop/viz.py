@@ -50,7 +50,7 @@ def _axes_mesh(ax, V, F, colors, elev, azim):
     ax.set_axis_off()
 
 
-def render_panels(panels, path, elev=10.0, azim=-90.0, size=4.0, dpi=100):
+def render_panels(panels, path, elev=10.0, azim=0.0, size=4.0, dpi=100):
     """Write a PNG with one 3D panel per (title, V, F, colors), side by side, same viewpoint."""
     try:
         import matplotlib
@@ -59,9 +59,14 @@ def render_panels(panels, path, elev=10.0, azim=-90.0, size=4.0, dpi=100):
     except ImportError:
         raise InputError("pictures need matplotlib: pip install 'sfop[viz]'") from None
     fig = plt.figure(figsize=(size * len(panels), size), dpi=dpi)
+    # stand the shapes up: the longest extent of the first one becomes the vertical axis
+    # (a cyclic permutation of the coordinates, i.e. a rotation: no mirroring)
+    ext = np.ptp(np.asarray(panels[0][1], float), axis=0)
+    shift = 2 - int(np.argmax(ext))
     for i, (title, V, F, colors) in enumerate(panels):
         ax = fig.add_subplot(1, len(panels), i + 1, projection="3d")
-        _axes_mesh(ax, np.asarray(V, float), np.asarray(F), np.asarray(colors, float), elev, azim)
+        V = np.roll(np.asarray(V, float), shift, axis=1)
+        _axes_mesh(ax, V, np.asarray(F), np.asarray(colors, float), elev, azim)
         ax.set_title(title)
     fig.subplots_adjust(left=0, right=1, bottom=0, top=0.92, wspace=0)
     from .io import write_atomic
