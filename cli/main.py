@@ -78,14 +78,17 @@ def main():
 @click.option("--samples", default="auto", show_default=True,
               help="Refine on N farthest-point samples per shape (0: all vertices; auto: 5000 "
                    "above 20,000 vertices). The map written is always dense.")
+@click.option("--colored", "colored_dir", type=click.Path(file_okay=False), default=None,
+              help="Also write SOURCE and TARGET as PLY with vertex colours (target by position, "
+                   "source through the map) into this folder, for MeshLab or Blender.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
 @click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
               help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
 @_verbosity
 @_user_errors
-def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, fmap_out,
-              laplacian, verbose, quiet):
+def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, colored_dir,
+              fmap_out, laplacian, verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -114,6 +117,8 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:
         io.write_matrix(fmap_out, res.fmap)
+    if colored_dir:
+        _write_colored(colored_dir, source, target, res.p2p)
     res.timings["write"] = time.perf_counter() - t
     for name, sec in res.timings.items():
         log.info("%-11s %7.3f s", name, sec)
@@ -145,7 +150,7 @@ def _read_indices(path, base, what):
 @main.command("eval")
 @click.argument("source", type=click.Path(dir_okay=False))
 @click.argument("target", type=click.Path(dir_okay=False))
-@click.argument("map_file", metavar="MAP", type=click.Path(dir_okay=False))
+@click.argument("map_files", metavar="MAP...", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--gt-a", type=click.Path(dir_okay=False), help="Ground-truth points on SOURCE (e.g. FAUST_r .vts).")
 @click.option("--gt-b", type=click.Path(dir_okay=False), help="Corresponding points on TARGET, row by row.")
 @click.option("--gt", "gt_pairs", type=click.Path(dir_okay=False),
@@ -159,11 +164,13 @@ def _read_indices(path, base, what):
 @click.option("--normalize", type=click.Choice(["area", "diameter"]), default="area", show_default=True,
               help="Divide geodesic distances by sqrt(area of TARGET) or by its geodesic diameter.")
 @click.option("--json", "as_json", is_flag=True, help="Print per-point statistics and the cumulative curve as JSON.")
+@click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
+              help="Write the cumulative error curve(s) as a PNG (needs matplotlib).")
 @_verbosity
 @_user_errors
-def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, one_based, normalize,
-             as_json, verbose, quiet):
-    """Mean geodesic error of MAP (SOURCE -> TARGET) against ground truth.
+def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, one_based, normalize,
+             as_json, plot_out, verbose, quiet):
+    """Mean geodesic error of each MAP (SOURCE -> TARGET) against ground truth.
 
     Geodesics are heat-method distances on TARGET, from the ground-truth points only.
     Errors are printed x100 (the published tables' unit).
@@ -171,6 +178,7 @@ def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, 
     \b
     Examples:
       sfop eval examples/a.off examples/b.off map.txt --gt examples/gt.txt
+      sfop eval a.off b.off zoomout.txt meyer.txt --gt gt.txt --plot curves.png
       sfop eval tr_reg_080.off tr_reg_081.off map.txt --gt-a tr_reg_080.vts \\
           --gt-b tr_reg_081.vts --gt-b-sym tr_reg_081.sym.vts --json
     """
@@ -185,7 +193,9 @@ def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, 
         raise click.UsageError("ground truth needed: --gt PAIRS or both --gt-a and --gt-b")
     Va, _ = sfop.read_mesh(source)
     Vb, Fb = sfop.read_mesh(target)
-    p2p = sfop.read_map(map_file, len(Va), len(Vb), one_based=one_based)
+    maps = [sfop.read_map(f, len(Va), len(Vb), one_based=one_based) for f in map_files]
+    if plot_out:
+        sfop.io.check_writable(plot_out)
     if gt_pairs:
         g = _read_indices(gt_pairs, gt_base, "ground truth")
         ia, ib = (np.arange(len(g)), g[:, 0]) if g.shape[1] == 1 else (g[:, 0], g[:, 1])
@@ -205,16 +215,28 @@ def eval_cmd(source, target, map_file, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, 
         isym = _read_indices(gt_b_sym, gt_base, "mirrored ground truth")[:, 0]
         if len(isym) != len(ib) or isym.min() < 0 or isym.max() >= len(Vb):
             raise InputError(f"{gt_b_sym}: expected {len(ib)} in-range rows like the ground truth")
-    ev = geodesic_error(p2p, Vb, Fb, ia, ib, gt_b_sym=isym, normalize=normalize)
+    from sfop.evaluate import HeatGeodesics
+    geo = HeatGeodesics(Vb, Fb)
+    evs = [geodesic_error(p2p, Vb, Fb, ia, ib, gt_b_sym=isym, normalize=normalize, geo=geo) for p2p in maps]
+    if plot_out:
+        from sfop import viz
+        curves = []
+        for f, ev in zip(map_files, evs):
+            c = ev.summary()["curve"]
+            curves.append((os.path.basename(f), c["thresholds"], c["share"]))
+        viz.plot_curves(curves, plot_out)
     if as_json:
-        click.echo(json.dumps(ev.summary(), indent=1))
+        out = [dict(ev.summary(), map=f) for f, ev in zip(map_files, evs)]
+        click.echo(json.dumps(out[0] if len(out) == 1 else out, indent=1))
         return
-    click.echo(f"mean geodesic error {100 * ev.mean:.3f} (x100, normalised by "
-               f"{'sqrt(area)' if normalize == 'area' else 'geodesic diameter'}; "
-               f"{len(ia)} points, heat-method geodesics)")
-    if isym is not None:
-        verdict = "a symmetric flip" if ev.is_flip else "not a symmetric flip"
-        click.echo(f"mirrored ground truth: mean error {100 * ev.errors_sym.mean():.3f}; {verdict}")
+    for f, ev in zip(map_files, evs):
+        prefix = f"{f}: " if len(maps) > 1 else ""
+        click.echo(f"{prefix}mean geodesic error {100 * ev.mean:.3f} (x100, normalised by "
+                   f"{'sqrt(area)' if normalize == 'area' else 'geodesic diameter'}; "
+                   f"{len(ia)} points, heat-method geodesics)")
+        if isym is not None:
+            verdict = "a symmetric flip" if ev.is_flip else "not a symmetric flip"
+            click.echo(f"{prefix}mirrored ground truth: mean error {100 * ev.errors_sym.mean():.3f}; {verdict}")
 
 
 @main.command("prepare")
@@ -387,6 +409,74 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view):
         ev = geodesic_error(p2p, Vb, Fb, ia, ib)
         panels.append((f"error (mean {100 * ev.mean:.2f})", Na, Fa, viz.error_colors(len(Va), ia, ev.errors)))
     viz.render_panels(panels, output, elev=view[0], azim=view[1])
+
+
+def _write_colored(folder, source, target, p2p):
+    import sfop
+    from sfop import viz
+    from sfop.errors import InputError
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{folder}: cannot create folder ({exc.strerror})") from None
+    Va, Fa = sfop.read_mesh(source)
+    Vb, Fb = sfop.read_mesh(target)
+    cb = viz.position_colors(Vb)
+    stem = lambda p: os.path.splitext(os.path.basename(p))[0]  # noqa: E731
+    na, nb = stem(source), stem(target)
+    if na == nb:
+        na, nb = na + "_source", nb + "_target"
+    viz.write_colored_ply(os.path.join(folder, na + ".ply"), Va, Fa, viz.transfer_colors(p2p, cb))
+    viz.write_colored_ply(os.path.join(folder, nb + ".ply"), Vb, Fb, cb)
+
+
+@main.group("filters")
+def filters_group():
+    """Inspect filter banks: presets or JSON schedules."""
+
+
+@filters_group.command("show")
+@click.argument("bank")
+@_user_errors
+def filters_show(bank):
+    """Print a preset or JSON schedule as text, with filter values on a grid.
+
+    \b
+    Examples:
+      sfop filters show meyer
+      sfop filters show examples/custom_bank.json
+    """
+    import numpy as np
+    import sfop
+    sched = sfop.get_schedule(bank)
+    click.echo(f"{sched.name}: {sched.description}")
+    if sched.init:
+        click.echo(f"init: {json.dumps(sched.init)}")
+    grid = np.linspace(0, 1, 11)
+    for i, st in enumerate(sched.stages):
+        params = {k: v for k, v in st.params.items() if k != "coefficients"}
+        sizes = st.sizes if len(st.sizes) <= 6 else f"{st.sizes[0]}..{st.sizes[-1]} ({len(st.sizes)} sizes)"
+        click.echo(f"stages[{i}]: {st.family}, sizes {sizes}, {st.iterations} iteration(s), {json.dumps(params)}")
+        H = st.bank(grid, 1.0)
+        click.echo("  lambda/lambda_max " + " ".join(f"{x:6.2f}" for x in grid))
+        for s, h in enumerate(H):
+            click.echo(f"  h{s + 1:<16d} " + " ".join(f"{x:6.3f}" for x in h))
+
+
+@filters_group.command("plot")
+@click.argument("bank")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+@_user_errors
+def filters_plot(bank, output):
+    """Plot each stage's filters h_s(lambda) and its mask sum_s (h_s(l_i) - h_s(l_j))^2.
+
+    \b
+    Examples:
+      sfop filters plot meyer -o bank.png
+    """
+    import sfop
+    from sfop import viz
+    viz.plot_bank(sfop.get_schedule(bank), output)
 
 
 @main.command("presets")
