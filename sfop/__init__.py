@@ -18,4 +18,14 @@ from .filters import (Schedule, Stage, load_schedule, load_preset, preset_names,
 from .refine import sfop_mask, refine
 from .pipeline import Shape, MatchResult, prepare, initial_fmap, match
 
+__all__ = [
+    "InputError", "MeshError", "FilterBankError", "SpectrumError",
+    "read_mesh", "validate_mesh", "write_map", "read_map",
+    "Spectrum", "spectrum", "laplacian", "wks", "descriptor_fmap", "orientation_operators",
+    "nearest_neighbors", "pointmap_from_fmap", "fmap_from_pointmap",
+    "Schedule", "Stage", "load_schedule", "load_preset", "preset_names", "get_schedule",
+    "meyer", "heat", "jacobi_basis", "pcd_coefficients", "sfop_mask", "refine",
+    "Shape", "MatchResult", "prepare", "initial_fmap", "match",
+]
+
 __version__ = "0.1.0"

@@ -41,7 +41,6 @@ def read_mesh(path, validate=True):
         With a one-line message naming the file (and line) and the problem.
     """
     path = os.fspath(path)
-    name = os.path.basename(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_EXTENSIONS:
         raise MeshError(f"{path}: unknown mesh extension '{ext or '(none)'}'; "

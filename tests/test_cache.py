@@ -1,7 +1,6 @@
 import os
 
 import numpy as np
-import pytest
 from click.testing import CliRunner
 
 import sfop

@@ -7,7 +7,6 @@ import pytest
 from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
-import sfop
 from sfop.evaluate import HeatGeodesics, geodesic_error
 from sfop_cli.main import main
 
