@@ -58,15 +58,30 @@ def multiplication_operators(evecs, mass, D):
     return np.stack([Pw.T @ (evecs * D[:, [f]]) for f in range(D.shape[1])])
 
 
+def _add_eye_kron(H, M, k):
+    """H += kron(I_k, M) in place (block diagonal), without forming the Kronecker product."""
+    m = M.shape[0]
+    for i in range(k):
+        H[i * m:(i + 1) * m, i * m:(i + 1) * m] += M
+
+
+def _add_kron_eye(H, M, k):
+    """H += kron(M, I_k) in place."""
+    H4 = H.reshape(M.shape[0], k, M.shape[0], k)
+    for j in range(k):
+        H4[:, j, :, j] += M
+
+
 def _commutator_hessian(Ob, Oa, sign=1.0):
     """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C)."""
     d, k_a, k_b = Oa.shape[0], Oa.shape[1], Ob.shape[1]
-    H = np.kron(np.eye(k_a), np.einsum("fij,fkj->ik", Ob, Ob))
-    H += np.kron(np.einsum("fji,fjk->ik", Oa, Oa), np.eye(k_b))
     # sum_f kron(Oa_f, Ob_f) as one matrix product: entry ((i,j),(k,l)) = sum_f Oa_f[i,k] Ob_f[j,l]
     cross = (Oa.reshape(d, -1).T @ Ob.reshape(d, -1)).reshape(k_a, k_a, k_b, k_b)
-    cross = cross.transpose(0, 2, 1, 3).reshape(k_a * k_b, k_a * k_b)
-    H -= sign * (cross + cross.T)
+    cross = np.ascontiguousarray(cross.transpose(0, 2, 1, 3)).reshape(k_a * k_b, k_a * k_b)
+    H = cross + cross.T
+    H *= -sign
+    _add_eye_kron(H, np.einsum("fij,fkj->ik", Ob, Ob), k_a)
+    _add_kron_eye(H, np.einsum("fji,fjk->ik", Oa, Oa), k_b)
     return H
 
 
@@ -81,17 +96,21 @@ def fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
     k_a, k_b = len(evals_a), len(evals_b)
     n = k_a * k_b
     terms = {}
-    Hd = np.kron(np.eye(k_a), Pb @ Pb.T)
+    Hd = np.zeros((n, n))
+    _add_eye_kron(Hd, Pb @ Pb.T, k_a)
     s = np.trace(Hd) / n
-    terms["descriptor"] = (Hd / s, (Pa @ Pb.T).ravel() / s)
+    Hd /= s
+    terms["descriptor"] = (Hd, (Pa @ Pb.T).ravel() / s)
     lap = ((evals_b[None, :] - evals_a[:, None]) ** 2).ravel()
     terms["laplacian"] = (lap / lap.mean(), None)
     if Xa is not None:
         H = _commutator_hessian(Xb, Xa)
-        terms["commutativity"] = (H / (np.trace(H) / n), None)
+        H /= np.trace(H) / n
+        terms["commutativity"] = (H, None)
     if Qa is not None:
         H = _commutator_hessian(Qb, Qa, sign=orientation_sign)
-        terms["orientation"] = (H / (np.trace(H) / n), None)
+        H /= np.trace(H) / n
+        terms["orientation"] = (H, None)
     return terms
 
 
