@@ -41,6 +41,11 @@ def _user_errors(fn):
     return wrapper
 
 
+_laplacian_option = click.option(
+    "--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
+    help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
+
+
 def _verbosity(fn):
     fn = click.option("-q", "--quiet", is_flag=True, help="Print errors only.")(fn)
     fn = click.option("-v", "--verbose", is_flag=True, help="Print progress and per-stage timings.")(fn)
@@ -83,8 +88,7 @@ def main():
                    "source through the map) into this folder, for MeshLab or Blender.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
-@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
-              help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
+@_laplacian_option
 @_verbosity
 @_user_errors
 def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, colored_dir,
@@ -245,8 +249,7 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
               help="Folder to store the spectra in (created if missing); also $SFOP_CACHE.")
 @click.option("-k", "k", type=click.IntRange(min=2), default=None,
               help="Eigenpairs per shape (default 200, capped below the vertex count; use the same -k with match).")
-@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
-              help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
+@_laplacian_option
 @_verbosity
 @_user_errors
 def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
@@ -281,8 +284,7 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
               help="Folder of cached spectra; also $SFOP_CACHE.")
 @click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
-@click.option("--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
-              help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
+@_laplacian_option
 @_verbosity
 @_user_errors
 def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters_file, k, cache_dir,
