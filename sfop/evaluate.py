@@ -46,7 +46,11 @@ class HeatGeodesics:
         rhs[sources, np.arange(len(sources))] = 1.0
         U = self._heat.solve(rhs)
         grad = (self._G @ U).reshape(3, m, len(sources))
-        X = grad / np.maximum(np.linalg.norm(grad, axis=0), 1e-300)[None]
+        # unit vectors; rescale by the largest component first, since far from the
+        # source u is ~1e-170 and squaring its gradient would underflow to zero
+        big = np.abs(grad).max(axis=0)
+        X = grad / np.where(big > 0, big, 1.0)[None]
+        X /= np.maximum(np.linalg.norm(X, axis=0), 1e-300)[None]
         # weak Poisson problem  W phi = int <X, grad psi_v>, with X pointing away from the source
         b = self._div @ (-X).reshape(3 * m, len(sources))
         phi = self._poisson.solve(b)
