@@ -100,11 +100,10 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
                                     where=f"{schedule.name}: stages[{idx}]")
         if ia is None and stage.params.get("bidirectional"):
             # average the map's functional map with the transpose of the reverse map's
+            C_ab = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             if back is None:
-                back = pointmap_from_fmap(fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size).T,
-                                          Eb, Ea, method=nn_method)
-            C_pi = 0.5 * (fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
-                          + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
+                back = pointmap_from_fmap(C_ab.T, Eb, Ea, method=nn_method)
+            C_pi = 0.5 * (C_ab + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
             C = C_pi * masks[key]
             new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
             back = pointmap_from_fmap(C.T, Eb, Ea, method=nn_method)
