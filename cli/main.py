@@ -364,8 +364,11 @@ def check_cmd(mesh, as_json):
                    f"area {r['area']:.6g}")
         click.echo(f"  boundary loops {r['boundary_loops']}, non-manifold edges {r['non_manifold_edges']}, "
                    f"non-manifold vertices {r['non_manifold_vertices']}, duplicated faces "
-                   f"{r['duplicated_faces']}, degenerate faces {r['degenerate_faces']}, unreferenced "
-                   f"vertices {r['unreferenced_vertices']}")
+                   f"{r['duplicated_faces']}, duplicated vertices {r['duplicated_vertices']}, degenerate "
+                   f"faces {r['degenerate_faces']}, unreferenced vertices {r['unreferenced_vertices']}")
+        if r["repairs"]:
+            click.echo(f"  repaired on a working copy (the map keeps every input vertex): "
+                       f"{'; '.join(r['repairs'])}")
         verdict = "fit for matching" if r["fit"] else "NOT fit for matching: " + "; ".join(r["problems"])
         click.echo(f"  {verdict}" + (f" (note: {'; '.join(r['warnings'])})" if r["warnings"] else ""))
     sys.exit(0 if r["fit"] else 1)

@@ -13,11 +13,12 @@ import tempfile
 
 import numpy as np
 
+from .repair import Repair
 from .spectrum import Spectrum
 
 log = logging.getLogger("sfop")
 
-FORMAT = "sfop-shape-v1"
+FORMAT = "sfop-shape-v2"
 
 
 def shape_key(V, F, k, n_energies, laplacian="auto"):
@@ -43,8 +44,13 @@ def load(cache_dir, key):
                 raise ValueError("foreign entry")
             spec = Spectrum(vertices=z["vertices"], faces=z["faces"], evals=z["evals"],
                             evecs=z["evecs"], mass=z["mass"], scale=float(z["scale"]))
-            shape = Shape(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]))
-        if spec.evecs.shape != (len(spec.vertices), len(spec.evals)):
+            notes = str(z["repair_notes"])
+            rep = Repair(nearest=z["repair_nearest"], original=z["repair_original"],
+                         notes=notes.split("\n") if notes else [])
+            shape = Shape(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]), repair=rep)
+        n = len(spec.vertices)
+        if (spec.evecs.shape != (n, len(spec.evals)) or len(rep.original) != n
+                or (len(rep.nearest) and not 0 <= rep.nearest.min() <= rep.nearest.max() < n)):
             raise ValueError("inconsistent arrays")
         return shape
     except Exception as exc:  # any unreadable entry is recomputed, never trusted
@@ -61,7 +67,8 @@ def store(cache_dir, key, shape):
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, format=FORMAT, key=key, name=shape.name, vertices=s.vertices, faces=s.faces,
                      evals=s.evals, evecs=s.evecs, mass=s.mass, scale=s.scale,
-                     descriptors=shape.descriptors)
+                     descriptors=shape.descriptors, repair_nearest=shape.repair.nearest,
+                     repair_original=shape.repair.original, repair_notes="\n".join(shape.repair.notes))
         os.replace(tmp, os.path.join(cache_dir, key + ".npz"))
     except BaseException:
         try:

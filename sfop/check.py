@@ -44,6 +44,8 @@ def mesh_report(V, F):
     area = 0.5 * np.linalg.norm(cross, axis=1)
     tiny = area <= 1e-12 * max(area.mean() if len(area) else 0.0, 1e-300)
     r["degenerate_faces"] = int((repeat | tiny).sum())
+    r["faces_repeating_a_vertex"] = int(repeat.sum())
+    r["duplicated_vertices"] = int(n - len(np.unique(V[finite], axis=0)) - (~finite).sum()) if n else 0
     r["duplicated_faces"] = int(len(Fv) - len(np.unique(np.sort(Fv, axis=1), axis=0))) if len(Fv) else 0
     r["area"] = float(area.sum())
     good = Fv[~repeat]
@@ -82,22 +84,35 @@ def mesh_report(V, F):
     else:
         r.update(edges=0, boundary_edges=0, non_manifold_edges=0, boundary_loops=0,
                  non_manifold_vertices=0, components=0, euler_characteristic=0)
+    # problems: sfop refuses the mesh; repairs: sfop fixes them on a working copy and
+    # maps the result back to every input vertex; warnings: matched as they are
     problems = []
     if n == 0 or m == 0:
         problems.append("empty mesh")
     for key, what in (("non_finite_vertices", "vertices with non-finite coordinates"),
-                      ("faces_out_of_range", "faces with out-of-range indices"),
-                      ("unreferenced_vertices", "unreferenced vertices"),
-                      ("degenerate_faces", "degenerate (zero-area) faces")):
+                      ("faces_out_of_range", "faces with out-of-range indices")):
         if r[key]:
             problems.append(f"{r[key]} {what}")
+    if n and m and not r["area"] > 0:
+        problems.append("zero total area")
+    repairs = []
+    for key, what in (("duplicated_vertices", "duplicated vertices (welded)"),
+                      ("faces_repeating_a_vertex", "faces that repeat a vertex (dropped)"),
+                      ("duplicated_faces", "duplicated faces (kept once)"),
+                      ("unreferenced_vertices", "unreferenced vertices (mapped like their nearest vertex)")):
+        if r[key]:
+            repairs.append(f"{r[key]} {what}")
     warnings = []
-    for key, what in (("duplicated_faces", "duplicated faces"), ("non_manifold_edges", "non-manifold edges"),
+    zero_area = r["degenerate_faces"] - r["faces_repeating_a_vertex"]
+    if zero_area:
+        warnings.append(f"{zero_area} zero-area faces (robust Laplacian)")
+    for key, what in (("non_manifold_edges", "non-manifold edges"),
                       ("non_manifold_vertices", "non-manifold vertices"), ("boundary_loops", "boundary loops")):
         if r[key]:
             warnings.append(f"{r[key]} {what}")
     if r["components"] > 1:
         warnings.append(f"{r['components']} connected components")
+    r["repairs"] = repairs
     r["problems"], r["warnings"] = problems, warnings
     r["fit"] = not problems
     return r

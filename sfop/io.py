@@ -219,9 +219,12 @@ def _triangulate(faces, path):
 def validate_mesh(V, F, name="mesh"):
     """Check that (V, F) is a triangle mesh fit for matching.
 
-    Refuses (``MeshError``): no vertices or faces, non-finite coordinates, face
-    indices out of range, faces that repeat a vertex, unreferenced vertices, zero
-    total area. Several connected components are allowed and logged.
+    Refuses (``MeshError``) what cannot be repaired: no vertices or faces,
+    non-finite coordinates, face indices out of range, zero total area. Defects
+    that can be repaired without moving or renumbering the input vertices
+    (duplicated vertices or faces, faces that repeat a vertex, unreferenced
+    vertices) pass: :func:`sfop.repair.repair_mesh` handles them. Several
+    connected components are allowed (logged by the repair step).
 
     Parameters
     ----------
@@ -246,23 +249,11 @@ def validate_mesh(V, F, name="mesh"):
         j = int(np.flatnonzero(out.any(axis=1))[0])
         raise MeshError(f"{name}: face {j} has vertex index {int(F[j][out[j]][0])} out of range "
                         f"[0, {len(V) - 1}]")
-    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
-    if rep.any():
-        raise MeshError(f"{name}: {rep.sum()} faces repeat a vertex (first: face "
-                        f"{np.flatnonzero(rep)[0]})")
-    used = np.zeros(len(V), dtype=bool)
-    used[F.ravel()] = True
-    if not used.all():
-        raise MeshError(f"{name}: {(~used).sum()} unreferenced vertices (first: vertex "
-                        f"{np.flatnonzero(~used)[0]}); maps are by vertex index, so remove them")
     e1 = V[F[:, 1]] - V[F[:, 0]]
     e2 = V[F[:, 2]] - V[F[:, 0]]
     area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
     if not area.sum() > 0:
         raise MeshError(f"{name}: total surface area is zero")
-    n_comp = n_components(F, len(V))
-    if n_comp > 1:
-        log.warning("%s: mesh has %d connected components; matching them together", name, n_comp)
 
 
 def n_components(F, n):

@@ -15,6 +15,7 @@ from .filters import get_schedule
 from .fmap import fmap_terms, multiplication_operators, orientation_operators, solve_fmap
 from .pointmap import pointmap_from_fmap
 from .refine import refine
+from .repair import identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
 from .spectrum import Spectrum, spectrum
 
@@ -28,10 +29,24 @@ DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {}
 
 @dataclasses.dataclass
 class Shape:
-    """A shape ready for matching: its spectrum and WKS descriptors (n, E)."""
+    """A shape ready for matching: its spectrum and WKS descriptors (n, E).
+
+    The spectrum lives on the working (repaired) mesh; ``repair`` maps its
+    vertices to and from the input mesh's (see :mod:`sfop.repair`).
+    """
     spectrum: Spectrum
     descriptors: np.ndarray
     name: str = "mesh"
+    repair: object = None
+
+    def __post_init__(self):
+        if self.repair is None:
+            self.repair = identity_repair(self.spectrum.n_vertices)
+
+    @property
+    def n_input(self):
+        """Vertex count of the input mesh (maps have one entry per input vertex)."""
+        return self.repair.n_input
 
 
 @dataclasses.dataclass
@@ -70,8 +85,9 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
         F = np.asarray(F, dtype=np.int64)
         name = name or "mesh"
         io.validate_mesh(V, F, name=name)
+    Vw, Fw, rep = repair_mesh(V, F, name=name)
     if k is None:
-        k = max(min(k_default, len(V) - 1), k_min)
+        k = max(min(k_default, len(Vw) - 1), k_min)
     key = None
     if cache_dir is not None:
         from . import cache
@@ -81,8 +97,9 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
             log.info("%s: spectrum from cache %s", name, key)
             hit.name = name
             return hit
-    spec = spectrum(V, F, k=k, name=name, laplacian_kind=laplacian)
-    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name)
+    spec = spectrum(Vw, Fw, k=k, name=name, laplacian_kind=laplacian)
+    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name,
+                  repair=rep)
     if key is not None:
         try:
             cache.store(cache_dir, key, shape)
@@ -218,6 +235,10 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or :func:`select_initial_map`); skips the initial-map step.
 
+    Meshes with repairable defects (see :func:`sfop.repair.repair_mesh`) are
+    matched on their working copies; ``p2p`` and ``p2p_init`` always index the
+    input vertices.
+
     Returns
     -------
     MatchResult
@@ -244,9 +265,10 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     cands = params.get("candidates")
     if p2p_init is not None:
         p2p = np.asarray(p2p_init, dtype=np.int64)
-        if p2p.shape != (sa.spectrum.n_vertices,) or p2p.min() < 0 or p2p.max() >= sb.spectrum.n_vertices:
-            raise InputError(f"p2p_init must hold one vertex of b (0..{sb.spectrum.n_vertices - 1}) "
-                             f"per vertex of a ({sa.spectrum.n_vertices})")
+        if p2p.shape != (sa.n_input,) or p2p.min() < 0 or p2p.max() >= sb.n_input:
+            raise InputError(f"p2p_init must hold one vertex of b (0..{sb.n_input - 1}) "
+                             f"per vertex of a ({sa.n_input})")
+        p2p = sb.repair.nearest[p2p[sa.repair.original]]
         C0 = None
     elif cands:
         cands = [(c["k"], c.get("orientation", params["orientation"])) for c in cands]
@@ -269,6 +291,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
                   farthest_point_sampling(sb.spectrum.vertices, samples))
         log.info("refining on %d samples per shape", len(subset[0]))
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
+    p2p = sa.repair.pull_map(p2p, sb.repair)
     timings["refine"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings)

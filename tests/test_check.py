@@ -30,10 +30,20 @@ CASES = {
     "bow-tie vertex": (*two_tets(True), dict(fit=True, non_manifold_vertices=1, non_manifold_edges=0)),
     "fin (three faces on an edge)": (np.vstack([TET_V, [[0.5, -1, 0.5]]]),
                                      np.vstack([TET_F, [[0, 1, 4]]]), dict(non_manifold_edges=1)),
-    "duplicated face": (TET_V, np.vstack([TET_F, TET_F[:1]]), dict(duplicated_faces=1, fit=True)),
+    "duplicated face": (TET_V, np.vstack([TET_F, TET_F[:1]]),
+                        dict(duplicated_faces=1, fit=True, repairs=["1 duplicated faces (kept once)"])),
     "zero-area face": (np.vstack([TET_V, [[0.5, 0, 0]]]), np.vstack([TET_F, [[0, 4, 1]]]),
-                       dict(degenerate_faces=1, fit=False)),
-    "unreferenced vertex": (np.vstack([TET_V, [[5, 5, 5]]]), TET_F, dict(unreferenced_vertices=1, fit=False)),
+                       dict(degenerate_faces=1, fit=True)),
+    "unreferenced vertex": (np.vstack([TET_V, [[5, 5, 5]]]), TET_F,
+                            dict(unreferenced_vertices=1, fit=True, repairs=[
+                                "1 unreferenced vertices (mapped like their nearest vertex)"])),
+    "duplicated vertex": (np.vstack([TET_V, TET_V[:1]]), np.where(TET_F[:1] == 0, 4, TET_F[:1]).tolist()
+                          + TET_F[1:].tolist(), dict(duplicated_vertices=1, fit=True)),
+    "face repeating a vertex": (TET_V, np.vstack([TET_F, [[0, 0, 1]]]),
+                                dict(faces_repeating_a_vertex=1, fit=True)),
+    "non-finite vertex": (np.vstack([TET_V, [[np.nan, 0, 0]]]), np.vstack([TET_F, [[0, 1, 4]]]),
+                          dict(non_finite_vertices=1, fit=False)),
+    "zero total area": (np.zeros((3, 3)), np.array([[0, 1, 2]]), dict(fit=False, problems=["zero total area"])),
 }
 
 
@@ -49,8 +59,15 @@ def test_cli_check(tmp_path):
     good = write_off(tmp_path / "t.off", TET_V, TET_F)
     r = CliRunner().invoke(main, ["check", good])
     assert r.exit_code == 0 and r.output.strip().endswith("fit for matching")
-    bad = write_off(tmp_path / "u.off", np.vstack([TET_V, [[5, 5, 5]]]), TET_F)
+    bad = write_off(tmp_path / "r.off", TET_V, np.vstack([TET_F, [[0, 1, 9]]]))
     r = CliRunner().invoke(main, ["check", bad, "--json"])
     assert r.exit_code == 1
     out = json.loads(r.output)
-    assert out["fit"] is False and out["problems"] == ["1 unreferenced vertices"]
+    assert out["fit"] is False and out["problems"] == ["1 faces with out-of-range indices"]
+
+
+def test_zero_area_face_is_a_warning():
+    V, F = np.vstack([TET_V, [[0.5, 0, 0]]]), np.vstack([TET_F, [[0, 4, 1]]])
+    r = mesh_report(V, F)
+    assert r["problems"] == [] and r["repairs"] == []
+    assert r["warnings"][0] == "1 zero-area faces (robust Laplacian)"

@@ -76,8 +76,6 @@ BAD_CASES = {
     "index range": (lambda d, ex: [(d / "r.off").write_text(
         "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n") and d / "r.off", ex[1]], "out of range"),
     "too small for k": (lambda d, ex: [_tet_off(d / "t.off"), ex[1]], "t.off: mesh too small for k="),
-    "unreferenced": (lambda d, ex: [(d / "u.off").write_text(
-        "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n5 5 5\n3 0 1 2\n") and d / "u.off", ex[1]], "unreferenced vertices"),
 }
 
 

@@ -66,8 +66,6 @@ BAD = {
             "non-finite coordinates at 1 vertices (first: vertex 2)"),
     "range": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 9\n3 0 3 2\n3 1 2 3\n",
               "face 1 has vertex index 9 out of range [0, 3]"),
-    "unref": ("OFF\n5 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n5 5 5\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n",
-              "1 unreferenced vertices (first: vertex 4)"),
     "truncated": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n", "file ends after 1 of 4 faces"),
     "badline": ("OFF\n4 4 0\n0 0 0\n1 0 x\n", "line 4: expected 3 vertex coordinates"),
     "count": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2\n", "line 7: face announces 3 vertices but lists 2"),

@@ -1,0 +1,117 @@
+"""Step 0b: repair a mesh for the spectrum, and map results back to input vertices.
+
+Real meshes carry defects that break a Laplacian but not the shape: vertices
+stored twice at the same position (seams of STL-like exports, collapsed edges),
+faces listed twice, faces that name a vertex twice, vertices that no face uses.
+:func:`repair_mesh` builds a clean working mesh (welded, de-duplicated, without
+unreferenced vertices) and a :class:`Repair` record that maps every *input*
+vertex to a working vertex and back, so maps are always reported per input
+vertex, in input order: the input mesh itself is never changed.
+"""
+import dataclasses
+import logging
+
+import numpy as np
+
+from .errors import MeshError
+from .io import n_components
+
+log = logging.getLogger("sfop")
+
+
+@dataclasses.dataclass
+class Repair:
+    """How a working (repaired) mesh relates to the input mesh.
+
+    nearest : (n_input,) int64, the working vertex of each input vertex: itself
+        after welding, or for a vertex no face uses, the working vertex nearest
+        to it in space.
+    original : (n_work,) int64, the input vertex that stands for each working
+        vertex (the first of a welded group).
+    notes : list of str, what was repaired (empty when nothing was).
+    """
+    nearest: np.ndarray
+    original: np.ndarray
+    notes: list
+
+    @property
+    def n_input(self):
+        return len(self.nearest)
+
+    @property
+    def changed(self):
+        return bool(self.notes)
+
+    def pull_map(self, p2p_work, target):
+        """Map between input meshes from a map between working meshes.
+
+        p2p_work : (n_work_a,) working vertices of b, one per working vertex of
+            a (``self`` is a's record). target : b's :class:`Repair`.
+        Returns (n_input_a,) input vertices of b, one per input vertex of a.
+        """
+        return target.original[np.asarray(p2p_work)[self.nearest]]
+
+
+def identity_repair(n):
+    """The record of a mesh that needed no repair."""
+    idx = np.arange(n, dtype=np.int64)
+    return Repair(nearest=idx, original=idx.copy(), notes=[])
+
+
+def repair_mesh(V, F, name="mesh", weld=True):
+    """Working copy of (V, F) fit for a Laplacian, and its :class:`Repair` record.
+
+    Repairs, each logged once: exactly coincident vertices welded (``weld``),
+    faces that repeat a vertex dropped, faces listed twice (either orientation)
+    kept once, unreferenced vertices left out of the working mesh (they take the
+    map of the nearest working vertex). Geometric degeneracy (zero-area faces
+    with distinct vertices) is left to the robust Laplacian.
+
+    V : (n, 3) float array. F : (m, 3) int array, indices in range.
+    Returns ``(V_work, F_work, repair)``; when nothing needs repair, ``V_work``
+    and ``F_work`` are the inputs and ``repair.changed`` is False.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = len(V)
+    notes = []
+    rep = np.arange(n, dtype=np.int64)           # input vertex -> representative input vertex
+    if weld and n:
+        _, first, inv = np.unique(V, axis=0, return_index=True, return_inverse=True)
+        inv = inv.ravel()
+        if len(first) < n:
+            rep = first[inv].astype(np.int64)
+            notes.append(f"welded {n - len(first)} duplicated vertices")
+    Fw = rep[F]
+    bad = (Fw[:, 0] == Fw[:, 1]) | (Fw[:, 1] == Fw[:, 2]) | (Fw[:, 0] == Fw[:, 2])
+    if bad.any():
+        Fw = Fw[~bad]
+        notes.append(f"dropped {int(bad.sum())} faces that repeat a vertex")
+    if len(Fw):
+        _, keep = np.unique(np.sort(Fw, axis=1), axis=0, return_index=True)
+        if len(keep) < len(Fw):
+            notes.append(f"dropped {len(Fw) - len(keep)} duplicated faces")
+            Fw = Fw[np.sort(keep)]
+    if len(Fw) == 0:
+        raise MeshError(f"{name}: no valid triangle left (every face repeats a vertex)")
+    used = np.zeros(n, dtype=bool)
+    used[Fw.ravel()] = True
+    n_unused = int((~used[rep]).sum())
+    if n_unused:
+        notes.append(f"{n_unused} unreferenced vertices take the map of their nearest neighbour")
+    n_comp = n_components(Fw, n) - int((~used).sum())  # unused vertices are not components
+    if n_comp > 1:
+        log.warning("%s: mesh has %d connected components; matching them together", name, n_comp)
+    if not notes:
+        return V, F, identity_repair(n)
+    original = np.flatnonzero(used)                # working vertex -> input vertex
+    work = np.full(n, -1, dtype=np.int64)
+    work[original] = np.arange(len(original))
+    nearest = work[rep]
+    lost = nearest < 0
+    if lost.any():
+        from scipy.spatial import cKDTree
+        nearest[lost] = cKDTree(V[original]).query(V[lost])[1]
+    for note in notes:
+        log.warning("%s: %s", name, note)
+    return V[original], work[Fw], Repair(nearest=nearest, original=original, notes=notes)

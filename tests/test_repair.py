@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+
+import sfop
+from sfop.errors import MeshError
+from sfop.repair import repair_mesh
+
+TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+
+
+def test_clean_mesh_is_untouched():
+    V, F, rep = repair_mesh(TET_V, TET_F)
+    assert V is not None and not rep.changed
+    np.testing.assert_array_equal(F, TET_F)
+    np.testing.assert_array_equal(rep.nearest, np.arange(4))
+
+
+def test_weld_duplicates_and_unreferenced():
+    # vertex 4 is a copy of vertex 1 used by one face; vertex 5 is unused, near vertex 3
+    V = np.vstack([TET_V, TET_V[1], [0, 0, 1.1]])
+    F = np.array([[0, 2, 1], [0, 4, 3], [0, 3, 2], [1, 2, 3], [1, 2, 3], [0, 0, 2]])
+    Vw, Fw, rep = repair_mesh(V, F)
+    np.testing.assert_array_equal(Vw, TET_V)
+    np.testing.assert_array_equal(Fw, TET_F)
+    np.testing.assert_array_equal(rep.nearest, [0, 1, 2, 3, 1, 3])
+    np.testing.assert_array_equal(rep.original, [0, 1, 2, 3])
+    assert rep.notes == ["welded 1 duplicated vertices", "dropped 1 faces that repeat a vertex",
+                         "dropped 1 duplicated faces",
+                         "1 unreferenced vertices take the map of their nearest neighbour"]
+    # a map between working meshes, pulled back to input vertices
+    target = repair_mesh(V, F)[2]
+    np.testing.assert_array_equal(rep.pull_map(np.array([3, 2, 1, 0]), target), [3, 2, 1, 0, 2, 0])
+
+
+def test_nothing_left():
+    with pytest.raises(MeshError, match="no valid triangle left"):
+        repair_mesh(TET_V, np.array([[0, 0, 1], [2, 2, 2]]))
+
+
+def test_repaired_mesh_gets_the_clean_map(example_paths):
+    """A source with defects that repair removes exactly is matched as the clean mesh,
+    and its extra vertices take the map of the vertex they copy."""
+    (V, F), (Vb, Fb) = sfop.read_mesh(example_paths[0]), sfop.read_mesh(example_paths[1])
+    clean = sfop.match((V, F), (Vb, Fb), filters="zoomout").p2p
+    n = len(V)
+    Fd = F.copy()
+    Fd[:40] = np.where(Fd[:40] == F[0, 0], n, Fd[:40])            # a seam: copy n of F[0, 0]
+    Vd = np.vstack([V, V[F[0, 0]], V[7] + 1e-4])                   # n+1: unreferenced, at vertex 7
+    Fd = np.vstack([Fd, F[100:130][:, ::-1], [[3, 3, 4]]])          # duplicated and repeat faces
+    nb = len(Vb)
+    Vbd = np.vstack([Vb, Vb[:2]])                                   # unreferenced copies in the target
+    res = sfop.match((Vd, Fd), (Vbd, Fb), filters="zoomout")
+    assert res.p2p.shape == (n + 2,)
+    np.testing.assert_array_equal(res.p2p[:n], clean)
+    assert res.p2p[n] == clean[F[0, 0]] and res.p2p[n + 1] == clean[7]
+    assert res.p2p.max() < nb
