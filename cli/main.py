@@ -41,6 +41,19 @@ def _user_errors(fn):
     return wrapper
 
 
+_force_option = click.option("--force", is_flag=True,
+                             help="Overwrite output files that exist (default: refuse).")
+
+
+def _check_output(path, force):
+    """Refuse to overwrite an existing output unless --force; check it can be written."""
+    from sfop import io
+    from sfop.errors import InputError
+    if not force and os.path.lexists(path):
+        raise InputError(f"{path}: output exists; use --force to overwrite it")
+    io.check_writable(path)
+
+
 _laplacian_option = click.option(
     "--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
     help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
@@ -88,11 +101,12 @@ def main():
                    "source through the map) into this folder, for MeshLab or Blender.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
+@_force_option
 @_laplacian_option
 @_verbosity
 @_user_errors
 def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, colored_dir,
-              fmap_out, laplacian, verbose, quiet):
+              fmap_out, force, laplacian, verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -107,9 +121,9 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
     import sfop
     from sfop import io
     schedule = sfop.get_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
-    io.check_writable(output)
+    _check_output(output, force)
     if fmap_out:
-        io.check_writable(fmap_out)
+        _check_output(fmap_out, force)
     if samples != "auto":
         if not samples.isdigit():
             raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {samples!r}",
@@ -122,7 +136,7 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
     if fmap_out:
         io.write_matrix(fmap_out, res.fmap)
     if colored_dir:
-        _write_colored(colored_dir, source, target, res.p2p)
+        _write_colored(colored_dir, source, target, res.p2p, force)
     res.timings["write"] = time.perf_counter() - t
     for name, sec in res.timings.items():
         log.info("%-11s %7.3f s", name, sec)
@@ -170,10 +184,11 @@ def _read_indices(path, base, what):
 @click.option("--json", "as_json", is_flag=True, help="Print per-point statistics and the cumulative curve as JSON.")
 @click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
               help="Write the cumulative error curve(s) as a PNG (needs matplotlib).")
+@_force_option
 @_verbosity
 @_user_errors
 def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, one_based, normalize,
-             as_json, plot_out, verbose, quiet):
+             as_json, plot_out, force, verbose, quiet):
     """Mean geodesic error of each MAP (SOURCE -> TARGET) against ground truth.
 
     Geodesics are heat-method distances on TARGET, from the ground-truth points only.
@@ -199,7 +214,7 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
     Vb, Fb = sfop.read_mesh(target)
     maps = [sfop.read_map(f, len(Va), len(Vb), one_based=one_based) for f in map_files]
     if plot_out:
-        sfop.io.check_writable(plot_out)
+        _check_output(plot_out, force)
     if gt_pairs:
         g = _read_indices(gt_pairs, gt_base, "ground truth")
         ia, ib = (np.arange(len(g)), g[:, 0]) if g.shape[1] == 1 else (g[:, 0], g[:, 1])
@@ -284,16 +299,20 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
               help="Folder of cached spectra; also $SFOP_CACHE.")
 @click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+@click.option("--gt-dir", type=click.Path(file_okay=False, exists=True), default=None,
+              help="Folder of STEM.vts ground truth (1-based, FAUST_r/TOSCA_r layout): the summary "
+                   "then holds each pair's mean geodesic error (x100, sqrt-area).")
+@click.option("--force", is_flag=True, help="Recompute and overwrite pairs whose map exists.")
 @_laplacian_option
 @_verbosity
 @_user_errors
 def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters_file, k, cache_dir,
-              one_based, laplacian, verbose, quiet):
+              one_based, gt_dir, force, laplacian, verbose, quiet):
     """Match many pairs: from a pair list, all pairs, or against a template.
 
     A pair list has one 'source target [name]' per line (spaces or commas; paths
-    relative to the list's folder). Pairs whose map exists are skipped, so a
-    killed batch resumes. A failing pair is recorded in OUT/summary.jsonl and
+    relative to the list's folder). Pairs whose map exists are skipped (unless
+    --force), so a killed batch resumes. A failing pair is recorded in OUT/summary.jsonl and
     the batch goes on; the exit status is 1 if any pair failed.
 
     \b
@@ -301,6 +320,7 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
       sfop batch pairs.txt --out maps/ --jobs 2
       sfop batch --all-pairs shapes/*.off --out maps/ --cache spectra/
       sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
+      sfop batch --all-pairs FAUST_r/off/tr_reg_08*.off --out maps/ --gt-dir FAUST_r/corres
     """
     _setup_logging(verbose, quiet)
     import sfop
@@ -328,15 +348,18 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
                        err=True, nl=False)
 
     records, skipped = batch.run_batch(pairs, out_dir, schedule, k=k, cache_dir=cache_dir, jobs=jobs,
-                                       one_based=one_based, progress=progress, laplacian=laplacian)
+                                       one_based=one_based, progress=progress, laplacian=laplacian,
+                                       gt_dir=gt_dir, force=force)
     if show:
         click.echo("", err=True)
     failed = [r for r in records if r["status"] != "ok"]
     for r in failed:
         click.echo(f"sfop: failed {r['pair']}: {r['error']}", err=True)
     if not quiet:
+        errs = [r["geodesic_error"] for r in records if r.get("geodesic_error") is not None]
+        mean = f"; mean geodesic error {sum(errs) / len(errs):.3f} over {len(errs)} pairs" if errs else ""
         click.echo(f"{len(records) - len(failed)} matched, {len(failed)} failed, {skipped} already done; "
-                   f"summary in {os.path.join(out_dir, batch.SUMMARY)}")
+                   f"summary in {os.path.join(out_dir, batch.SUMMARY)}{mean}")
     sys.exit(1 if failed else 0)
 
 
@@ -384,8 +407,9 @@ def check_cmd(mesh, as_json):
               help="Ground truth (as for `sfop eval --gt`): adds a panel of per-point geodesic error.")
 @click.option("--view", nargs=2, type=float, default=(10.0, 0.0), show_default=True,
               help="Camera elevation and azimuth in degrees.")
+@_force_option
 @_user_errors
-def show_cmd(source, target, map_file, output, one_based, gt_pairs, view):
+def show_cmd(source, target, map_file, output, one_based, gt_pairs, view, force):
     """Picture of a map: TARGET coloured by position, SOURCE through MAP, side by side.
 
     Rendered off-screen (needs matplotlib: pip install 'sfop[viz]'). A correct map
@@ -403,7 +427,7 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view):
     Va, Fa = sfop.read_mesh(source)
     Vb, Fb = sfop.read_mesh(target)
     p2p = sfop.read_map(map_file, len(Va), len(Vb), one_based=one_based)
-    sfop.io.check_writable(output)
+    _check_output(output, force)
     Na, Nb = unit_area(Va, Fa)[0], unit_area(Vb, Fb)[0]
     cb = viz.position_colors(Nb)
     panels = [("source (through the map)", Na, Fa, viz.transfer_colors(p2p, cb)), ("target", Nb, Fb, cb)]
@@ -416,7 +440,7 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view):
     viz.render_panels(panels, output, elev=view[0], azim=view[1])
 
 
-def _write_colored(folder, source, target, p2p):
+def _write_colored(folder, source, target, p2p, force=False):
     import sfop
     from sfop import viz
     from sfop.errors import InputError
@@ -431,6 +455,8 @@ def _write_colored(folder, source, target, p2p):
     na, nb = stem(source), stem(target)
     if na == nb:
         na, nb = na + "_source", nb + "_target"
+    for name in (na, nb):
+        _check_output(os.path.join(folder, name + ".ply"), force)
     viz.write_colored_ply(os.path.join(folder, na + ".ply"), Va, Fa, viz.transfer_colors(p2p, cb))
     viz.write_colored_ply(os.path.join(folder, nb + ".ply"), Vb, Fb, cb)
 
@@ -471,8 +497,9 @@ def filters_show(bank):
 @filters_group.command("plot")
 @click.argument("bank")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+@_force_option
 @_user_errors
-def filters_plot(bank, output):
+def filters_plot(bank, output, force):
     """Plot each stage's filters h_s(lambda) and its mask sum_s (h_s(l_i) - h_s(l_j))^2.
 
     \b
@@ -481,7 +508,9 @@ def filters_plot(bank, output):
     """
     import sfop
     from sfop import viz
-    viz.plot_bank(sfop.get_schedule(bank), output)
+    sched = sfop.get_schedule(bank)
+    _check_output(output, force)
+    viz.plot_bank(sched, output)
 
 
 @main.command("presets")

@@ -10,6 +10,8 @@ mkdir -p "$out/loop" "$out/batch"
 fail=0
 while read -r src tgt; do
   name="$(basename "${src%.*}")__$(basename "${tgt%.*}")"
+  # sfop never overwrites an output without --force: skip finished pairs instead
+  if [ -e "$out/loop/$name.txt" ]; then echo "done $name"; continue; fi
   if sfop match "$here/$src" "$here/$tgt" -o "$out/loop/$name.txt" --quiet; then
     echo "ok   $name"
   else

@@ -6,7 +6,9 @@ the file's folder), from all pairs of a list of meshes, or from a template
 against a list of meshes. Each pair's map is written atomically to
 ``OUT/<name>.txt``; a pair whose output exists is skipped, so a killed run
 resumes where it stopped. Every finished pair appends one JSON line to
-``OUT/summary.jsonl``.
+``OUT/summary.jsonl``: pair, source, target, status, seconds, output, and
+``error`` (the message) for a failed pair or ``geodesic_error`` (x100) when
+ground truth is given.
 """
 import dataclasses
 import itertools
@@ -100,6 +102,7 @@ def _init_worker(options):
     _WORKER.clear()
     _WORKER.update(options)
     _WORKER["shapes"] = {}
+    _WORKER["geodesics"] = {}
 
 
 def _prepared(path):
@@ -113,6 +116,41 @@ def _prepared(path):
     return shapes[path]
 
 
+def read_vts(path):
+    """A ``.vts`` ground-truth file (one 1-based vertex index per line) as 0-based indices."""
+    import numpy as np
+    try:
+        g = np.loadtxt(path, dtype=np.int64, ndmin=1)
+    except OSError:
+        raise InputError(f"{path}: no ground-truth file") from None
+    except ValueError as exc:
+        raise InputError(f"{path}: not a list of vertex indices ({str(exc)[:80]})") from None
+    if g.ndim != 1 or len(g) == 0 or g.min() < 1:
+        raise InputError(f"{path}: expected one 1-based vertex index per line")
+    return g - 1
+
+
+def _pair_error(pair, p2p):
+    """Mean geodesic error (x100, sqrt-area) of a pair's map from STEM.vts files in gt_dir."""
+    from .evaluate import HeatGeodesics, geodesic_error
+    gt = _WORKER["gt_dir"]
+    ia = read_vts(os.path.join(gt, _stem(pair.source) + ".vts"))
+    ib = read_vts(os.path.join(gt, _stem(pair.target) + ".vts"))
+    cache = _WORKER["geodesics"]
+    geo = cache.get(pair.target)
+    if geo is None:
+        sp_ = _prepared(pair.target)
+        from .io import read_mesh
+        V, F = read_mesh(pair.target)
+        if sp_.repair.changed:
+            raise InputError(f"{pair.target}: ground-truth error needs a mesh without repairs")
+        geo = HeatGeodesics(V, F)
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        cache[pair.target] = geo
+    return round(100 * geodesic_error(p2p, geo.V, geo.F, ia, ib, geo=geo).mean, 4)
+
+
 def _run_pair(pair):
     from .io import write_map
     from .pipeline import match
@@ -121,8 +159,15 @@ def _run_pair(pair):
     try:
         res = match(_prepared(pair.source), _prepared(pair.target), filters=_WORKER["schedule"])
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
-        return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "ok",
-                "seconds": round(time.perf_counter() - t, 3), "output": out}
+        rec = {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "ok",
+               "seconds": round(time.perf_counter() - t, 3), "output": out}
+        if _WORKER.get("gt_dir"):
+            try:
+                rec["geodesic_error"] = _pair_error(pair, res.p2p)
+            except InputError as exc:
+                rec["geodesic_error"] = None
+                rec["geodesic_error_note"] = str(exc)
+        return rec
     except InputError as exc:
         return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "failed",
                 "seconds": round(time.perf_counter() - t, 3), "error": str(exc)}
@@ -132,20 +177,24 @@ def _run_pair(pair):
 
 
 def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_based=False,
-              progress=None, laplacian="auto"):
-    """Match every pair whose output is missing; returns the list of summary records.
+              progress=None, laplacian="auto", gt_dir=None, force=False):
+    """Match every pair whose output is missing (every pair with ``force``).
 
+    ``gt_dir``: folder of ``STEM.vts`` ground-truth files (FAUST/TOSCA layout,
+    1-based); each record then holds the pair's mean geodesic error (x100).
     ``progress(done, total, failures, eta_seconds)`` is called after each pair.
+    Returns ``(records, skipped)``: the summary records of this run, and how
+    many pairs were skipped because their map exists.
     """
     from .filters import get_schedule
     schedule = get_schedule(schedule)
     check_names(pairs)
     os.makedirs(out_dir, exist_ok=True)
-    todo = [p for p in pairs if not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
+    todo = [p for p in pairs if force or not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
     skipped = len(pairs) - len(todo)
     todo.sort(key=lambda p: (p.source, p.target))  # neighbours share prepared shapes
     options = {"out": out_dir, "schedule": schedule, "k": k, "cache_dir": cache_dir,
-               "one_based": one_based, "laplacian": laplacian}
+               "one_based": one_based, "laplacian": laplacian, "gt_dir": gt_dir}
     records, failures, t0 = [], 0, time.perf_counter()
     summary = os.path.join(out_dir, SUMMARY)
     if jobs <= 1:

@@ -99,3 +99,43 @@ def test_template_mode(tmp_path, meshes):
     assert r.exit_code == 0, r.output
     assert sorted(f for f in os.listdir(out) if f.endswith(".txt")) == ["m1__m0.txt", "m2__m0.txt"]
     assert np.loadtxt(out / "m1__m0.txt", dtype=int).min() >= 1
+
+
+def test_batch_ground_truth_error_in_summary(tmp_path, meshes):
+    from sfop.evaluate import geodesic_error
+    import sfop
+    paths, bank = meshes
+    gt = tmp_path / "corres"
+    gt.mkdir()
+    for p in paths:   # same connectivity: vertex i corresponds to vertex i
+        np.savetxt(gt / (os.path.basename(p)[:-4] + ".vts"), np.arange(1, 643), fmt="%d")
+    out = tmp_path / "out"
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30, "--gt-dir", gt)
+    assert r.exit_code == 0, r.output
+    recs = summary(out)
+    for x in recs:
+        V, F = sfop.read_mesh(x["target"])
+        m = np.loadtxt(x["output"], dtype=int)
+        expect = 100 * geodesic_error(m, V, F, np.arange(642), np.arange(642)).mean
+        assert x["geodesic_error"] == pytest.approx(expect, abs=1e-3)
+    mean = np.mean([x["geodesic_error"] for x in recs])
+    assert f"mean geodesic error {mean:.3f} over 3 pairs" in r.output
+    os.remove(gt / "m2.vts")
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30, "--gt-dir", gt, "--force")
+    recs = summary(out)[3:]
+    assert r.exit_code == 0 and len(recs) == 3
+    assert [x["geodesic_error"] is None for x in recs] == [x["pair"].endswith("m2") or x["pair"].startswith("m2")
+                                                          for x in recs]
+    assert any("m2.vts: no ground-truth file" in x.get("geodesic_error_note", "") for x in recs)
+
+
+def test_batch_force_recomputes(tmp_path, meshes):
+    paths, bank = meshes
+    out = tmp_path / "out"
+    assert run("batch", "--all-pairs", *paths[:2], "--out", out, "-f", bank, "-k", 30).exit_code == 0
+    (out / "m0__m1.txt").write_text("stale\n")
+    r = run("batch", "--all-pairs", *paths[:2], "--out", out, "-f", bank, "-k", 30)
+    assert "0 matched, 0 failed, 1 already done" in r.output
+    r = run("batch", "--all-pairs", *paths[:2], "--out", out, "-f", bank, "-k", 30, "--force")
+    assert "1 matched, 0 failed, 0 already done" in r.output
+    assert np.loadtxt(out / "m0__m1.txt", dtype=int).shape == (642,)

@@ -168,3 +168,36 @@ def test_two_components_and_quads_are_reported_and_matched(runner, tmp_path):
     assert f"{src}: mesh has 2 connected components; matching them together" in r.output
     p2p = np.loadtxt(out, dtype=int)
     assert p2p.shape == (len(V2),) and p2p.max() < len(V2)
+
+
+FAST_BANK = '{"init": {"candidates": []}, "stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 30, "step": 10}}]}'
+
+
+def test_existing_output_needs_force(runner, tmp_path, example_paths):
+    bank = tmp_path / "fast.json"
+    bank.write_text(FAST_BANK)
+    out = tmp_path / "map.txt"
+    out.write_text("precious\n")
+    args = ["match", *example_paths, "-o", str(out), "-f", str(bank), "-k", "30"]
+    r = runner.invoke(main, args)
+    assert r.exit_code == 1
+    assert r.output.strip() == f"sfop: error: {out}: output exists; use --force to overwrite it"
+    assert out.read_text() == "precious\n"
+    r = runner.invoke(main, args + ["--force"])
+    assert r.exit_code == 0, r.output
+    assert len(out.read_text().splitlines()) == 2562
+    png = tmp_path / "bank.png"
+    png.write_bytes(b"x")
+    r = runner.invoke(main, ["filters", "plot", "meyer", "-o", str(png)])
+    assert r.exit_code == 1 and "output exists; use --force" in r.output and png.read_bytes() == b"x"
+
+
+def test_failed_run_keeps_existing_output(runner, tmp_path, example_paths):
+    out = tmp_path / "map.txt"
+    out.write_text("precious\n")
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"stages": [{"family": "nope"}]}')
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(out), "-f", str(bad), "--force"])
+    assert r.exit_code == 1 and r.output.startswith("sfop: error: ")
+    assert out.read_text() == "precious\n"
+    assert sorted(os.listdir(tmp_path)) == ["bad.json", "map.txt"]
