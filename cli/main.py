@@ -145,24 +145,10 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
 
 def _read_indices(path, base, what):
     """Read a ground-truth index file (one or two integer columns)."""
-    import numpy as np
-    from sfop.errors import InputError
-    try:
-        with open(path) as fh:
-            rows = [ln.split() for ln in fh if ln.strip() and not ln.lstrip().startswith("#")]
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read {what} ({exc.strerror})") from None
-    if not rows:
-        raise InputError(f"{path}: empty {what} file")
-    ncol = len(rows[0])
-    for i, r in enumerate(rows):
-        if len(r) != ncol or ncol > 2:
-            raise InputError(f"{path}, line {i + 1}: expected {min(ncol, 2)} integer column(s)")
-        if not all(t.lstrip("-").isdigit() for t in r):
-            raise InputError(f"{path}, line {i + 1}: expected integer vertex indices, got '{' '.join(r)[:30]}'")
+    from sfop import io
     if base == "auto":
         base = 1 if path.endswith(".vts") else 0
-    return np.array(rows, dtype=np.int64) - int(base)
+    return io.read_index_table(path, what)[0] - int(base)
 
 
 @main.command("eval")

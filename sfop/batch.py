@@ -118,15 +118,12 @@ def _prepared(path):
 
 def read_vts(path):
     """A ``.vts`` ground-truth file (one 1-based vertex index per line) as 0-based indices."""
-    import numpy as np
-    try:
-        g = np.loadtxt(path, dtype=np.int64, ndmin=1)
-    except OSError:
-        raise InputError(f"{path}: no ground-truth file") from None
-    except ValueError as exc:
-        raise InputError(f"{path}: not a list of vertex indices ({str(exc)[:80]})") from None
-    if g.ndim != 1 or len(g) == 0 or g.min() < 1:
-        raise InputError(f"{path}: expected one 1-based vertex index per line")
+    from .io import read_index_table
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no ground-truth file")
+    g = read_index_table(path, "ground truth", max_columns=1)[0][:, 0]
+    if g.min() < 1:
+        raise InputError(f"{path}: expected 1-based vertex indices, found {g.min()}")
     return g - 1
 
 

@@ -3,7 +3,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .io import n_components
+from .io import n_components, prescale
 
 
 def _edge_table(F):
@@ -40,6 +40,12 @@ def mesh_report(V, F):
     r["unreferenced_vertices"] = int((~used).sum())
     repeat = (Fv[:, 0] == Fv[:, 1]) | (Fv[:, 1] == Fv[:, 2]) | (Fv[:, 0] == Fv[:, 2])
     Vs = np.where(finite[:, None], V, 0.0)
+    if finite.any():   # O(1) units so that areas neither overflow nor underflow
+        P, _, s0 = prescale(Vs[finite])
+        Vs = np.zeros_like(Vs)
+        Vs[finite] = P
+    else:
+        s0 = 1.0
     cross = np.cross(Vs[Fv[:, 1]] - Vs[Fv[:, 0]], Vs[Fv[:, 2]] - Vs[Fv[:, 0]])
     area = 0.5 * np.linalg.norm(cross, axis=1)
     tiny = area <= 1e-12 * max(area.mean() if len(area) else 0.0, 1e-300)
@@ -47,7 +53,7 @@ def mesh_report(V, F):
     r["faces_repeating_a_vertex"] = int(repeat.sum())
     r["duplicated_vertices"] = int(n - len(np.unique(V[finite], axis=0)) - (~finite).sum()) if n else 0
     r["duplicated_faces"] = int(len(Fv) - len(np.unique(np.sort(Fv, axis=1), axis=0))) if len(Fv) else 0
-    r["area"] = float(area.sum())
+    r["area"] = float(area.sum() * s0 * s0)
     good = Fv[~repeat]
     if len(good):
         edges, inv, counts = _edge_table(good)
@@ -93,7 +99,7 @@ def mesh_report(V, F):
                       ("faces_out_of_range", "faces with out-of-range indices")):
         if r[key]:
             problems.append(f"{r[key]} {what}")
-    if n and m and not r["area"] > 0:
+    if n and m and not area.sum() > 1e-300:
         problems.append("zero total area")
     repairs = []
     for key, what in (("duplicated_vertices", "duplicated vertices (welded)"),

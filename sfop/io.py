@@ -116,14 +116,14 @@ def _parse_off(raw, path):
                         f"got '{' '.join(counts)[:40]}'") from None
     if nv < 0 or nf < 0:
         raise MeshError(f"{path}, line {no}: negative vertex or face count")
-    V = np.empty((nv, 3))
+    V = []  # not preallocated from the header: the counts may be absurd
     for i in range(nv):
         try:
             no, tokens = next(lines)
         except StopIteration:
             raise MeshError(f"{path}: file ends after {i} of {nv} vertices") from None
         try:
-            V[i] = [float(tokens[0]), float(tokens[1]), float(tokens[2])]
+            V.append([float(tokens[0]), float(tokens[1]), float(tokens[2])])
         except (ValueError, IndexError):
             raise MeshError(f"{path}, line {no}: expected 3 vertex coordinates, "
                             f"got '{' '.join(tokens)[:40]}'") from None
@@ -142,7 +142,7 @@ def _parse_off(raw, path):
         if len(face) != n:
             raise MeshError(f"{path}, line {no}: face announces {n} vertices but lists {len(face)}")
         faces.append((no, face))
-    return V, faces
+    return np.asarray(V, dtype=np.float64).reshape(-1, 3), faces
 
 
 def _parse_obj(raw, path):
@@ -204,6 +204,10 @@ def _triangulate(faces, path):
         if len(face) < 3:
             where = f", line {no}" if no else ""
             raise MeshError(f"{path}{where}: face with {len(face)} vertices (need at least 3)")
+        big = [i for i in face if not -2 ** 62 < i < 2 ** 62]
+        if big:
+            where = f", line {no}" if no else ""
+            raise MeshError(f"{path}{where}: vertex index {str(big[0])[:24]} out of range")
         if len(face) > 3:
             n_poly += 1
             for t in range(1, len(face) - 1):
@@ -214,6 +218,19 @@ def _triangulate(faces, path):
         log.warning("%s: %d polygon faces with more than 3 vertices were fan-triangulated",
                     path, n_poly)
     return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+
+
+def prescale(V):
+    """``(V', c, s)`` with V' = (V - c) / s, c the bounding-box centre and s a power of
+    two near the largest coordinate: areas of V' neither overflow nor underflow
+    whatever the units of V, and a mesh scaled by a power of two gives the same V'."""
+    V = np.asarray(V, dtype=np.float64)
+    if len(V) == 0:
+        return V, np.zeros(3), 1.0
+    c = 0.5 * (V.min(axis=0) + V.max(axis=0))
+    r = float(np.abs(V - c).max())
+    s = 2.0 ** np.round(np.log2(r)) if r > 0 and np.isfinite(r) else 1.0
+    return (V - c) / s, c, s
 
 
 def validate_mesh(V, F, name="mesh"):
@@ -249,10 +266,11 @@ def validate_mesh(V, F, name="mesh"):
         j = int(np.flatnonzero(out.any(axis=1))[0])
         raise MeshError(f"{name}: face {j} has vertex index {int(F[j][out[j]][0])} out of range "
                         f"[0, {len(V) - 1}]")
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
+    P = prescale(V)[0]
+    e1 = P[F[:, 1]] - P[F[:, 0]]
+    e2 = P[F[:, 2]] - P[F[:, 0]]
     area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
-    if not area.sum() > 0:
+    if not area.sum() > 1e-300:
         raise MeshError(f"{name}: total surface area is zero")
 
 
@@ -304,26 +322,58 @@ def write_map(path, p2p, one_based=False):
     write_atomic(path, lambda fh: np.savetxt(fh, p2p, fmt="%d"))
 
 
-def read_map(path, n_source=None, n_target=None, one_based=False):
-    """Read a point map written by :func:`write_map`; checks its length and range."""
+def read_index_table(path, what="index file", max_columns=2):
+    """Integer table from a text file: one row per non-empty line, ``#`` comments.
+
+    Returns an (r, c) int64 array (c <= ``max_columns``, the same on every row).
+    Errors name the file and the line (``InputError``).
+    """
     path = os.fspath(path)
     try:
-        with open(path) as fh:
-            lines = fh.read().split()
+        with open(path, "rb") as fh:
+            raw = fh.read()
     except OSError as exc:
-        raise InputError(f"{path}: cannot read map ({exc.strerror})") from None
+        raise InputError(f"{path}: cannot read {what} ({exc.strerror})") from None
     try:
-        p2p = np.array([int(t) for t in lines], dtype=np.int64)
-    except ValueError:
-        bad = next(i for i, t in enumerate(lines) if not t.lstrip("-").isdigit())
-        raise InputError(f"{path}, line {bad + 1}: expected a vertex index, got '{lines[bad][:20]}'") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: {what} is not a text file") from None
+    rows, where, ncol = [], [], None
+    for no, line in enumerate(text.splitlines(), start=1):
+        tokens = line.split("#", 1)[0].split()
+        if not tokens:
+            continue
+        if ncol is None:
+            ncol = len(tokens)
+        if len(tokens) != ncol or ncol > max_columns:
+            raise InputError(f"{path}, line {no}: expected {min(ncol, max_columns)} integer "
+                             f"column(s), got {len(tokens)}")
+        if not all(t.lstrip("-").isascii() and t.lstrip("-").isdigit() and t.count("-") <= 1
+                   and not t.endswith("-") for t in tokens):
+            raise InputError(f"{path}, line {no}: expected integer vertex indices, "
+                             f"got '{' '.join(tokens)[:30]}'")
+        if any(len(t) > 18 for t in tokens):
+            raise InputError(f"{path}, line {no}: vertex index out of range '{' '.join(tokens)[:30]}'")
+        rows.append([int(t) for t in tokens])
+        where.append(no)
+    if not rows:
+        raise InputError(f"{path}: empty {what}")
+    return np.array(rows, dtype=np.int64), np.array(where)
+
+
+def read_map(path, n_source=None, n_target=None, one_based=False):
+    """Read a point map written by :func:`write_map` (one index per line); checks
+    its length against ``n_source`` and its range against ``n_target``."""
+    path = os.fspath(path)
+    table, lines = read_index_table(path, "map", max_columns=1)
+    p2p = table[:, 0]
     if one_based:
-        p2p -= 1
+        p2p = p2p - 1
     if n_source is not None and len(p2p) != n_source:
         raise InputError(f"{path}: map has {len(p2p)} lines but the source mesh has {n_source} vertices")
-    if n_target is not None and len(p2p) and (p2p.min() < 0 or p2p.max() >= n_target):
+    if n_target is not None and (p2p.min() < 0 or p2p.max() >= n_target):
         i = int(np.flatnonzero((p2p < 0) | (p2p >= n_target))[0])
-        raise InputError(f"{path}, line {i + 1}: index out of range for a target with {n_target} vertices"
+        raise InputError(f"{path}, line {lines[i]}: index out of range for a target with {n_target} vertices"
                          + (" (is the map 1-based?)" if not one_based and p2p.max() == n_target else ""))
     return p2p
 

@@ -117,14 +117,15 @@ def gradient_operator(V, F):
 
 def unit_area(V, F):
     """Return ``(V', s)``: V centred at its area-weighted centroid and scaled by s so area is 1."""
-    V = np.asarray(V, dtype=np.float64)
-    tri = V[F]
+    from .io import prescale
+    P, _, s0 = prescale(V)          # first to O(1) units: no overflow at any input scale
+    tri = P[F]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     areas = 0.5 * np.linalg.norm(cross, axis=1)
     total = areas.sum()
     centre = (areas[:, None] * tri.mean(axis=1)).sum(axis=0) / total
     s = 1.0 / np.sqrt(total)
-    return (V - centre) * s, s
+    return (P - centre) * s, s / s0
 
 
 def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):

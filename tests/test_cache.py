@@ -22,7 +22,8 @@ def test_key_changes_with_parameters_and_content(mesh_a):
 
 def test_cache_roundtrip_and_corrupt_entry_recovered(tmp_path, example_paths, caplog, monkeypatch):
     import logging
-    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)  # CLI tests turn it off
+    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
+    caplog.set_level(logging.WARNING, logger="sfop")  # CLI tests may leave it at ERROR
     d = str(tmp_path / "c")
     s1 = sfop.prepare(example_paths[0], k=40, cache_dir=d)
     files = os.listdir(d)

@@ -46,6 +46,7 @@ def test_wks_shape_and_norm(spec):
 def test_collapsed_faces_switch_to_robust_laplacian(mesh_a, caplog, monkeypatch):
     import logging
     monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
+    caplog.set_level(logging.WARNING, logger="sfop")  # a CLI test may have left it at ERROR
     V, F = mesh_a
     ref = sfop.spectrum(V, F, k=20)
     V2 = V.copy()
