@@ -289,11 +289,14 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
               help="Folder of STEM.vts ground truth (1-based, FAUST_r/TOSCA_r layout): the summary "
                    "then holds each pair's mean geodesic error (x100, sqrt-area).")
 @click.option("--force", is_flag=True, help="Recompute and overwrite pairs whose map exists.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the pairs on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786; "
+                   "needs pip install 'sfop[dask]'); --out and --cache must be visible to its workers.")
 @_laplacian_option
 @_verbosity
 @_user_errors
 def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters_file, k, cache_dir,
-              one_based, gt_dir, force, laplacian, verbose, quiet):
+              one_based, gt_dir, force, scheduler, laplacian, verbose, quiet):
     """Match many pairs: from a pair list, all pairs, or against a template.
 
     A pair list has one 'source target [name]' per line (spaces or commas; paths
@@ -307,6 +310,7 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
       sfop batch --all-pairs shapes/*.off --out maps/ --cache spectra/
       sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
       sfop batch --all-pairs FAUST_r/off/tr_reg_08*.off --out maps/ --gt-dir FAUST_r/corres
+      sfop batch pairs.txt --out /shared/maps --cache /shared/spectra --scheduler tcp://head:8786
     """
     _setup_logging(verbose, quiet)
     import sfop
@@ -335,7 +339,7 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
 
     records, skipped = batch.run_batch(pairs, out_dir, schedule, k=k, cache_dir=cache_dir, jobs=jobs,
                                        one_based=one_based, progress=progress, laplacian=laplacian,
-                                       gt_dir=gt_dir, force=force)
+                                       gt_dir=gt_dir, force=force, scheduler=scheduler)
     if show:
         click.echo("", err=True)
     failed = [r for r in records if r["status"] != "ok"]

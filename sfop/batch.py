@@ -173,13 +173,42 @@ def _run_pair(pair):
                 "seconds": round(time.perf_counter() - t, 3), "error": f"{type(exc).__name__}: {exc}"}
 
 
+def _run_pair_with(options, pair):
+    """One pair on a Dask worker: (re)initialise the worker state for these options."""
+    if _WORKER.get("token") != options["token"]:
+        _init_worker(options)
+    return _run_pair(pair)
+
+
+def _dask_results(address, options, todo):
+    """Run the pairs on a Dask distributed cluster; yield records as they finish."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError("--scheduler needs Dask distributed: pip install 'sfop[dask]'") from None
+    try:
+        client = Client(address, timeout=10)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"--scheduler {address}: cannot connect ({str(exc)[:100]})") from None
+    try:
+        futures = [client.submit(_run_pair_with, options, p, pure=False, key=f"sfop-{options['token']}-{i}")
+                   for i, p in enumerate(todo)]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+
+
 def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_based=False,
-              progress=None, laplacian="auto", gt_dir=None, force=False):
+              progress=None, laplacian="auto", gt_dir=None, force=False, scheduler=None):
     """Match every pair whose output is missing (every pair with ``force``).
 
     ``gt_dir``: folder of ``STEM.vts`` ground-truth files (FAUST/TOSCA layout,
     1-based); each record then holds the pair's mean geodesic error (x100).
     ``progress(done, total, failures, eta_seconds)`` is called after each pair.
+    ``scheduler``: address of a Dask distributed scheduler (``tcp://host:8786``)
+    to run the pairs on instead of local processes; the output and cache
+    folders must then be shared with the workers.
     Returns ``(records, skipped)``: the summary records of this run, and how
     many pairs were skipped because their map exists.
     """
@@ -194,7 +223,11 @@ def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_base
                "one_based": one_based, "laplacian": laplacian, "gt_dir": gt_dir}
     records, failures, t0 = [], 0, time.perf_counter()
     summary = os.path.join(out_dir, SUMMARY)
-    if jobs <= 1:
+    options["token"] = f"{os.getpid()}-{time.time_ns()}"
+    if scheduler:
+        results = _dask_results(scheduler, options, todo)
+        pool = None
+    elif jobs <= 1:
         _init_worker(options)
         results = map(_run_pair, todo)
         pool = None

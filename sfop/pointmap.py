@@ -23,22 +23,21 @@ def nearest_neighbors(X, Y, method="auto"):
     -------
     (n,) int64 array of row indices into ``Y``.
     """
-    X = np.ascontiguousarray(X, dtype=np.float64)
-    Y = np.ascontiguousarray(Y, dtype=np.float64)
     if method == "auto":
-        method = "kdtree" if X.shape[1] <= KDTREE_MAX_DIM else "blas"
+        method = "kdtree" if np.shape(X)[1] <= KDTREE_MAX_DIM else "blas"
     if method == "kdtree":
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        Y = np.ascontiguousarray(Y, dtype=np.float64)
         return cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
     if method != "blas":
         raise ValueError(f"unknown nearest-neighbour method {method!r}")
     # single precision halves the cost; distances are only compared, never returned
-    Y32 = Y.astype(np.float32)
-    X32 = X.astype(np.float32)
-    sq = np.einsum("ij,ij->i", Y32, Y32)
-    out = np.empty(len(X), dtype=np.int64)
+    X32 = np.ascontiguousarray(X, dtype=np.float32)
+    Y = np.ascontiguousarray(Y, dtype=np.float32)
+    sq = np.einsum("ij,ij->i", Y, Y)
+    out = np.empty(len(X32), dtype=np.int64)
     rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
-    Y = Y32
-    for start in range(0, len(X), rows):
+    for start in range(0, len(X32), rows):
         block = X32[start:start + rows]
         d2 = block @ Y.T
         d2 *= -2.0

@@ -85,6 +85,12 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             from .pointmap import nearest_neighbors
             snap = nearest_neighbors(spec_b.vertices, spec_b.vertices[ib], "kdtree")
             cur = ib[snap[cur]]
+    if ia is not None:
+        # least squares on the sampled rows at every size from one Gram matrix (the
+        # samples are well spread, so it is well conditioned)
+        k_top = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
+        Es = Ea[ia, :k_top]
+        Gs = Es.T @ Es   # normal equations: leading blocks serve every smaller size
     masks = {}
     C = None
     fixed = None  # (stage, size) at which the map stopped changing
@@ -112,7 +118,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             C = C_pi * masks[key]
             new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
         else:
-            C_pi = np.linalg.lstsq(Ea[ia, :size], Eb[cur, :size], rcond=None)[0]
+            C_pi = np.linalg.solve(Gs[:size, :size], Es[:, :size].T @ Eb[cur, :size])
             C = C_pi * masks[key]
             new = ib[pointmap_from_fmap(C, Ea[ia], Eb[ib], method=nn_method)]
         if np.array_equal(new, cur):

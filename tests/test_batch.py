@@ -139,3 +139,24 @@ def test_batch_force_recomputes(tmp_path, meshes):
     r = run("batch", "--all-pairs", *paths[:2], "--out", out, "-f", bank, "-k", 30, "--force")
     assert "1 matched, 0 failed, 0 already done" in r.output
     assert np.loadtxt(out / "m0__m1.txt", dtype=int).shape == (642,)
+
+
+def test_batch_on_a_dask_cluster(tmp_path, meshes):
+    distributed = pytest.importorskip("distributed")
+    paths, bank = meshes
+    out = tmp_path / "out"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30,
+                "--scheduler", cluster.scheduler_address)
+        assert r.exit_code == 0, r.output
+        assert "3 matched, 0 failed, 0 already done" in r.output
+        # the same maps as a local run
+        local = tmp_path / "local"
+        assert run("batch", "--all-pairs", *paths, "--out", local, "-f", bank, "-k", 30).exit_code == 0
+        for name in ("m0__m1.txt", "m0__m2.txt", "m1__m2.txt"):
+            assert (out / name).read_text() == (local / name).read_text()
+    r = run("batch", "--all-pairs", *paths, "--out", tmp_path / "x", "-f", bank, "--scheduler",
+            "tcp://127.0.0.1:1")
+    assert r.exit_code == 1 and r.output.startswith("sfop: error: --scheduler tcp://127.0.0.1:1: cannot connect")
