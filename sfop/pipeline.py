@@ -173,7 +173,7 @@ def orientation_ratio(C, Qa, Qb):
 
 
 def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
-                       n_samples=1000, nn_method="auto"):
+                       n_samples=1000, nn_method="auto", targets=None):
     """Pick the best of several initial functional maps, without ground truth.
 
     Each candidate (k0, orientation weight) is solved exactly, refined briefly on
@@ -181,8 +181,9 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     that preserve orientation (:func:`orientation_ratio` below 1/2) rank first,
     then the lowest orthogonality defect wins.
 
-    Returns ``(C0, p2p, scores)``: the winner's initial map, its refined dense
-    point map, and the list of (k0, orientation, score).
+    Returns ``(C0, p2p, scores)``: the winner's initial map, its refined point
+    map (dense, or with ``targets=(idx_a, idx_b)`` for the vertices idx_a only,
+    searched among idx_b), and the list of (k0, orientation, score).
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
     kmax = min(max(c[0] for c in candidates), sa.k, sb.k)
@@ -207,7 +208,11 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
         scores.append((k0, orient) + score)
         if best is None or score < best[0]:
             best = (score, C0, C)
-    p2p = pointmap_from_fmap(best[2], sa.evecs, sb.evecs, method=nn_method)
+    if targets is None:
+        p2p = pointmap_from_fmap(best[2], sa.evecs, sb.evecs, method=nn_method)
+    else:
+        ta, tb = targets
+        p2p = tb[pointmap_from_fmap(best[2], sa.evecs[ta], sb.evecs[tb], method=nn_method)]
     return best[1], p2p, scores
 
 
@@ -261,6 +266,18 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     kk = min(sa.spectrum.k, sb.spectrum.k)
     if schedule.k_max > kk:
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, kk, kk)
+    if samples == "auto":
+        big = max(sa.spectrum.n_vertices, sb.spectrum.n_vertices) > SAMPLE_THRESHOLD
+        samples = DEFAULT_SAMPLES if big else 0
+    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
+        raise InputError(f"samples must be 'auto' or a non-negative integer, got {samples!r}")
+    t = time.perf_counter()
+    subset = None
+    if samples:
+        subset = (farthest_point_sampling(sa.spectrum.vertices, samples),
+                  farthest_point_sampling(sb.spectrum.vertices, samples))
+        log.info("refining on %d samples per shape", len(subset[0]))
+    timings["sampling"] = time.perf_counter() - t
     t = time.perf_counter()
     cands = params.get("candidates")
     if p2p_init is not None:
@@ -269,27 +286,19 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
             raise InputError(f"p2p_init must hold one vertex of b (0..{sb.n_input - 1}) "
                              f"per vertex of a ({sa.n_input})")
         p2p = sb.repair.nearest[p2p[sa.repair.original]]
+        if subset is not None:
+            p2p = p2p[subset[0]]          # on the samples of a, as refine expects
         C0 = None
     elif cands:
         cands = [(c["k"], c.get("orientation", params["orientation"])) for c in cands]
         C0, p2p, _ = select_initial_map(sa, sb, cands, params["descriptor_step"], params["weights"],
-                                        nn_method=nn_method)
+                                        nn_method=nn_method, targets=subset)
     else:
         C0 = initial_fmap(sa, sb, k0=params["k"], descriptor_step=params["descriptor_step"],
                           weights=params["weights"], orientation=params["orientation"])
         p2p = pointmap_from_fmap(C0, sa.spectrum.evecs, sb.spectrum.evecs, method=nn_method)
     timings["init"] = time.perf_counter() - t
     t = time.perf_counter()
-    if samples == "auto":
-        big = max(sa.spectrum.n_vertices, sb.spectrum.n_vertices) > SAMPLE_THRESHOLD
-        samples = DEFAULT_SAMPLES if big else 0
-    if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
-        raise InputError(f"samples must be 'auto' or a non-negative integer, got {samples!r}")
-    subset = None
-    if samples:
-        subset = (farthest_point_sampling(sa.spectrum.vertices, samples),
-                  farthest_point_sampling(sb.spectrum.vertices, samples))
-        log.info("refining on %d samples per shape", len(subset[0]))
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
     p2p = sa.repair.pull_map(p2p, sb.repair)
     timings["refine"] = time.perf_counter() - t

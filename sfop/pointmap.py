@@ -61,3 +61,62 @@ def fmap_from_pointmap(p2p, evecs_a, mass_a, evecs_b, k_a=None, k_b=None):
     k_a = evecs_a.shape[1] if k_a is None else k_a
     k_b = evecs_b.shape[1] if k_b is None else k_b
     return (evecs_a[:, :k_a] * mass_a[:, None]).T @ evecs_b[p2p, :k_b]
+
+
+def _cell_adjacency(faces, cell, n_cells):
+    """(n_cells, n_cells) sparse boolean: cells that share a mesh edge, and each cell itself."""
+    import scipy.sparse as sp
+    u = cell[faces[:, [0, 1, 2]].ravel()]
+    v = cell[faces[:, [1, 2, 0]].ravel()]
+    ones = np.ones(len(u) + n_cells, dtype=np.float32)
+    i = np.r_[u, v, np.arange(n_cells)]
+    j = np.r_[v, u, np.arange(n_cells)]
+    A = sp.coo_matrix((np.r_[ones, ones[:len(u)]], (i, j)), shape=(n_cells, n_cells)).tocsr()
+    A.data[:] = 1.0
+    return A
+
+
+def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
+    """Dense point map a -> b from ``C``, searched only where the samples went.
+
+    Every vertex of a belongs to the cell of its nearest sample (in space); its
+    match is searched among the vertices of b in the cells next to the targets
+    of that cell's and the neighbouring cells' samples (one ring on each side),
+    instead of among all of b: the cost is linear in the vertex count rather than
+    quadratic. Exact whenever the true nearest row lies in that neighbourhood.
+
+    C (k_a, k_b); spec_a, spec_b : spectra; samples : (idx_a, idx_b) vertex
+    samples; p2p_samples : (len(idx_a),) vertices of b matched to the samples of a.
+    Returns (n_a,) int64.
+    """
+    import scipy.sparse as sp
+    ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
+    ka, kb = C.shape
+    cell_a = cKDTree(spec_a.vertices[ia]).query(spec_a.vertices, workers=-1)[1]
+    cell_b = cKDTree(spec_b.vertices[ib]).query(spec_b.vertices, workers=-1)[1]
+    Sa, Sb = len(ia), len(ib)
+    Aa = _cell_adjacency(spec_a.faces, cell_a, Sa)
+    Ab = _cell_adjacency(spec_b.faces, cell_b, Sb)
+    target_cell = cell_b[np.asarray(p2p_samples, dtype=np.int64)]
+    T = sp.csr_matrix((np.ones(Sa, dtype=np.float32), (np.arange(Sa), target_cell)), shape=(Sa, Sb))
+    member = sp.csr_matrix((np.ones(len(cell_b), dtype=np.float32), (cell_b, np.arange(len(cell_b)))),
+                           shape=(Sb, len(cell_b)))
+    cand = ((Aa @ T) @ Ab) @ member            # (Sa, n_b): candidate vertices of b per cell of a
+    cand = cand.tocsr()
+    cand.sort_indices()
+    Xa = np.ascontiguousarray(spec_a.evecs[:, :ka], dtype=np.float32)
+    Yb = np.ascontiguousarray(spec_b.evecs[:, :kb] @ C.T, dtype=np.float32)
+    sq = np.einsum("ij,ij->i", Yb, Yb)
+    order = np.argsort(cell_a, kind="stable")
+    bounds = np.searchsorted(cell_a[order], np.arange(Sa + 1))
+    out = np.empty(len(cell_a), dtype=np.int64)
+    for c in range(Sa):
+        rows = order[bounds[c]:bounds[c + 1]]
+        if len(rows) == 0:
+            continue
+        js = cand.indices[cand.indptr[c]:cand.indptr[c + 1]]
+        d2 = Xa[rows] @ Yb[js].T
+        d2 *= -2.0
+        d2 += sq[js][None, :]
+        out[rows] = js[np.argmin(d2, axis=1)]
+    return out

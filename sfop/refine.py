@@ -13,7 +13,7 @@ import logging
 import numpy as np
 
 from .errors import FilterBankError
-from .pointmap import fmap_from_pointmap, pointmap_from_fmap
+from .pointmap import fmap_from_pointmap, guided_pointmap, pointmap_from_fmap
 
 log = logging.getLogger("sfop")
 
@@ -47,7 +47,7 @@ def stage_mask(stage, evals_a, evals_b, size, where="filter bank"):
     return sfop_mask(Ha, Hb, where=where)
 
 
-def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True):
+def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True):
     """Run a refinement schedule from an initial point map.
 
     Parameters
@@ -61,7 +61,9 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         neighbours among the samples of b), and ``p2p`` may be given either
         dense (n_a,) or on the samples (len(idx_a),); the map returned is
         dense, from the last C, unless ``dense`` is False (then it is the map of
-        the samples of a, as vertex indices of b).
+        the samples of a, as vertex indices of b). With samples, the dense map
+        is searched near the samples' matches (``guided``, linear cost, see
+        :func:`sfop.pointmap.guided_pointmap`) or among all of b.
 
     Returns
     -------
@@ -125,5 +127,8 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             fixed = key
         cur = new
     if ia is not None and dense:
-        cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
+        if guided:
+            cur = guided_pointmap(C, spec_a, spec_b, (ia, ib), cur)
+        else:
+            cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
     return cur, C

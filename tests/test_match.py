@@ -51,6 +51,25 @@ def test_sampled_refinement_close_to_dense(example_paths, example_gt):
     assert res.p2p.shape == (2562,)                     # always a dense map
     sampled = geodesic_error(res.p2p, Vb, Fb, idx, example_gt).mean
     assert sampled < 1.2 * dense and sampled < 0.05
+    # the dense map at the end is searched near the samples' matches: the same as a
+    # search over all of b for (almost) every vertex
+    full = sfop.pointmap_from_fmap(res.fmap, A.spectrum.evecs, B.spectrum.evecs)
+    assert (full == res.p2p).mean() > 0.99
+
+
+def test_guided_pointmap_is_exact_for_an_isometric_copy(mesh_a):
+    from sfop.pointmap import guided_pointmap
+    from sfop.sampling import farthest_point_sampling
+    spec = sfop.spectrum(*mesh_a, k=40)
+    perm = np.random.default_rng(3).permutation(spec.n_vertices)
+    inv = np.argsort(perm)
+    shuffled = sfop.Spectrum(vertices=spec.vertices[perm], faces=inv[spec.faces], evals=spec.evals,
+                             evecs=spec.evecs[perm], mass=spec.mass[perm], scale=spec.scale)
+    ia = farthest_point_sampling(spec.vertices, 300)
+    ib = farthest_point_sampling(shuffled.vertices, 300)
+    p2p_s = ib[sfop.pointmap_from_fmap(np.eye(40), spec.evecs[ia], shuffled.evecs[ib])]
+    got = guided_pointmap(np.eye(40), spec, shuffled, (ia, ib), p2p_s)
+    np.testing.assert_array_equal(got, inv)
 
 
 def test_bidirectional_stage_keeps_identity(mesh_a):
