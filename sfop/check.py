@@ -52,6 +52,11 @@ def mesh_report(V, F):
     r["degenerate_faces"] = int((repeat | tiny).sum())
     r["faces_repeating_a_vertex"] = int(repeat.sum())
     r["duplicated_vertices"] = int(n - len(np.unique(V[finite], axis=0)) - (~finite).sum()) if n else 0
+    if r["duplicated_vertices"] and len(Fv) and finite.all():
+        from .repair import _weld_classes
+        r["welded_vertices"] = int((_weld_classes(V, Fv) != np.arange(n)).sum())
+    else:
+        r["welded_vertices"] = 0
     r["duplicated_faces"] = int(len(Fv) - len(np.unique(np.sort(Fv, axis=1), axis=0))) if len(Fv) else 0
     r["area"] = float(area.sum() * s0 * s0)
     good = Fv[~repeat]
@@ -102,13 +107,16 @@ def mesh_report(V, F):
     if n and m and not area.sum() > 1e-300:
         problems.append("zero total area")
     repairs = []
-    for key, what in (("duplicated_vertices", "duplicated vertices (welded)"),
+    for key, what in (("welded_vertices", "duplicated vertices on a seam or collapsed edge (welded)"),
                       ("faces_repeating_a_vertex", "faces that repeat a vertex (dropped)"),
                       ("duplicated_faces", "duplicated faces (kept once)"),
                       ("unreferenced_vertices", "unreferenced vertices (mapped like their nearest vertex)")):
         if r[key]:
             repairs.append(f"{r[key]} {what}")
     warnings = []
+    touching = r["duplicated_vertices"] - r["welded_vertices"]
+    if touching:
+        warnings.append(f"{touching} coincident interior vertices (touching surfaces, kept apart)")
     zero_area = r["degenerate_faces"] - r["faces_repeating_a_vertex"]
     if zero_area:
         warnings.append(f"{zero_area} zero-area faces (robust Laplacian)")

@@ -58,10 +58,48 @@ def identity_repair(n):
     return Repair(nearest=idx, original=idx.copy(), notes=[])
 
 
+def _weld_classes(V, F):
+    """Representative (lowest index) of each vertex's weld class, (n,) int64.
+
+    Two vertices at exactly the same position are welded only when that repairs
+    the mesh: they share an edge (a collapsed edge or face), or both lie on a
+    boundary (a seam, as in exports that split vertices along UV or normal
+    discontinuities). Coincident vertices in the interior of the surface are
+    distinct points that touch (a hand resting on a thigh) and stay apart.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    n = len(V)
+    _, pos, counts = np.unique(V, axis=0, return_inverse=True, return_counts=True)
+    pos = pos.ravel()
+    if (counts == 1).all():
+        return np.arange(n, dtype=np.int64)
+    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    e, ecount = np.unique(e, axis=0, return_counts=True)
+    links = [e[pos[e[:, 0]] == pos[e[:, 1]]]]            # collapsed edges
+    boundary = np.zeros(n, dtype=bool)
+    boundary[e[ecount == 1].ravel()] = True
+    shared = boundary & (counts[pos] > 1)
+    if shared.any():                                     # seams: boundary copies of one point
+        idx = np.flatnonzero(shared)
+        order = idx[np.argsort(pos[idx], kind="stable")]
+        same = pos[order[1:]] == pos[order[:-1]]
+        links.append(np.c_[order[:-1][same], order[1:][same]])
+    links = np.concatenate(links) if links else np.zeros((0, 2), dtype=np.int64)
+    if len(links) == 0:
+        return np.arange(n, dtype=np.int64)
+    g = sp.coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    first = np.full(label.max() + 1, n, dtype=np.int64)
+    np.minimum.at(first, label, np.arange(n))
+    return first[label]
+
+
 def repair_mesh(V, F, name="mesh", weld=True):
     """Working copy of (V, F) fit for a Laplacian, and its :class:`Repair` record.
 
-    Repairs, each logged once: exactly coincident vertices welded (``weld``),
+    Repairs, each logged once: exactly coincident vertices welded where they
+    share an edge or both lie on a boundary (``weld``, see :func:`_weld_classes`),
     faces that repeat a vertex dropped, faces listed twice (either orientation)
     kept once, unreferenced vertices left out of the working mesh (they take the
     map of the nearest working vertex). Geometric degeneracy (zero-area faces
@@ -77,11 +115,10 @@ def repair_mesh(V, F, name="mesh", weld=True):
     notes = []
     rep = np.arange(n, dtype=np.int64)           # input vertex -> representative input vertex
     if weld and n:
-        _, first, inv = np.unique(V, axis=0, return_index=True, return_inverse=True)
-        inv = inv.ravel()
-        if len(first) < n:
-            rep = first[inv].astype(np.int64)
-            notes.append(f"welded {n - len(first)} duplicated vertices")
+        rep = _weld_classes(V, F)
+        n_welded = int((rep != np.arange(n)).sum())
+        if n_welded:
+            notes.append(f"welded {n_welded} duplicated vertices")
     Fw = rep[F]
     bad = (Fw[:, 0] == Fw[:, 1]) | (Fw[:, 1] == Fw[:, 2]) | (Fw[:, 0] == Fw[:, 2])
     if bad.any():

@@ -55,3 +55,17 @@ def test_repaired_mesh_gets_the_clean_map(example_paths):
     np.testing.assert_array_equal(res.p2p[:n], clean)
     assert res.p2p[n] == clean[F[0, 0]] and res.p2p[n + 1] == clean[7]
     assert res.p2p.max() < nb
+
+
+def test_touching_surfaces_are_not_welded():
+    # two closed tetrahedra whose vertices 3 and 4 coincide: distinct points of the
+    # surface that touch, not a seam; welding them would pinch the surface
+    V2 = TET_V - TET_V[0] + TET_V[3]
+    V = np.vstack([TET_V, V2])
+    F = np.vstack([TET_F, TET_F + 4])
+    Vw, Fw, rep = repair_mesh(V, F)
+    assert not rep.changed and len(Vw) == 8
+    from sfop.check import mesh_report
+    r = mesh_report(V, F)
+    assert r["duplicated_vertices"] == 1 and r["welded_vertices"] == 0 and r["repairs"] == []
+    assert "1 coincident interior vertices (touching surfaces, kept apart)" in r["warnings"]
