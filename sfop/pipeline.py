@@ -23,8 +23,8 @@ log = logging.getLogger("sfop")
 
 DEFAULT_K = 200
 DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {},
-                # robust initialisation: 12 candidate initial maps, chosen without ground truth
-                "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 1.0, 3.0)]}
+                # robust initialisation: 8 candidate initial maps, chosen without ground truth
+                "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 3.0)]}
 
 
 @dataclasses.dataclass

@@ -1,0 +1,64 @@
+"""`sfop batch` on the 190 FAUST_r test pairs (prints figures; not a test).
+
+Every unordered pair of tr_reg_080 ... tr_reg_099 through the real command line,
+`sfop batch --jobs 2 --gt-dir corres`, twice: with an empty spectral cache (cold:
+each of the 20 shapes is decomposed once, by whichever process needs it first)
+and again into a fresh output folder with the cache filled (warm). Prints the
+wall time of each run, the seconds per pair and the mean geodesic error from
+the batch summary.
+
+    python benchmarks/batch_faust.py [--data ../shared/data] [--jobs 2] [--warm-only]
+"""
+import argparse
+import itertools
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def run(pairs_file, out, cache, corres, jobs):
+    t = time.perf_counter()
+    proc = subprocess.run(["sfop", "batch", pairs_file, "--out", out, "--cache", cache, "--jobs", str(jobs),
+                           "--gt-dir", corres, "-q"], capture_output=True, text=True,
+                          env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
+    wall = time.perf_counter() - t
+    with open(os.path.join(out, "summary.jsonl")) as fh:
+        recs = [json.loads(ln) for ln in fh]
+    ok = [r for r in recs if r["status"] == "ok"]
+    errs = [r["geodesic_error"] for r in ok if r.get("geodesic_error") is not None]
+    return wall, len(ok), len(recs) - len(ok), sum(errs) / max(len(errs), 1), proc.returncode
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cache", default=None, help="cache folder (default: a new temporary one)")
+    ap.add_argument("--warm-only", action="store_true", help="skip the cold run (cache already filled)")
+    args = ap.parse_args()
+    root = os.path.join(args.data, "FAUST_r")
+    if not os.path.isdir(root):
+        sys.exit(f"no FAUST_r under {args.data}")
+    tmp = tempfile.mkdtemp()
+    cache = args.cache or os.path.join(tmp, "cache")
+    names = [f"tr_reg_{i:03d}" for i in range(80, 100)]
+    pairs = os.path.join(tmp, "pairs.txt")
+    with open(pairs, "w") as fh:
+        for a, b in itertools.combinations(names, 2):
+            fh.write(f"{os.path.join(root, 'off', a + '.off')} {os.path.join(root, 'off', b + '.off')}\n")
+    print(f"# {time.strftime('%Y-%m-%d')}, 190 pairs, --jobs {args.jobs}, OMP_NUM_THREADS=1")
+    print("| run | wall s | s / pair | matched | failed | mean error x100 |")
+    print("|---|---|---|---|---|---|")
+    for label in (["warm"] if args.warm_only else ["cold", "warm"]):
+        wall, ok, bad, err, rc = run(pairs, os.path.join(tmp, "out_" + label), cache,
+                                     os.path.join(root, "corres"), args.jobs)
+        print(f"| {label} cache | {wall:.0f} | {wall / 190:.2f} | {ok} | {bad} | {err:.2f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
