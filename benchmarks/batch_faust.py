@@ -7,7 +7,10 @@ and again into a fresh output folder with the cache filled (warm). Prints the
 wall time of each run, the seconds per pair and the mean geodesic error from
 the batch summary.
 
-    python benchmarks/batch_faust.py [--data ../shared/data] [--jobs 2] [--warm-only]
+    python benchmarks/batch_faust.py [--data ../shared/data] [--jobs 2] [--cache DIR] [--warm-only] [--no-gt]
+
+With --gt-dir each pair also pays for its geodesic evaluation (heat method from
+the 5,000 ground-truth points); --no-gt times the matching alone.
 """
 import argparse
 import itertools
@@ -23,15 +26,16 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def run(pairs_file, out, cache, corres, jobs):
     t = time.perf_counter()
+    gt = ["--gt-dir", corres] if corres else []
     proc = subprocess.run(["sfop", "batch", pairs_file, "--out", out, "--cache", cache, "--jobs", str(jobs),
-                           "--gt-dir", corres, "-q"], capture_output=True, text=True,
+                           "-q"] + gt, capture_output=True, text=True,
                           env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
     wall = time.perf_counter() - t
     with open(os.path.join(out, "summary.jsonl")) as fh:
         recs = [json.loads(ln) for ln in fh]
     ok = [r for r in recs if r["status"] == "ok"]
     errs = [r["geodesic_error"] for r in ok if r.get("geodesic_error") is not None]
-    return wall, len(ok), len(recs) - len(ok), sum(errs) / max(len(errs), 1), proc.returncode
+    return wall, len(ok), len(recs) - len(ok), (sum(errs) / len(errs) if errs else None), proc.returncode
 
 
 def main():
@@ -40,6 +44,8 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=None, help="cache folder (default: a new temporary one)")
     ap.add_argument("--warm-only", action="store_true", help="skip the cold run (cache already filled)")
+    ap.add_argument("--no-gt", action="store_true",
+                    help="time the matching only (no --gt-dir: no geodesic error per pair)")
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     if not os.path.isdir(root):
@@ -56,8 +62,10 @@ def main():
     print("|---|---|---|---|---|---|")
     for label in (["warm"] if args.warm_only else ["cold", "warm"]):
         wall, ok, bad, err, rc = run(pairs, os.path.join(tmp, "out_" + label), cache,
-                                     os.path.join(root, "corres"), args.jobs)
-        print(f"| {label} cache | {wall:.0f} | {wall / 190:.2f} | {ok} | {bad} | {err:.2f} |", flush=True)
+                                     None if args.no_gt else os.path.join(root, "corres"), args.jobs)
+        err = "-" if err is None else f"{err:.2f}"
+        print(f"| {label} cache{'' if args.no_gt else ', with --gt-dir'} | {wall:.0f} | {wall / 190:.2f} | "
+              f"{ok} | {bad} | {err} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from .spectrum import Spectrum
 
 log = logging.getLogger("sfop")
 
-FORMAT = "sfop-shape-v2"
+FORMAT = "sfop-shape-v3"
 
 
 def shape_key(V, F, k, n_energies, laplacian="auto"):
@@ -47,9 +47,11 @@ def load(cache_dir, key):
             notes = str(z["repair_notes"])
             rep = Repair(nearest=z["repair_nearest"], original=z["repair_original"],
                          notes=notes.split("\n") if notes else [])
-            shape = Shape(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]), repair=rep)
+            shape = Shape(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]), repair=rep,
+                          samples=z["samples"])
         n = len(spec.vertices)
         if (spec.evecs.shape != (n, len(spec.evals)) or len(rep.original) != n
+                or (len(shape.samples) and not 0 <= shape.samples.min() <= shape.samples.max() < n)
                 or (len(rep.nearest) and not 0 <= rep.nearest.min() <= rep.nearest.max() < n)):
             raise ValueError("inconsistent arrays")
         return shape
@@ -68,7 +70,8 @@ def store(cache_dir, key, shape):
             np.savez(fh, format=FORMAT, key=key, name=shape.name, vertices=s.vertices, faces=s.faces,
                      evals=s.evals, evecs=s.evecs, mass=s.mass, scale=s.scale,
                      descriptors=shape.descriptors, repair_nearest=shape.repair.nearest,
-                     repair_original=shape.repair.original, repair_notes="\n".join(shape.repair.notes))
+                     repair_original=shape.repair.original, repair_notes="\n".join(shape.repair.notes),
+                     samples=np.zeros(0, np.int64) if shape.samples is None else shape.samples)
         os.replace(tmp, os.path.join(cache_dir, key + ".npz"))
     except BaseException:
         try:

@@ -22,6 +22,9 @@ from .spectrum import Spectrum, spectrum
 log = logging.getLogger("sfop")
 
 DEFAULT_K = 200
+SAMPLE_THRESHOLD = 20000   # above this vertex count the refinement runs on samples
+DEFAULT_SAMPLES = 5000     # ... this many per shape
+PROBE_SAMPLES = 1000       # samples for the brief refinement of each candidate initial map
 DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {},
                 # robust initialisation: 8 candidate initial maps, chosen without ground truth
                 "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 3.0)]}
@@ -38,10 +41,23 @@ class Shape:
     descriptors: np.ndarray
     name: str = "mesh"
     repair: object = None
+    samples: np.ndarray = None
 
     def __post_init__(self):
         if self.repair is None:
             self.repair = identity_repair(self.spectrum.n_vertices)
+
+    def fps(self, n):
+        """The first ``n`` farthest-point samples of the (working) mesh.
+
+        Farthest-point sampling is greedy and deterministic, so the first n of a
+        longer run are the n-sample result: ``samples``, stored at prepare time,
+        serves every smaller request.
+        """
+        n = min(int(n), self.spectrum.n_vertices)
+        if self.samples is not None and len(self.samples) >= n:
+            return self.samples[:n]
+        return farthest_point_sampling(self.spectrum.vertices, n)
 
     @property
     def n_input(self):
@@ -98,8 +114,9 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
             hit.name = name
             return hit
     spec = spectrum(Vw, Fw, k=k, name=name, laplacian_kind=laplacian)
+    n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else PROBE_SAMPLES
     shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name,
-                  repair=rep)
+                  repair=rep, samples=farthest_point_sampling(spec.vertices, n_fps))
     if key is not None:
         try:
             cache.store(cache_dir, key, shape)
@@ -173,11 +190,11 @@ def orientation_ratio(C, Qa, Qb):
 
 
 def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
-                       n_samples=1000, nn_method="auto", targets=None):
+                       n_samples=None, nn_method="auto", targets=None):
     """Pick the best of several initial functional maps, without ground truth.
 
     Each candidate (k0, orientation weight) is solved exactly, refined briefly on
-    ``n_samples`` farthest-point samples (ZoomOut 20 -> 100) and scored: maps
+    ``n_samples`` (default 1,000) farthest-point samples (ZoomOut 20 -> 100) and scored: maps
     that preserve orientation (:func:`orientation_ratio` below 1/2) rank first,
     then the lowest orthogonality defect wins.
 
@@ -191,15 +208,16 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     use_comm = bool(w.get("commutativity", 0.1))
     ops = (fmap_operators(shape_a, kmax, descriptor_step, True, use_comm),
            fmap_operators(shape_b, kmax, descriptor_step, True, use_comm))
-    samples = (farthest_point_sampling(sa.vertices, n_samples),
-               farthest_point_sampling(sb.vertices, n_samples))
+    n_samples = n_samples or PROBE_SAMPLES
+    samples = (shape_a.fps(n_samples), shape_b.fps(n_samples))
     probe = get_schedule(PROBE)
+    ea, eb = (sa.evecs[samples[0]].astype(np.float32), sb.evecs[samples[1]].astype(np.float32))
     best, scores, cache = None, [], {}
     for k0, orient in candidates:
         C0 = initial_fmap(shape_a, shape_b, k0=k0, weights=w, orientation=orient, operators=ops,
                           terms_cache=cache)
         ia, ib = samples
-        p2p_s = ib[pointmap_from_fmap(C0, sa.evecs[ia], sb.evecs[ib], method=nn_method)]
+        p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
         _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False)
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
@@ -216,8 +234,6 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     return best[1], p2p, scores
 
 
-SAMPLE_THRESHOLD = 20000
-DEFAULT_SAMPLES = 5000
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
@@ -274,8 +290,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     t = time.perf_counter()
     subset = None
     if samples:
-        subset = (farthest_point_sampling(sa.spectrum.vertices, samples),
-                  farthest_point_sampling(sb.spectrum.vertices, samples))
+        subset = (sa.fps(samples), sb.fps(samples))
         log.info("refining on %d samples per shape", len(subset[0]))
     timings["sampling"] = time.perf_counter() - t
     t = time.perf_counter()

@@ -31,18 +31,22 @@ def nearest_neighbors(X, Y, method="auto"):
         return cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
     if method != "blas":
         raise ValueError(f"unknown nearest-neighbour method {method!r}")
-    # single precision halves the cost; distances are only compared, never returned
-    X32 = np.ascontiguousarray(X, dtype=np.float32)
-    Y = np.ascontiguousarray(Y, dtype=np.float32)
-    sq = np.einsum("ij,ij->i", Y, Y)
-    out = np.empty(len(X32), dtype=np.int64)
+    # single precision halves the cost; distances are only compared, never returned.
+    # |x - y|^2 - |x|^2 = [x, 1] . [-2y, |y|^2]: one matrix product per block, no
+    # elementwise passes over the block before the argmin
+    X = np.asarray(X, dtype=np.float32)
+    Y = np.asarray(Y, dtype=np.float32)
+    Xa = np.empty((len(X), X.shape[1] + 1), dtype=np.float32)
+    Xa[:, :-1] = X
+    Xa[:, -1] = 1.0
+    Ya = np.empty((len(Y), Y.shape[1] + 1), dtype=np.float32)
+    np.multiply(Y, -2.0, out=Ya[:, :-1])
+    Ya[:, -1] = np.einsum("ij,ij->i", Y, Y)
+    YaT = np.ascontiguousarray(Ya.T)
+    out = np.empty(len(X), dtype=np.int64)
     rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
-    for start in range(0, len(X32), rows):
-        block = X32[start:start + rows]
-        d2 = block @ Y.T
-        d2 *= -2.0
-        d2 += sq[None, :]
-        out[start:start + rows] = np.argmin(d2, axis=1)
+    for start in range(0, len(X), rows):
+        out[start:start + rows] = np.argmin(Xa[start:start + rows] @ YaT, axis=1)
     return out
 
 
@@ -50,10 +54,12 @@ def pointmap_from_fmap(C, evecs_a, evecs_b, method="auto"):
     """Point map a -> b from a functional map ``C`` (k_a, k_b).
 
     Each vertex x of a gets the vertex y of b whose row of ``Phi_b C^T`` is nearest
-    to the row x of ``Phi_a`` (ZoomOut convention).
+    to the row x of ``Phi_a`` (ZoomOut convention). float32 eigenvectors are used
+    as they are (the search runs in single precision anyway).
     """
     ka, kb = C.shape
-    return nearest_neighbors(evecs_a[:, :ka], evecs_b[:, :kb] @ C.T, method=method)
+    Y = evecs_b[:, :kb] @ np.asarray(C.T, dtype=evecs_b.dtype)
+    return nearest_neighbors(evecs_a[:, :ka], Y, method=method)
 
 
 def fmap_from_pointmap(p2p, evecs_a, mass_a, evecs_b, k_a=None, k_b=None):

@@ -93,6 +93,9 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         k_top = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
         Es = Ea[ia, :k_top]
         Gs = Es.T @ Es   # normal equations: leading blocks serve every smaller size
+    # single-precision copies for the nearest-neighbour searches, made once
+    nn_a = (Ea if ia is None else Ea[ia]).astype(np.float32)
+    nn_b = (Eb if ib is None else Eb[ib]).astype(np.float32)
     masks = {}
     C = None
     fixed = None  # (stage, size) at which the map stopped changing
@@ -110,19 +113,19 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             # average the map's functional map with the transpose of the reverse map's
             C_ab = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             if back is None:
-                back = pointmap_from_fmap(C_ab.T, Eb, Ea, method=nn_method)
+                back = pointmap_from_fmap(C_ab.T, nn_b, nn_a, method=nn_method)
             C_pi = 0.5 * (C_ab + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
             C = C_pi * masks[key]
-            new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
-            back = pointmap_from_fmap(C.T, Eb, Ea, method=nn_method)
+            new = pointmap_from_fmap(C, nn_a, nn_b, method=nn_method)
+            back = pointmap_from_fmap(C.T, nn_b, nn_a, method=nn_method)
         elif ia is None:
             C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             C = C_pi * masks[key]
-            new = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
+            new = pointmap_from_fmap(C, nn_a, nn_b, method=nn_method)
         else:
             C_pi = np.linalg.solve(Gs[:size, :size], Es[:, :size].T @ Eb[cur, :size])
             C = C_pi * masks[key]
-            new = ib[pointmap_from_fmap(C, Ea[ia], Eb[ib], method=nn_method)]
+            new = ib[pointmap_from_fmap(C, nn_a, nn_b, method=nn_method)]
         if np.array_equal(new, cur):
             fixed = key
         cur = new
