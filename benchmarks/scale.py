@@ -6,7 +6,7 @@ first, so the FAUST_r ground truth carries over by index. Each size: `sfop match
 (default preset, cold, process start to map written) under /usr/bin/time for wall
 time and peak memory, then `sfop eval` on the original ground-truth points.
 
-    python benchmarks/scale.py [--data ../shared/data] [--levels 0 1 2]
+    python benchmarks/scale.py [--data ../shared/data] [--levels 0 1 2] [--gt-every 5]
 """
 import argparse
 import os
@@ -32,6 +32,8 @@ def main():
     ap = argparse.ArgumentParser(description="sfop scale curve")
     ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
     ap.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--gt-every", type=int, default=1,
+                    help="evaluate on every N-th ground-truth point (the same points at every level)")
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     tmp = tempfile.mkdtemp()
@@ -49,11 +51,14 @@ def main():
         out = os.path.join(tmp, f"map_{level}.txt")
         tfile = os.path.join(tmp, "time.txt")
         subprocess.run(["/usr/bin/time", "-o", tfile, "-f", "%e %M", "sfop", "match",
-                        paths[0][0], paths[1][0], "-o", out], check=True)
+                        paths[0][0], paths[1][0], "-o", out, "--force", "-v"], check=True)
         wall, kb = open(tfile).read().split()[-2:]
-        ev = subprocess.run(["sfop", "eval", paths[0][0], paths[1][0], out,
-                             "--gt-a", os.path.join(root, "corres", "tr_reg_080.vts"),
-                             "--gt-b", os.path.join(root, "corres", "tr_reg_081.vts")],
+        gts = []
+        for name in ("tr_reg_080", "tr_reg_081"):
+            g = np.loadtxt(os.path.join(root, "corres", name + ".vts"), dtype=np.int64)[::args.gt_every]
+            gts.append(os.path.join(tmp, f"{name}_every{args.gt_every}.vts"))
+            np.savetxt(gts[-1], g, fmt="%d")
+        ev = subprocess.run(["sfop", "eval", paths[0][0], paths[1][0], out, "--gt-a", gts[0], "--gt-b", gts[1]],
                             check=True, capture_output=True, text=True).stdout
         print(f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {float(kb) / 1024:.0f} | "
               f"{float(ev.split()[3]):.2f} |", flush=True)

@@ -65,11 +65,11 @@ def main():
     for a, b in pairs:
         pa, pb = os.path.join(off, a + ".off"), os.path.join(off, b + ".off")
         m1, m2 = os.path.join(tmp, "pyfm.txt"), os.path.join(tmp, "sfop.txt")
-        ts, ms = timed(["sfop", "match", pa, pb, "-o", m2])
+        ts, ms = timed(["sfop", "match", pa, pb, "-o", m2, "--force"])
         tp, mp = timed([sys.executable, "-c", PYFM, pa, pb, m1])
         cache = os.path.join(tmp, "cache")
         subprocess.run(["sfop", "prepare", pa, pb, "--cache", cache], check=True)
-        tw, _ = timed(["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache])
+        tw, _ = timed(["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache, "--force"])
         ep, es = evaluate(pa, pb, m1, corres), evaluate(pa, pb, m2, corres)
         print(f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {ts:.1f} | {ms:.0f} | {es:.2f} | "
               f"{tp / ts:.1f}x | {tw:.1f} |", flush=True)
