@@ -1,6 +1,6 @@
 """Property and fuzz tests: malformed input ends in a clear one-line error or a valid
 result, never a traceback or a hang. Bounded example counts keep this under a minute."""
-import io as _io
+import contextlib
 import json
 import os
 import tempfile
@@ -75,6 +75,16 @@ def mutated(draw, seeds):
     return bytes(data)
 
 
+@contextlib.contextmanager
+def written(data, name):
+    """Path of a temporary file holding ``data`` (bytes), removed afterwards."""
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, name)
+        with open(path, "wb") as fh:
+            fh.write(data)
+        yield path
+
+
 def _one_line_error(exc):
     msg = str(exc)
     assert msg and "\n" not in msg, repr(msg)
@@ -99,10 +109,7 @@ def test_fuzz_mesh_readers(ext):
     @SETTINGS
     @given(mutated(SEEDS[ext]))
     def run(data):
-        with tempfile.TemporaryDirectory() as d:
-            path = os.path.join(d, "m" + ext)
-            with open(path, "wb") as fh:
-                fh.write(data)
+        with written(data, "m" + ext) as path:
             _check_read(path)
     run()
 
@@ -110,10 +117,7 @@ def test_fuzz_mesh_readers(ext):
 @SETTINGS
 @given(st.binary(max_size=300), st.sampled_from([".off", ".obj", ".ply", ".stl"]))
 def test_fuzz_random_bytes(data, ext):
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "m" + ext)
-        with open(path, "wb") as fh:
-            fh.write(data)
+    with written(data, "m" + ext) as path:
         _check_read(path)
 
 
@@ -121,10 +125,7 @@ def test_fuzz_random_bytes(data, ext):
 @given(mutated([OFF]))
 def test_fuzz_check_command(data):
     """`sfop check` on malformed files: exit 0 or 1, a report or one error line."""
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "m.off")
-        with open(path, "wb") as fh:
-            fh.write(data)
+    with written(data, "m.off") as path:
         r = CliRunner().invoke(main, ["check", path, "--json"])
         assert r.exception is None or isinstance(r.exception, SystemExit), r.output
         assert r.exit_code in (0, 1)
@@ -140,10 +141,7 @@ def test_fuzz_check_command(data):
 def test_fuzz_repair(data):
     """Whatever the reader accepts, repair gives a clean working mesh and a complete map back."""
     from sfop.repair import repair_mesh
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "m.off")
-        with open(path, "wb") as fh:
-            fh.write(data)
+    with written(data, "m.off") as path:
         got = _check_read(path)
     if got is None:
         return
@@ -222,10 +220,7 @@ def test_fuzz_filter_bank_dicts(d):
 @SETTINGS
 @given(st.one_of(JSON_ANY, st.binary(max_size=100)))
 def test_fuzz_filter_bank_files(obj):
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "bank.json")
-        with open(path, "wb") as fh:
-            fh.write(obj if isinstance(obj, bytes) else json.dumps(obj).encode())
+    with written(obj if isinstance(obj, bytes) else json.dumps(obj).encode(), "bank.json") as path:
         _check_schedule(path)
 
 
@@ -233,10 +228,7 @@ def test_fuzz_filter_bank_files(obj):
 @SETTINGS
 @given(mutated([b"0\n1\n2\n3\n"]))
 def test_fuzz_read_map(data):
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "map.txt")
-        with open(path, "wb") as fh:
-            fh.write(data)
+    with written(data, "map.txt") as path:
         try:
             p2p = sfop.read_map(path, 4, 4)
         except InputError as exc:
@@ -249,10 +241,7 @@ def test_fuzz_read_map(data):
 @given(mutated([b"a.off b.off\nc.off,d.off,name\n"]))
 def test_fuzz_pair_list(data):
     from sfop.batch import read_pairs
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "pairs.txt")
-        with open(path, "wb") as fh:
-            fh.write(data)
+    with written(data, "pairs.txt") as path:
         try:
             pairs = read_pairs(path)
         except InputError as exc:
