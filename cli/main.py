@@ -130,7 +130,7 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
                                      param_hint="--samples")
         samples = int(samples)
     res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples,
-                     laplacian=laplacian, parallel=True)
+                     laplacian=laplacian)
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:

@@ -152,11 +152,11 @@ def _child_logging(level):
     log.propagate = False
 
 
-def _prepare_both(a, b, opts, timings, parallel=False):
+def _prepare_both(a, b, opts, timings):
     """Prepare both shapes; two large uncached meshes are decomposed in parallel, the
     second in a child process (the eigensolver holds the GIL, so threads do not help)."""
     t = time.perf_counter()
-    if not parallel or isinstance(a, Shape) or isinstance(b, Shape) or _in_worker():
+    if isinstance(a, Shape) or isinstance(b, Shape) or _in_worker():
         out = []
         for label, mesh in (("a", a), ("b", b)):
             t = time.perf_counter()
@@ -302,7 +302,7 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
-          samples="auto", p2p_init=None, laplacian="auto", parallel=False):
+          samples="auto", p2p_init=None, laplacian="auto"):
     """Match mesh a to mesh b.
 
     Parameters
@@ -321,11 +321,6 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or :func:`select_initial_map`); skips the initial-map step.
 
-    parallel : compute two uncached spectra of meshes above 20,000 vertices at the
-        same time, the second in a spawned child process (the CLI does). Scripts that
-        turn it on need the ``if __name__ == "__main__":`` guard that spawned
-        processes require.
-
     Meshes with repairable defects (see :func:`sfop.repair.repair_mesh`) are
     matched on their working copies; ``p2p`` and ``p2p_init`` always index the
     input vertices.
@@ -343,7 +338,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     k0 = max([params["k"]] + [c["k"] for c in params.get("candidates") or []])
     need = max(schedule.k_max, k0, DEFAULT_K)
     opts = dict(k=k, k_default=need, k_min=k0, cache_dir=cache_dir, laplacian=laplacian)
-    sa, sb = _prepare_both(a, b, opts, timings, parallel)
+    sa, sb = _prepare_both(a, b, opts, timings)
     kk = min(sa.spectrum.k, sb.spectrum.k)
     if schedule.k_max > kk:
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, kk, kk)

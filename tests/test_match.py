@@ -93,7 +93,6 @@ def test_parallel_spectra_give_the_same_map(example_paths, monkeypatch):
     from sfop import pipeline
     ref = sfop.match(*example_paths, filters="zoomout")
     monkeypatch.setattr(pipeline, "PARALLEL_THRESHOLD", 0)    # the example pair counts as large
-    assert "spectra" not in sfop.match(*example_paths, filters="zoomout").timings   # off by default
-    par = sfop.match(*example_paths, filters="zoomout", parallel=True)
+    par = sfop.match(*example_paths, filters="zoomout")
     assert "spectra" in par.timings and "spectrum_a" not in par.timings
     np.testing.assert_array_equal(par.p2p, ref.p2p)
