@@ -125,71 +125,6 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
     return shape
 
 
-PARALLEL_THRESHOLD = 20000  # vertices above which two uncached spectra are computed in parallel
-
-
-def _as_arrays(mesh):
-    """(V, F, name) of a path or (V, F) tuple, read and validated once."""
-    if isinstance(mesh, (str, os.PathLike)):
-        V, F = io.read_mesh(mesh)
-        return V, F, os.fspath(mesh)
-    V, F = np.asarray(mesh[0], dtype=np.float64), np.asarray(mesh[1], dtype=np.int64)
-    io.validate_mesh(V, F, name="mesh")
-    return V, F, "mesh"
-
-
-def _in_worker():
-    import multiprocessing
-    return multiprocessing.current_process().daemon
-
-
-def _child_logging(level):
-    import sys
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("sfop: %(message)s"))
-    log.handlers[:] = [handler]
-    log.setLevel(level)
-    log.propagate = False
-
-
-def _prepare_both(a, b, opts, timings):
-    """Prepare both shapes; two large uncached meshes are decomposed in parallel, the
-    second in a child process (the eigensolver holds the GIL, so threads do not help)."""
-    t = time.perf_counter()
-    if isinstance(a, Shape) or isinstance(b, Shape) or _in_worker():
-        out = []
-        for label, mesh in (("a", a), ("b", b)):
-            t = time.perf_counter()
-            out.append(prepare(mesh, **opts))
-            timings[f"spectrum_{label}"] = time.perf_counter() - t
-        return out
-    (Va, Fa, na), (Vb, Fb, nb) = _as_arrays(a), _as_arrays(b)
-    big = max(len(Va), len(Vb)) > PARALLEL_THRESHOLD
-    if big and opts.get("cache_dir"):
-        from . import cache
-        big = not all(os.path.exists(os.path.join(opts["cache_dir"], cache.shape_key(
-            V, F, opts["k"] or max(min(opts["k_default"], len(V) - 1), opts["k_min"]),
-            100, opts["laplacian"]) + ".npz")) for V, F in ((Va, Fa), (Vb, Fb)))
-    if not big:
-        sa = prepare((Va, Fa), name=na, **opts)
-        timings["spectrum_a"] = time.perf_counter() - t
-        t = time.perf_counter()
-        sb = prepare((Vb, Fb), name=nb, **opts)
-        timings["spectrum_b"] = time.perf_counter() - t
-        return sa, sb
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    log.info("computing the two spectra in parallel")
-    level = log.getEffectiveLevel()
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_child_logging, initargs=(level,)) as ex:
-        fut = ex.submit(prepare, (Vb, Fb), name=nb, **opts)
-        sa = prepare((Va, Fa), name=na, **opts)
-        sb = fut.result()
-    timings["spectra"] = time.perf_counter() - t
-    return sa, sb
-
-
 def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True):
     """Reduced operators of a shape for the initial map: P (k0, d), X and Q (d, k0, k0).
 
@@ -337,8 +272,13 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     params.update(init or {})
     k0 = max([params["k"]] + [c["k"] for c in params.get("candidates") or []])
     need = max(schedule.k_max, k0, DEFAULT_K)
-    opts = dict(k=k, k_default=need, k_min=k0, cache_dir=cache_dir, laplacian=laplacian)
-    sa, sb = _prepare_both(a, b, opts, timings)
+    shapes = []
+    for label, mesh in (("a", a), ("b", b)):
+        t = time.perf_counter()
+        shapes.append(prepare(mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir,
+                              laplacian=laplacian))
+        timings[f"spectrum_{label}"] = time.perf_counter() - t
+    sa, sb = shapes
     kk = min(sa.spectrum.k, sb.spectrum.k)
     if schedule.k_max > kk:
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, kk, kk)

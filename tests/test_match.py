@@ -87,12 +87,3 @@ def test_scale_and_translation_do_not_change_the_map(example_paths, scale):
     ref = sfop.match((Va, Fa), (Vb, Fb), "meyer").p2p
     moved = sfop.match((Va * scale + 7.0, Fa), (Vb * scale - 3.0, Fb), "meyer").p2p
     assert (moved != ref).mean() < 0.001
-
-
-def test_parallel_spectra_give_the_same_map(example_paths, monkeypatch):
-    from sfop import pipeline
-    ref = sfop.match(*example_paths, filters="zoomout")
-    monkeypatch.setattr(pipeline, "PARALLEL_THRESHOLD", 0)    # the example pair counts as large
-    par = sfop.match(*example_paths, filters="zoomout")
-    assert "spectra" in par.timings and "spectrum_a" not in par.timings
-    np.testing.assert_array_equal(par.p2p, ref.p2p)
