@@ -136,12 +136,11 @@ def _pair_error(pair, p2p):
     cache = _WORKER["geodesics"]
     geo = cache.get(pair.target)
     if geo is None:
-        sp_ = _prepared(pair.target)
-        from .io import read_mesh
-        V, F = read_mesh(pair.target)
-        if sp_.repair.changed:
+        target = _prepared(pair.target)
+        if target.repair.changed:
             raise InputError(f"{pair.target}: ground-truth error needs a mesh without repairs")
-        geo = HeatGeodesics(V, F)
+        # the unit-area working mesh: the sqrt-area error does not depend on the scale
+        geo = HeatGeodesics(target.spectrum.vertices, target.spectrum.faces)
         if len(cache) >= 8:
             cache.pop(next(iter(cache)))
         cache[pair.target] = geo

@@ -1,24 +1,8 @@
 """Mesh check: the facts that decide whether a mesh is fit for matching."""
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from .io import n_components, prescale
-
-
-def _edge_table(F):
-    """Undirected edges (e, 2), the face of each corner-edge, and its edge id."""
-    directed = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    und = np.sort(directed, axis=1)
-    edges, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
-    return edges, inv.reshape(-1), counts
-
-
-def _components(n, pairs):
-    if len(pairs) == 0:
-        return np.arange(n)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    return connected_components(g, directed=False)[1]
+from .repair import weld_classes, edge_table, pair_components, repeats_vertex
 
 
 def mesh_report(V, F):
@@ -38,7 +22,7 @@ def mesh_report(V, F):
     used = np.zeros(n, bool)
     used[Fv.ravel()] = True
     r["unreferenced_vertices"] = int((~used).sum())
-    repeat = (Fv[:, 0] == Fv[:, 1]) | (Fv[:, 1] == Fv[:, 2]) | (Fv[:, 0] == Fv[:, 2])
+    repeat = repeats_vertex(Fv)
     Vs = np.where(finite[:, None], V, 0.0)
     if finite.any():   # O(1) units so that areas neither overflow nor underflow
         P, _, s0 = prescale(Vs[finite])
@@ -53,21 +37,20 @@ def mesh_report(V, F):
     r["faces_repeating_a_vertex"] = int(repeat.sum())
     r["duplicated_vertices"] = int(n - len(np.unique(V[finite], axis=0)) - (~finite).sum()) if n else 0
     if r["duplicated_vertices"] and len(Fv) and finite.all():
-        from .repair import _weld_classes
-        r["welded_vertices"] = int((_weld_classes(V, Fv) != np.arange(n)).sum())
+        r["welded_vertices"] = int((weld_classes(V, Fv) != np.arange(n)).sum())
     else:
         r["welded_vertices"] = 0
     r["duplicated_faces"] = int(len(Fv) - len(np.unique(np.sort(Fv, axis=1), axis=0))) if len(Fv) else 0
     r["area"] = float(area.sum() * s0 * s0)
     good = Fv[~repeat]
     if len(good):
-        edges, inv, counts = _edge_table(good)
+        edges, inv, counts = edge_table(good)
         r["edges"] = int(len(edges))
         r["boundary_edges"] = int((counts == 1).sum())
         r["non_manifold_edges"] = int((counts > 2).sum())
         bnd = edges[counts == 1]
         if len(bnd):
-            comp = _components(n, bnd)
+            comp = pair_components(n, bnd)
             r["boundary_loops"] = int(len(np.unique(comp[np.unique(bnd.ravel())])))
         else:
             r["boundary_loops"] = 0
@@ -86,7 +69,7 @@ def mesh_report(V, F):
             p2 = (good[f2] == v[:, None]).argmax(axis=1)
             links.append(np.c_[f1 + mg * p1, f2 + mg * p2])
         links = np.concatenate(links)
-        comp = _components(3 * mg, links)
+        comp = pair_components(3 * mg, links)
         vert_of_corner = np.concatenate([good[:, 0], good[:, 1], good[:, 2]])
         fans = np.unique(np.c_[vert_of_corner, comp], axis=0)[:, 0]
         r["non_manifold_vertices"] = int((np.bincount(fans, minlength=n) > 1).sum())

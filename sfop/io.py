@@ -325,8 +325,9 @@ def write_map(path, p2p, one_based=False):
 def read_index_table(path, what="index file", max_columns=2):
     """Integer table from a text file: one row per non-empty line, ``#`` comments.
 
-    Returns an (r, c) int64 array (c <= ``max_columns``, the same on every row).
-    Errors name the file and the line (``InputError``).
+    Returns ``(table, lines)``: the (r, c) int64 table (c <= ``max_columns``, the
+    same on every row) and the (r,) file line number of each row. Errors name the
+    file and the line (``InputError``).
     """
     path = os.fspath(path)
     try:

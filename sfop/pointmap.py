@@ -74,10 +74,9 @@ def _cell_adjacency(faces, cell, n_cells):
     import scipy.sparse as sp
     u = cell[faces[:, [0, 1, 2]].ravel()]
     v = cell[faces[:, [1, 2, 0]].ravel()]
-    ones = np.ones(len(u) + n_cells, dtype=np.float32)
     i = np.r_[u, v, np.arange(n_cells)]
     j = np.r_[v, u, np.arange(n_cells)]
-    A = sp.coo_matrix((np.r_[ones, ones[:len(u)]], (i, j)), shape=(n_cells, n_cells)).tocsr()
+    A = sp.coo_matrix((np.ones(len(i), dtype=np.float32), (i, j)), shape=(n_cells, n_cells)).tocsr()
     A.data[:] = 1.0
     return A
 
@@ -110,19 +109,14 @@ def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
     cand = ((Aa @ T) @ Ab) @ member            # (Sa, n_b): candidate vertices of b per cell of a
     cand = cand.tocsr()
     cand.sort_indices()
-    Xa = np.ascontiguousarray(spec_a.evecs[:, :ka], dtype=np.float32)
-    Yb = np.ascontiguousarray(spec_b.evecs[:, :kb] @ C.T, dtype=np.float32)
-    sq = np.einsum("ij,ij->i", Yb, Yb)
+    Xa = spec_a.evecs[:, :ka].astype(np.float32)
+    Yb = (spec_b.evecs[:, :kb] @ C.T).astype(np.float32)
     order = np.argsort(cell_a, kind="stable")
     bounds = np.searchsorted(cell_a[order], np.arange(Sa + 1))
     out = np.empty(len(cell_a), dtype=np.int64)
-    for c in range(Sa):
+    for c in range(Sa):  # one small search per cell (samples, not vertices)
         rows = order[bounds[c]:bounds[c + 1]]
-        if len(rows) == 0:
-            continue
-        js = cand.indices[cand.indptr[c]:cand.indptr[c + 1]]
-        d2 = Xa[rows] @ Yb[js].T
-        d2 *= -2.0
-        d2 += sq[js][None, :]
-        out[rows] = js[np.argmin(d2, axis=1)]
+        if len(rows):
+            js = cand.indices[cand.indptr[c]:cand.indptr[c + 1]]
+            out[rows] = js[nearest_neighbors(Xa[rows], Yb[js], method="blas")]
     return out

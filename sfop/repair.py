@@ -52,13 +52,36 @@ class Repair:
         return target.original[np.asarray(p2p_work)[self.nearest]]
 
 
+def repeats_vertex(F):
+    """(m,) bool: faces that name one vertex twice."""
+    return (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
+
+
+def edge_table(F):
+    """Undirected edges (e, 2) sorted per row, the edge id of each corner-edge
+    (3m,: all (0,1) edges, then (1,2), then (2,0)), and each edge's face count."""
+    und = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    edges, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
+    return edges, inv.reshape(-1), counts
+
+
+def pair_components(n, pairs):
+    """Connected-component label (n,) of the graph on n nodes with edges ``pairs`` (p, 2)."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    if len(pairs) == 0:
+        return np.arange(n)
+    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(g, directed=False)[1]
+
+
 def identity_repair(n):
     """The record of a mesh that needed no repair."""
     idx = np.arange(n, dtype=np.int64)
     return Repair(nearest=idx, original=idx.copy(), notes=[])
 
 
-def _weld_classes(V, F):
+def weld_classes(V, F):
     """Representative (lowest index) of each vertex's weld class, (n,) int64.
 
     Two vertices at exactly the same position are welded only when that repairs
@@ -67,15 +90,12 @@ def _weld_classes(V, F):
     discontinuities). Coincident vertices in the interior of the surface are
     distinct points that touch (a hand resting on a thigh) and stay apart.
     """
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
     n = len(V)
     _, pos, counts = np.unique(V, axis=0, return_inverse=True, return_counts=True)
     pos = pos.ravel()
     if (counts == 1).all():
         return np.arange(n, dtype=np.int64)
-    e = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    e, ecount = np.unique(e, axis=0, return_counts=True)
+    e, _, ecount = edge_table(F)
     links = [e[pos[e[:, 0]] == pos[e[:, 1]]]]            # collapsed edges
     boundary = np.zeros(n, dtype=bool)
     boundary[e[ecount == 1].ravel()] = True
@@ -85,11 +105,10 @@ def _weld_classes(V, F):
         order = idx[np.argsort(pos[idx], kind="stable")]
         same = pos[order[1:]] == pos[order[:-1]]
         links.append(np.c_[order[:-1][same], order[1:][same]])
-    links = np.concatenate(links) if links else np.zeros((0, 2), dtype=np.int64)
+    links = np.concatenate(links)
     if len(links) == 0:
         return np.arange(n, dtype=np.int64)
-    g = sp.coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(n, n))
-    _, label = connected_components(g, directed=False)
+    label = pair_components(n, links)
     first = np.full(label.max() + 1, n, dtype=np.int64)
     np.minimum.at(first, label, np.arange(n))
     return first[label]
@@ -99,7 +118,7 @@ def repair_mesh(V, F, name="mesh", weld=True):
     """Working copy of (V, F) fit for a Laplacian, and its :class:`Repair` record.
 
     Repairs, each logged once: exactly coincident vertices welded where they
-    share an edge or both lie on a boundary (``weld``, see :func:`_weld_classes`),
+    share an edge or both lie on a boundary (``weld``, see :func:`weld_classes`),
     faces that repeat a vertex dropped, faces listed twice (either orientation)
     kept once, unreferenced vertices left out of the working mesh (they take the
     map of the nearest working vertex). Geometric degeneracy (zero-area faces
@@ -115,12 +134,12 @@ def repair_mesh(V, F, name="mesh", weld=True):
     notes = []
     rep = np.arange(n, dtype=np.int64)           # input vertex -> representative input vertex
     if weld and n:
-        rep = _weld_classes(V, F)
+        rep = weld_classes(V, F)
         n_welded = int((rep != np.arange(n)).sum())
         if n_welded:
             notes.append(f"welded {n_welded} duplicated vertices")
     Fw = rep[F]
-    bad = (Fw[:, 0] == Fw[:, 1]) | (Fw[:, 1] == Fw[:, 2]) | (Fw[:, 0] == Fw[:, 2])
+    bad = repeats_vertex(Fw)
     if bad.any():
         Fw = Fw[~bad]
         notes.append(f"dropped {int(bad.sum())} faces that repeat a vertex")
