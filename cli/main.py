@@ -101,12 +101,15 @@ def main():
                    "source through the map) into this folder, for MeshLab or Blender.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
+@click.option("--unflip/--no-unflip", default=True, show_default=True,
+              help="Look for a part of the map that is left/right mirrored (a partial symmetric "
+                   "flip) and undo it through the shapes' self-symmetries.")
 @_force_option
 @_laplacian_option
 @_verbosity
 @_user_errors
 def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, colored_dir,
-              fmap_out, force, laplacian, verbose, quiet):
+              fmap_out, unflip, force, laplacian, verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -130,7 +133,7 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
                                      param_hint="--samples")
         samples = int(samples)
     res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples,
-                     laplacian=laplacian)
+                     laplacian=laplacian, unflip=unflip)
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:

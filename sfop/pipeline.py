@@ -17,6 +17,7 @@ from .pointmap import pointmap_from_fmap
 from .refine import refine
 from .repair import identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
+from .symmetry import flip_region, map_stretch, orientation_field
 from .spectrum import Spectrum, spectrum
 
 log = logging.getLogger("sfop")
@@ -25,6 +26,9 @@ DEFAULT_K = 200
 SAMPLE_THRESHOLD = 20000   # above this vertex count the refinement runs on samples
 DEFAULT_SAMPLES = 5000     # ... this many per shape
 PROBE_SAMPLES = 1000       # samples for the brief refinement of each candidate initial map
+FLIP_SHARE = 0.03          # a mirrored part above this share of a's area is looked at,
+FLIP_KEEP = 0.05           # and its correction kept if it leaves at most this share, and half,
+FLIP_STRETCH = 0.97        # and if it shortens the image edges to this fraction at least
 DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {},
                 # robust initialisation: 8 candidate initial maps, chosen without ground truth
                 "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 3.0)]}
@@ -42,6 +46,7 @@ class Shape:
     name: str = "mesh"
     repair: object = None
     samples: np.ndarray = None
+    symmetry: np.ndarray = None   # self-symmetry map, computed when first needed
 
     def __post_init__(self):
         if self.repair is None:
@@ -190,7 +195,7 @@ def orientation_ratio(C, Qa, Qb):
 
 
 def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
-                       n_samples=None, nn_method="auto", targets=None):
+                       n_samples=None, nn_method="auto", targets=None, reversing=False):
     """Pick the best of several initial functional maps, without ground truth.
 
     Each candidate (k0, orientation weight) is solved exactly, refined briefly on
@@ -201,6 +206,8 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     Returns ``(C0, p2p, scores)``: the winner's initial map, its refined point
     map (dense, or with ``targets=(idx_a, idx_b)`` for the vertices idx_a only,
     searched among idx_b), and the list of (k0, orientation, score).
+    With ``reversing``, orientation-reversing maps rank first instead (for
+    self-symmetries: the candidates' orientation weights should then be negative).
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
     kmax = min(max(c[0] for c in candidates), sa.k, sb.k)
@@ -221,7 +228,7 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
         _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False)
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
-        flipped = orientation_ratio(C, ops[0][2], ops[1][2]) > 0.5
+        flipped = (orientation_ratio(C, ops[0][2], ops[1][2]) > 0.5) != reversing
         score = (flipped, orthogonality_defect(C))
         scores.append((k0, orient) + score)
         if best is None or score < best[0]:
@@ -235,9 +242,75 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
 
 
 
+def symmetry_map(shape, nn_method="auto"):
+    """Intrinsic self-symmetry of a shape (n,) (left/right for a body), memoised on it.
+
+    The orientation-reversing self map chosen by :func:`select_initial_map`
+    among the default candidates with their orientation weights negated. On a
+    shape with no such symmetry it is just the least bad reversing map; callers
+    must check what they gain from it.
+    """
+    if shape.symmetry is None:
+        cands = [(c["k"], -abs(c["orientation"])) for c in DEFAULT_INIT["candidates"]]
+        _, S, _ = select_initial_map(shape, shape, cands, nn_method=nn_method, reversing=True)
+        shape.symmetry = S
+    return shape.symmetry
+
+
+def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None,
+                  share=FLIP_SHARE, keep=FLIP_KEEP, stretch=FLIP_STRETCH):
+    """Undo a partial left/right flip of a refined map (working-mesh indices).
+
+    Where the :func:`sfop.symmetry.orientation_field` of ``p2p`` is negative on
+    more than ``share`` of a's area, two candidates replace the map there: composed
+    with b's self-symmetry after it, or with a's before it. Each is refined with
+    ``schedule`` and measured again. The least mirrored candidate replaces the map
+    if it is mirrored on at most ``keep`` of the area and on at most half of what the
+    input was, and if its :func:`sfop.symmetry.map_stretch` is at most ``stretch``
+    times the input's. The last test tells a real flip from a part that is only
+    mirrored within itself (a foot or a hand reversed in place, a small error):
+    undoing a flip removes the seam where the map jumped from one side to the
+    other, so the image edges get shorter; "correcting" a part mirrored in place
+    sends it to the other side and opens such a seam.
+
+    Returns ``(p2p, C or None, info)``; info holds the shares measured and
+    ``corrected_with`` ("a", "b" or "none").
+    """
+    sa, sb = shape_a.spectrum, shape_b.spectrum
+    R, base = flip_region(orientation_field(sa, sb, p2p), sa.mass)
+    info = {"mirrored_share": base, "corrected_with": "none"}
+    if base <= share:
+        return p2p, None, info
+    best = (min(keep, 0.5 * base), p2p, None, "none")
+    base_stretch = map_stretch(sa, sb, p2p)
+    for side in ("b", "a"):
+        q = p2p.copy()
+        if side == "b":
+            q[R] = symmetry_map(shape_b, nn_method)[p2p[R]]
+        else:
+            q[R] = p2p[symmetry_map(shape_a, nn_method)[R]]
+        q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples)
+        _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
+        info[f"mirrored_share_{side}"] = s
+        info[f"stretch_ratio_{side}"] = map_stretch(sa, sb, q) / base_stretch
+        if s <= best[0] and info[f"stretch_ratio_{side}"] <= stretch:
+            best = (s, q, C, side)
+        if best[3] == side and s <= 0.2 * share:
+            break   # clean enough: the other side's symmetry is not needed
+    if best[3] == "none":
+        log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
+                 "helps (mirrored %s, stretch ratio %s)", 100 * base,
+                 "/".join(f"{100 * v:.1f}%" for k_, v in info.items() if k_.startswith("mirrored_share_")),
+                 "/".join(f"{v:.2f}" for k_, v in info.items() if k_.startswith("stretch_ratio_")))
+    else:
+        log.info("mirrored part on %.1f%% of the source's area; corrected with the symmetry "
+                 "of %s: %.1f%% left", 100 * base, best[3], 100 * best[0])
+    info["corrected_with"] = best[3]
+    return best[1], best[2], info
+
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
-          samples="auto", p2p_init=None, laplacian="auto"):
+          samples="auto", p2p_init=None, laplacian="auto", unflip=True):
     """Match mesh a to mesh b.
 
     Parameters
@@ -255,6 +328,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         final point map is always dense.
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or :func:`select_initial_map`); skips the initial-map step.
+    unflip : look for a partly mirrored map after refinement and correct it
+        (:func:`correct_flips`); costs nothing when the map is consistent.
 
     Meshes with repairable defects (see :func:`sfop.repair.repair_mesh`) are
     matched on their working copies; ``p2p`` and ``p2p_init`` always index the
@@ -315,7 +390,12 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     timings["init"] = time.perf_counter() - t
     t = time.perf_counter()
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
-    p2p = sa.repair.pull_map(p2p, sb.repair)
     timings["refine"] = time.perf_counter() - t
+    if unflip:
+        t = time.perf_counter()
+        p2p, C_fix, _ = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method, samples=subset)
+        C = C if C_fix is None else C_fix
+        timings["unflip"] = time.perf_counter() - t
+    p2p = sa.repair.pull_map(p2p, sb.repair)
     timings["total"] = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings)

@@ -1,0 +1,118 @@
+"""Partial left/right flips: the orientation field finds them, correct_flips undoes them."""
+import os
+import sys
+
+import numpy as np
+import pytest
+
+import sfop
+from sfop.pipeline import correct_flips, symmetry_map
+from sfop.symmetry import face_orientation, flip_region, map_stretch, orientation_field
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
+from make_pair import icosphere  # noqa: E402
+
+# a blob symmetric under x -> -x (the icosphere's vertex set is), and nothing else
+LOBES = [((0.0, 0.0, 1.0), 0.8, 0.35), ((0.8, 0.3, -0.5), 0.6, 0.3), ((-0.8, 0.3, -0.5), 0.6, 0.3),
+         ((0.0, -1.0, -0.2), 0.4, 0.3), ((0.5, -0.3, 0.8), 0.3, 0.3), ((-0.5, -0.3, 0.8), 0.3, 0.3)]
+
+
+def symmetric_blob(level=4):
+    V, F = icosphere(level)
+    r = np.ones(len(V))
+    for d, h, w in LOBES:
+        d = np.asarray(d) / np.linalg.norm(d)
+        r += h * np.exp(-(1 - V @ d) / w ** 2 * 2)
+    return V * r[:, None], F
+
+
+def mirror_index(V):
+    """Vertex i -> the vertex at the mirrored position (exact on the icosphere)."""
+    from scipy.spatial import cKDTree
+    W = V * np.array([-1.0, 1.0, 1.0])
+    d, j = cKDTree(V).query(W)
+    assert d.max() < 1e-9
+    return j
+
+
+@pytest.fixture(scope="module")
+def pair():
+    V, F = symmetric_blob()
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(len(V))            # b = a with its vertices shuffled
+    inv = np.argsort(perm)
+    Vb, Fb = V[perm], inv[F]
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((Vb, Fb), k=60)
+    return A, B, inv, mirror_index(V), V
+
+
+def test_identity_keeps_and_mirror_reverses_every_face(mesh_a):
+    V, F = mesh_a[0], mesh_a[1]
+    ident = np.arange(len(V))
+    assert np.all(face_orientation(V, F, V, F, ident) == 1)
+    # a mirror image, with its faces re-wound so that it is outward-oriented again:
+    # the index map onto it reverses orientation everywhere
+    Vm, Fm = V * np.array([-1.0, 1.0, 1.0]), F[:, ::-1]
+    assert np.all(face_orientation(V, F, Vm, Fm, ident) == -1)
+    # two corners on one vertex: no orientation
+    p = ident.copy()
+    p[F[0, 1]] = p[F[0, 0]]
+    assert face_orientation(V, F, V, F, p)[0] == 0
+
+
+def test_field_marks_the_mirrored_part(pair):
+    A, B, truth, S, V = pair
+    good = truth
+    assert flip_region(orientation_field(A.spectrum, B.spectrum, good), A.spectrum.mass)[1] == 0.0
+    part = V[:, 2] > 0.3                    # the upper part mapped through the mirror
+    bad = truth.copy()
+    bad[part] = truth[S[part]]
+    R, share = flip_region(orientation_field(A.spectrum, B.spectrum, bad), A.spectrum.mass)
+    true_share = A.spectrum.mass[part].sum()
+    assert abs(share - true_share) < 0.35 * true_share
+    assert (R == part).mean() > 0.9
+    # the seam where the mirrored part meets the rest lengthens the image edges
+    sa, sb = A.spectrum, B.spectrum
+    assert abs(map_stretch(sa, sb, good) - 1) < 0.1
+    assert map_stretch(sa, sb, bad) > 1.1 * map_stretch(sa, sb, good)
+
+
+def test_symmetry_map_is_the_mirror(pair):
+    A, _, _, S, V = pair
+    found = symmetry_map(A)
+    assert np.linalg.norm(V[found] - V[S], axis=1).mean() < 0.05 * np.ptp(V[:, 0])
+    assert A.symmetry is found               # memoised
+
+
+def test_correct_flips_undoes_a_partial_flip(pair):
+    A, B, truth, S, V = pair
+    part = V[:, 2] > 0.3
+    bad = truth.copy()
+    bad[part] = truth[S[part]]
+    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 60, "step": 10}}]})
+    Vb = B.spectrum.vertices
+    err = (lambda p: np.linalg.norm(Vb[p] - Vb[truth], axis=1).mean())
+    fixed, C, info = correct_flips(A, B, bad, sched)
+    assert info["corrected_with"] in ("a", "b") and C is not None
+    assert info["mirrored_share"] > 0.1
+    assert err(fixed) < 0.1 * err(bad)
+    # a consistent map is returned as it is, with no work
+    same, C2, info2 = correct_flips(A, B, truth, sched)
+    assert same is truth and C2 is None and info2["corrected_with"] == "none"
+
+
+def test_faust_partial_flip_is_undone(faust_dir):
+    """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
+    left/right swapped; correct_flips finds the part and the corrected map is right."""
+    def load(name):
+        V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))[:2]
+        gt = np.loadtxt(os.path.join(faust_dir, "corres", name + ".vts"), dtype=np.int64) - 1
+        return V, F, gt
+    Va, Fa, ga = load("tr_reg_089")
+    Vb, Fb, gb = load("tr_reg_094")
+    A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
+    err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
+    raw = sfop.match(A, B, unflip=False).p2p
+    fixed = sfop.match(A, B).p2p
+    assert err(raw) > 0.08          # the flip: Euclidean error above 8 (x100)
+    assert err(fixed) < 0.04        # undone: below 4
