@@ -3,7 +3,8 @@
 Data flow, one module per step::
 
     io.read_mesh -> spectrum.spectrum -> descriptors.wks -> fmap.descriptor_fmap
-    -> pointmap.pointmap_from_fmap -> refine.refine (filters.Schedule) -> io.write_map
+    -> pointmap.pointmap_from_fmap -> refine.refine (filters.Schedule)
+    -> symmetry.orientation_field / pipeline.correct_flips (partial flips) -> io.write_map
 
 ``pipeline.match`` runs it all.
 """
@@ -16,7 +17,8 @@ from .pointmap import nearest_neighbors, pointmap_from_fmap, fmap_from_pointmap
 from .filters import (Schedule, Stage, load_schedule, load_preset, preset_names,
                       get_schedule, meyer, heat, jacobi_basis, pcd_coefficients)
 from .refine import sfop_mask, refine
-from .pipeline import Shape, MatchResult, prepare, initial_fmap, match
+from .symmetry import orientation_field, map_stretch
+from .pipeline import Shape, MatchResult, prepare, initial_fmap, match, correct_flips, symmetry_map
 
 __all__ = [
     "InputError", "MeshError", "FilterBankError", "SpectrumError",
@@ -25,7 +27,8 @@ __all__ = [
     "nearest_neighbors", "pointmap_from_fmap", "fmap_from_pointmap",
     "Schedule", "Stage", "load_schedule", "load_preset", "preset_names", "get_schedule",
     "meyer", "heat", "jacobi_basis", "pcd_coefficients", "sfop_mask", "refine",
-    "Shape", "MatchResult", "prepare", "initial_fmap", "match",
+    "orientation_field", "map_stretch",
+    "Shape", "MatchResult", "prepare", "initial_fmap", "match", "correct_flips", "symmetry_map",
 ]
 
 __version__ = "0.1.0"

@@ -26,9 +26,11 @@ DEFAULT_K = 200
 SAMPLE_THRESHOLD = 20000   # above this vertex count the refinement runs on samples
 DEFAULT_SAMPLES = 5000     # ... this many per shape
 PROBE_SAMPLES = 1000       # samples for the brief refinement of each candidate initial map
-FLIP_SHARE = 0.03          # a mirrored part above this share of a's area is looked at,
-FLIP_KEEP = 0.05           # and its correction kept if it leaves at most this share, and half,
+SYMMETRY_CANDIDATES = [(k, -o) for k in (6, 10, 15, 20, 30) for o in (1.0, 3.0)]
+FLIP_SHARE = 0.03          # a mirrored part above this share of a's area is looked at; a
+                           # correction is kept if it halves that share
 FLIP_STRETCH = 0.97        # and if it shortens the image edges to this fraction at least
+FLIP_ROUNDS = 2            # corrections in a row at most (a second part may be left)
 DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {},
                 # robust initialisation: 8 candidate initial maps, chosen without ground truth
                 "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 3.0)]}
@@ -47,6 +49,7 @@ class Shape:
     repair: object = None
     samples: np.ndarray = None
     symmetry: np.ndarray = None   # self-symmetry map, computed when first needed
+    operators: dict = None        # descriptor_step -> (P, X, Q) of fmap_operators, largest k0
 
     def __post_init__(self):
         if self.repair is None:
@@ -122,6 +125,8 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
     n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else PROBE_SAMPLES
     shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies), name=name,
                   repair=rep, samples=farthest_point_sampling(spec.vertices, n_fps))
+    # the initial map's per-shape operators, at the largest default candidate size
+    fmap_operators(shape, max(c["k"] for c in DEFAULT_INIT["candidates"]), DEFAULT_INIT["descriptor_step"])
     if key is not None:
         try:
             cache.store(cache_dir, key, shape)
@@ -133,15 +138,27 @@ def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=
 def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True):
     """Reduced operators of a shape for the initial map: P (k0, d), X and Q (d, k0, k0).
 
-    Sub-blocks ``[:k, :k]`` are the operators for any smaller size k.
+    Sub-blocks ``[:k, :k]`` are the operators for any smaller size k. They are a
+    property of the shape alone, so they are memoised on it (and stored in its
+    cache entry, see :func:`prepare`): the largest size asked for is kept and
+    smaller requests are sliced from it. ``orientation`` / ``commutativity``
+    False return None for Q / X.
     """
     sp_ = shape.spectrum
-    E = sp_.evecs[:, :k0]
-    D = shape.descriptors[:, ::descriptor_step]
-    P = (E * sp_.mass[:, None]).T @ D
-    X = multiplication_operators(E, sp_.mass, D) if commutativity else None
-    Q = orientation_operators(sp_.vertices, sp_.faces, E, D) if orientation else None
-    return P, X, Q
+    k0 = min(int(k0), sp_.k)
+    memo = shape.operators if shape.operators is not None else {}
+    hit = memo.get(descriptor_step)
+    if hit is None or hit[0].shape[0] < k0:
+        E = sp_.evecs[:, :k0]
+        D = shape.descriptors[:, ::descriptor_step]
+        P = (E * sp_.mass[:, None]).T @ D
+        X = multiplication_operators(E, sp_.mass, D)
+        Q = orientation_operators(sp_.vertices, sp_.faces, E, D)
+        memo[descriptor_step] = hit = (P, X, Q)
+        shape.operators = memo
+    P, X, Q = hit
+    return (P[:k0], X[:, :k0, :k0] if commutativity else None,
+            Q[:, :k0, :k0] if orientation else None)
 
 
 def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orientation=1.0,
@@ -246,27 +263,27 @@ def symmetry_map(shape, nn_method="auto"):
     """Intrinsic self-symmetry of a shape (n,) (left/right for a body), memoised on it.
 
     The orientation-reversing self map chosen by :func:`select_initial_map`
-    among the default candidates with their orientation weights negated. On a
+    among :data:`SYMMETRY_CANDIDATES` (smaller spectral sizes than for a pair: on
+    FAUST_r the pair pool finds the mirror of 15 of 20 shapes, this one 18). On a
     shape with no such symmetry it is just the least bad reversing map; callers
     must check what they gain from it.
     """
     if shape.symmetry is None:
-        cands = [(c["k"], -abs(c["orientation"])) for c in DEFAULT_INIT["candidates"]]
-        _, S, _ = select_initial_map(shape, shape, cands, nn_method=nn_method, reversing=True)
+        _, S, _ = select_initial_map(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method,
+                                     reversing=True)
         shape.symmetry = S
     return shape.symmetry
 
 
 def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None,
-                  share=FLIP_SHARE, keep=FLIP_KEEP, stretch=FLIP_STRETCH):
+                  share=FLIP_SHARE, stretch=FLIP_STRETCH):
     """Undo a partial left/right flip of a refined map (working-mesh indices).
 
     Where the :func:`sfop.symmetry.orientation_field` of ``p2p`` is negative on
     more than ``share`` of a's area, two candidates replace the map there: composed
     with b's self-symmetry after it, or with a's before it. Each is refined with
     ``schedule`` and measured again. The least mirrored candidate replaces the map
-    if it is mirrored on at most ``keep`` of the area and on at most half of what the
-    input was, and if its :func:`sfop.symmetry.map_stretch` is at most ``stretch``
+    if it is mirrored on at most half of the area the input was, and if its :func:`sfop.symmetry.map_stretch` is at most ``stretch``
     times the input's. The last test tells a real flip from a part that is only
     mirrored within itself (a foot or a hand reversed in place, a small error):
     undoing a flip removes the seam where the map jumped from one side to the
@@ -281,7 +298,7 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     info = {"mirrored_share": base, "corrected_with": "none"}
     if base <= share:
         return p2p, None, info
-    best = (min(keep, 0.5 * base), p2p, None, "none")
+    best = (0.5 * base, p2p, None, "none")
     base_stretch = map_stretch(sa, sb, p2p)
     for side in ("b", "a"):
         q = p2p.copy()
@@ -393,8 +410,12 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     timings["refine"] = time.perf_counter() - t
     if unflip:
         t = time.perf_counter()
-        p2p, C_fix, _ = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method, samples=subset)
-        C = C if C_fix is None else C_fix
+        for _ in range(FLIP_ROUNDS):
+            p2p, C_fix, info = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method,
+                                             samples=subset)
+            if C_fix is None:
+                break
+            C = C_fix
         timings["unflip"] = time.perf_counter() - t
     p2p = sa.repair.pull_map(p2p, sb.repair)
     timings["total"] = time.perf_counter() - t0

@@ -201,3 +201,18 @@ def test_failed_run_keeps_existing_output(runner, tmp_path, example_paths):
     assert r.exit_code == 1 and r.output.startswith("sfop: error: ")
     assert out.read_text() == "precious\n"
     assert sorted(os.listdir(tmp_path)) == ["bad.json", "map.txt"]
+
+
+def test_no_unflip_skips_the_flip_check(runner, tmp_path, example_paths, monkeypatch):
+    calls = []
+    real = sfop.pipeline.correct_flips
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(sfop.pipeline, "correct_flips", spy)
+    r = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "--preset", "zoomout")
+    assert r.exit_code == 0 and len(calls) == 1
+    r = run(runner, "match", *example_paths, "-o", tmp_path / "m2.txt", "--preset", "zoomout",
+            "--no-unflip")
+    assert r.exit_code == 0 and len(calls) == 1
