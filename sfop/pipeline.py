@@ -258,7 +258,6 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     return best[1], p2p, scores
 
 
-
 def symmetry_map(shape, nn_method="auto"):
     """Intrinsic self-symmetry of a shape (n,) (left/right for a body), memoised on it.
 
@@ -283,8 +282,8 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     more than ``share`` of a's area, two candidates replace the map there: composed
     with b's self-symmetry after it, or with a's before it. Each is refined with
     ``schedule`` and measured again. The least mirrored candidate replaces the map
-    if it is mirrored on at most half of the area the input was, and if its :func:`sfop.symmetry.map_stretch` is at most ``stretch``
-    times the input's. The last test tells a real flip from a part that is only
+    if it is mirrored on at most half of the area the input was, and if its
+    :func:`sfop.symmetry.map_stretch` is at most ``stretch`` times the input's. The last test tells a real flip from a part that is only
     mirrored within itself (a foot or a hand reversed in place, a small error):
     undoing a flip removes the seam where the map jumped from one side to the
     other, so the image edges get shorter; "correcting" a part mirrored in place
@@ -411,8 +410,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     if unflip:
         t = time.perf_counter()
         for _ in range(FLIP_ROUNDS):
-            p2p, C_fix, info = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method,
-                                             samples=subset)
+            p2p, C_fix, _ = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method,
+                                          samples=subset)
             if C_fix is None:
                 break
             C = C_fix

@@ -15,6 +15,8 @@ field says it is less mirrored.
 """
 import numpy as np
 
+from .repair import edge_table
+
 FIELD_K = 30   # eigenfunctions of a for the low-pass of the orientation field
 
 
@@ -73,8 +75,8 @@ def map_stretch(spec_a, spec_b, p2p):
     About 1 for a map as smooth as the two triangulations allow; a seam (a part
     of a sent to the far side of b, as a partial flip does) raises it.
     """
-    Fa, Vb = spec_a.faces, spec_b.vertices
-    E = np.unique(np.sort(np.concatenate([Fa[:, [0, 1]], Fa[:, [1, 2]], Fa[:, [2, 0]]]), axis=1), axis=0)
+    Vb = spec_b.vertices
+    E = edge_table(spec_a.faces)[0]
     p2p = np.asarray(p2p, dtype=np.int64)
     image = np.linalg.norm(Vb[p2p[E[:, 0]]] - Vb[p2p[E[:, 1]]], axis=1).mean()
     Fb = spec_b.faces
