@@ -2,9 +2,10 @@
 
 Mean geodesic error (x100, / sqrt(area of the target), heat-method geodesics),
 median, share of pairs above 10, and seconds per pair (matching only: spectra and
-descriptors are computed once per shape, outside the timing), for each preset. All
-presets of a pair start from the same robust initial map (computed once, its time
-counted in every preset's seconds), as every preset's init block is the default one.
+descriptors are computed once per shape, outside the timing), for each preset. Each
+preset runs the whole `sfop.match`: the same initial-map search (the presets share
+the default init block), whose hypotheses are then refined with the preset's own
+schedule and chosen by the smoothness of that preset's final maps.
 
     python benchmarks/accuracy.py [--data ../shared/data] [--datasets faust tosca_iso tosca_noniso]
                                   [--presets default zoomout ...] [--jobs 2] [--limit N]
@@ -53,20 +54,14 @@ def _shape(off, name):
 
 
 def _match(job):
-    """All presets on one pair, from one shared initial map (the presets differ only after it)."""
+    """Every preset on one pair, each a whole `sfop.match` (initial-map search included)."""
     off, a, b, presets = job
     A, B = _shape(off, a), _shape(off, b)
-    t = time.perf_counter()
-    params = dict(sfop.pipeline.DEFAULT_INIT)
-    cands = [(c["k"], c["orientation"]) for c in params["candidates"]]
-    _, p2p0, _ = sfop.pipeline.select_initial_map(A, B, cands, params["descriptor_step"])
-    t_init = time.perf_counter() - t
     out = []
     for preset in presets:
         t = time.perf_counter()
-        own_init = bool(sfop.load_preset(preset).init)   # a preset with its own init block
-        res = sfop.match(A, B, preset, p2p_init=None if own_init else p2p0)
-        out.append((a, b, preset, res.p2p, t_init + time.perf_counter() - t))
+        res = sfop.match(A, B, preset)
+        out.append((a, b, preset, res.p2p, time.perf_counter() - t))
     return out
 
 

@@ -104,12 +104,15 @@ def main():
 @click.option("--unflip/--no-unflip", default=True, show_default=True,
               help="Look for a part of the map that is left/right mirrored (a partial symmetric "
                    "flip) and undo it through the shapes' self-symmetries.")
+@click.option("--directions", type=click.Choice(["auto", "both", "forward"]), default=None,
+              help="Also match TARGET to SOURCE and keep the smoother of the two maps: 'both' "
+                   "always, 'forward' never, 'auto' (default) when the first map looks torn.")
 @_force_option
 @_laplacian_option
 @_verbosity
 @_user_errors
 def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, colored_dir,
-              fmap_out, unflip, force, laplacian, verbose, quiet):
+              fmap_out, unflip, directions, force, laplacian, verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -133,7 +136,8 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
                                      param_hint="--samples")
         samples = int(samples)
     res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples,
-                     laplacian=laplacian, unflip=unflip)
+                     laplacian=laplacian, unflip=unflip,
+                     init={"directions": directions} if directions else None)
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:

@@ -13,7 +13,7 @@ from .io import read_mesh, validate_mesh, write_map, read_map
 from .spectrum import Spectrum, spectrum, laplacian
 from .descriptors import wks
 from .fmap import descriptor_fmap, orientation_operators
-from .pointmap import nearest_neighbors, pointmap_from_fmap, fmap_from_pointmap
+from .pointmap import fmap_from_pointmap, invert_map, nearest_neighbors, pointmap_from_fmap
 from .filters import (Schedule, Stage, load_schedule, load_preset, preset_names,
                       get_schedule, meyer, heat, jacobi_basis, pcd_coefficients)
 from .refine import sfop_mask, refine
@@ -24,7 +24,7 @@ __all__ = [
     "InputError", "MeshError", "FilterBankError", "SpectrumError",
     "read_mesh", "validate_mesh", "write_map", "read_map",
     "Spectrum", "spectrum", "laplacian", "wks", "descriptor_fmap", "orientation_operators",
-    "nearest_neighbors", "pointmap_from_fmap", "fmap_from_pointmap",
+    "nearest_neighbors", "pointmap_from_fmap", "fmap_from_pointmap", "invert_map",
     "Schedule", "Stage", "load_schedule", "load_preset", "preset_names", "get_schedule",
     "meyer", "heat", "jacobi_basis", "pcd_coefficients", "sfop_mask", "refine",
     "orientation_field", "map_stretch",

@@ -274,7 +274,8 @@ _FAMILY_KEYS = {
     "laplacian": ({"shift"}, set()),
     "jacobi": ({"a", "b", "order", "filters", "coefficients", "pcd"}, {"order"}),
 }
-INIT_KEYS = {"k", "descriptor_step", "weights", "orientation", "candidates"}
+INIT_KEYS = {"k", "descriptor_step", "weights", "orientation", "candidates", "directions", "refined"}
+DIRECTIONS = ("auto", "both", "forward")
 WEIGHT_KEYS = {"descriptor", "laplacian", "commutativity", "orientation"}
 
 
@@ -292,6 +293,13 @@ def parse_init(d, path="init"):
         _keys(d["weights"], f"{path}.weights", WEIGHT_KEYS)
         out["weights"] = {k: _number(v, f"{path}.weights.{k}", nonneg=True)
                           for k, v in d["weights"].items()}
+    if "directions" in d:
+        if d["directions"] not in DIRECTIONS:
+            raise _err(f"{path}.directions", f"expected one of {', '.join(DIRECTIONS)}, "
+                                             f"got {json.dumps(d['directions'])[:40]}")
+        out["directions"] = d["directions"]
+    if "refined" in d:
+        out["refined"] = _integer(d["refined"], f"{path}.refined", 1)
     if "candidates" in d:
         c = d["candidates"]
         if not isinstance(c, list):

@@ -72,65 +72,109 @@ def _add_kron_eye(H, M, k):
         H4[:, j, :, j] += M
 
 
-def _commutator_hessian(Ob, Oa, sign=1.0):
-    """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C)."""
+def _cross(Oa, Ob):
+    """sum_f kron(Oa_f, Ob_f) plus its transpose, (k_a k_b, k_a k_b), in row-major vec(C)."""
     d, k_a, k_b = Oa.shape[0], Oa.shape[1], Ob.shape[1]
-    # sum_f kron(Oa_f, Ob_f) as one matrix product: entry ((i,j),(k,l)) = sum_f Oa_f[i,k] Ob_f[j,l]
+    # as one matrix product: entry ((i,j),(k,l)) = sum_f Oa_f[i,k] Ob_f[j,l]
     cross = (Oa.reshape(d, -1).T @ Ob.reshape(d, -1)).reshape(k_a, k_a, k_b, k_b)
     cross = np.ascontiguousarray(cross.transpose(0, 2, 1, 3)).reshape(k_a * k_b, k_a * k_b)
-    H = cross + cross.T
+    cross += cross.T
+    return cross
+
+
+def _commutator_hessian(Ob, Oa, sign=1.0, cross=None):
+    """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C).
+
+    ``cross``: ``_cross(Oa, Ob)`` when already known (it is the leading block of
+    the same matrix for larger operators, see :func:`nested_fmap_terms`).
+    """
+    k_a, k_b = Oa.shape[1], Ob.shape[1]
+    H = _cross(Oa, Ob) if cross is None else cross.copy()
     H *= -sign
     _add_eye_kron(H, np.einsum("fij,fkj->ik", Ob, Ob), k_a)
     _add_kron_eye(H, np.einsum("fji,fjk->ik", Oa, Oa), k_b)
     return H
 
 
+def _leading_block(cross, k_a, k_b, K_a, K_b):
+    """The rows/columns of a (K_a K_b)^2 vec-matrix for the leading (k_a, k_b) block of C."""
+    return np.ascontiguousarray(cross.reshape(K_a, K_b, K_a, K_b)[:k_a, :k_b, :k_a, :k_b]
+                                ).reshape(k_a * k_b, k_a * k_b)
+
+
 def fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
-               orientation_sign=1.0):
+               orientation_sign=1.0, crosses=None):
     """The normalised quadratic terms of the energy, to combine with weights.
 
     Returns a dict name -> (H, g): the term is ``c^T H c - 2 g^T c + const`` in
-    the row-major vec c of C, with H scaled to unit mean diagonal. H is a vector
-    (its diagonal) for the Laplacian term; g is None for the homogeneous terms.
+    the row-major vec c of C, with H scaled to unit mean diagonal. H is stored
+    compactly where it is sparse: a vector (its diagonal) for the Laplacian term,
+    the (k_b, k_b) block B of H = kron(I_{k_a}, B) for the descriptor term, the
+    dense (n, n) matrix otherwise. g is None for the homogeneous terms.
+    ``crosses``: optional {"commutativity": ..., "orientation": ...} ``_cross``
+    matrices of these operators (internal, see :func:`nested_fmap_terms`).
     """
     k_a, k_b = len(evals_a), len(evals_b)
     n = k_a * k_b
+    crosses = crosses or {}
     terms = {}
-    Hd = np.zeros((n, n))
-    _add_eye_kron(Hd, Pb @ Pb.T, k_a)
-    s = np.trace(Hd) / n
-    Hd /= s
-    terms["descriptor"] = (Hd, (Pa @ Pb.T).ravel() / s)
+    B = Pb @ Pb.T
+    s = np.trace(B) / k_b
+    terms["descriptor"] = (B / s, (Pa @ Pb.T).ravel() / s)
     lap = ((evals_b[None, :] - evals_a[:, None]) ** 2).ravel()
     terms["laplacian"] = (lap / lap.mean(), None)
-    if Xa is not None:
-        H = _commutator_hessian(Xb, Xa)
-        H /= np.trace(H) / n
-        terms["commutativity"] = (H, None)
-    if Qa is not None:
-        H = _commutator_hessian(Qb, Qa, sign=orientation_sign)
-        H /= np.trace(H) / n
-        terms["orientation"] = (H, None)
+    for name, Oa, Ob, sign in (("commutativity", Xa, Xb, 1.0), ("orientation", Qa, Qb, orientation_sign)):
+        if Oa is not None:
+            H = _commutator_hessian(Ob, Oa, sign=sign, cross=crosses.get(name))
+            H /= np.trace(H) / n
+            terms[name] = (H, None)
     return terms
+
+
+def nested_fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
+                      sizes=(), orientation_sign=1.0):
+    """``fmap_terms`` for the leading (k0, k0) blocks, for every k0 in ``sizes``.
+
+    The operators' cross terms for a smaller size are the leading block of those
+    for the largest one, so they are computed once. Returns {k0: terms}, equal to
+    calling ``fmap_terms`` on the sliced operators for each size.
+    """
+    K = max(sizes)
+    crosses = {}
+    for name, Oa, Ob in (("commutativity", Xa, Xb), ("orientation", Qa, Qb)):
+        if Oa is not None:
+            crosses[name] = _cross(Oa[:, :K, :K], Ob[:, :K, :K])
+    out = {}
+    for k0 in sorted(set(sizes), reverse=True):
+        cut = (lambda O: None if O is None else O[:, :k0, :k0])
+        sub = {name: (c if k0 == K else _leading_block(c, k0, k0, K, K)) for name, c in crosses.items()}
+        out[k0] = fmap_terms(evals_a[:k0], evals_b[:k0], Pa[:k0], Pb[:k0], cut(Xa), cut(Xb),
+                             cut(Qa), cut(Qb), orientation_sign, crosses=sub)
+    return out
 
 
 def solve_fmap(terms, weights=None, shape=None):
     """Minimise the weighted sum of ``fmap_terms``; returns C of the given (k_a, k_b) shape."""
     w = dict(DEFAULT_WEIGHTS)
     w.update(weights or {})
-    Hd, g = terms["descriptor"]
-    n = len(g)
-    H = w["descriptor"] * Hd
-    rhs = w["descriptor"] * g
+    B, g = terms["descriptor"]
+    n, k_b = len(g), B.shape[0]
+    H = None
     for name, (Ht, _) in terms.items():
-        if name == "descriptor" or not w.get(name):
-            continue
-        if Ht.ndim == 1:
-            H[np.diag_indices(n)] += w[name] * Ht
-        else:
-            H += w[name] * Ht
+        if Ht.ndim == 2 and Ht.shape[0] == n and name != "descriptor" and w.get(name):
+            if H is None:
+                H = w[name] * Ht
+            else:
+                H += w[name] * Ht
+    if H is None:
+        H = np.zeros((n, n))
+    _add_eye_kron(H, w["descriptor"] * B, n // k_b)
+    rhs = w["descriptor"] * g
+    lap = terms["laplacian"][0]
+    if w.get("laplacian"):
+        H[np.diag_indices(n)] += w["laplacian"] * lap
     H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
-    c = scipy.linalg.solve(H, rhs, assume_a="pos", check_finite=False)
+    c = scipy.linalg.solve(H, rhs, assume_a="pos", check_finite=False, overwrite_a=True)
     return c.reshape(shape) if shape else c
 
 

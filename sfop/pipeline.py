@@ -12,8 +12,9 @@ from . import io
 from .descriptors import wks
 from .errors import InputError
 from .filters import get_schedule
-from .fmap import fmap_terms, multiplication_operators, orientation_operators, solve_fmap
-from .pointmap import pointmap_from_fmap
+from .fmap import (fmap_terms, multiplication_operators, nested_fmap_terms, orientation_operators,
+                   solve_fmap)
+from .pointmap import invert_map, pointmap_from_fmap
 from .refine import refine
 from .repair import identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
@@ -31,7 +32,9 @@ FLIP_SHARE = 0.03          # a mirrored part above this share of a's area is loo
                            # correction is kept if it halves that share
 FLIP_STRETCH = 0.97        # and if it shortens the image edges to this fraction at least
 FLIP_ROUNDS = 2            # corrections in a row at most (a second part may be left)
+BIDIR_STRETCH = 1.13       # directions "auto": match b -> a too when a -> b's stretch is above
 DEFAULT_INIT = {"k": 30, "descriptor_step": 5, "orientation": 1.0, "weights": {},
+                "directions": "auto", "refined": 2,
                 # robust initialisation: 8 candidate initial maps, chosen without ground truth
                 "candidates": [{"k": k, "orientation": o} for k in (20, 30, 40, 50) for o in (0.3, 3.0)]}
 
@@ -79,7 +82,8 @@ class MatchResult:
 
     p2p : (n_a,) int64, the vertex of b matched to each vertex of a.
     fmap : (k, k) the final functional map (coefficients on b -> on a).
-    fmap_init : (k0, k0) the initial functional map (None when p2p_init was given).
+    fmap_init : (k0, k0) the initial functional map (None when p2p_init was given;
+        the transpose of b -> a's when the winning hypothesis came from that direction).
     timings : dict stage name -> seconds.
     """
     p2p: np.ndarray
@@ -211,20 +215,20 @@ def orientation_ratio(C, Qa, Qb):
     return float(plus / (plus + minus))
 
 
-def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
-                       n_samples=None, nn_method="auto", targets=None, reversing=False):
-    """Pick the best of several initial functional maps, without ground truth.
+def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
+                      n_samples=None, nn_method="auto", reversing=False):
+    """Solve and briefly refine several initial functional maps; rank them without ground truth.
 
     Each candidate (k0, orientation weight) is solved exactly, refined briefly on
     ``n_samples`` (default 1,000) farthest-point samples (ZoomOut 20 -> 100) and scored: maps
     that preserve orientation (:func:`orientation_ratio` below 1/2) rank first,
-    then the lowest orthogonality defect wins.
+    then the lowest orthogonality defect. With ``reversing``, orientation-reversing
+    maps rank first instead (for self-symmetries: the candidates' orientation
+    weights should then be negative).
 
-    Returns ``(C0, p2p, scores)``: the winner's initial map, its refined point
-    map (dense, or with ``targets=(idx_a, idx_b)`` for the vertices idx_a only,
-    searched among idx_b), and the list of (k0, orientation, score).
-    With ``reversing``, orientation-reversing maps rank first instead (for
-    self-symmetries: the candidates' orientation weights should then be negative).
+    Returns a list of dicts, best first, one per candidate: ``k0``, ``orientation``,
+    ``flipped`` (bool), ``defect`` (float), ``C0`` (k0, k0) the initial map and ``C``
+    (100, 100) its briefly refined map.
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
     kmax = min(max(c[0] for c in candidates), sa.k, sb.k)
@@ -236,7 +240,16 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
     samples = (shape_a.fps(n_samples), shape_b.fps(n_samples))
     probe = get_schedule(PROBE)
     ea, eb = (sa.evecs[samples[0]].astype(np.float32), sb.evecs[samples[1]].astype(np.float32))
-    best, scores, cache = None, [], {}
+    ranked, cache = [], {}
+    # the energy's terms for every candidate size at once (nested blocks), per orientation sign
+    Xa, Xb = ops[0][1], ops[1][1]
+    for sign, use_o in {(float(np.sign(o) or 1.0), bool(o)) for _, o in candidates}:
+        sizes = sorted({min(k0, kmax) for k0, o in candidates
+                        if (float(np.sign(o) or 1.0), bool(o)) == (sign, use_o)})
+        nested = nested_fmap_terms(sa.evals, sb.evals, ops[0][0], ops[1][0], Xa, Xb,
+                                   ops[0][2] if use_o else None, ops[1][2] if use_o else None,
+                                   sizes=sizes, orientation_sign=sign)
+        cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
     for k0, orient in candidates:
         C0 = initial_fmap(shape_a, shape_b, k0=k0, weights=w, orientation=orient, operators=ops,
                           terms_cache=cache)
@@ -246,16 +259,36 @@ def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
         flipped = (orientation_ratio(C, ops[0][2], ops[1][2]) > 0.5) != reversing
-        score = (flipped, orthogonality_defect(C))
-        scores.append((k0, orient) + score)
-        if best is None or score < best[0]:
-            best = (score, C0, C)
+        ranked.append({"k0": k0, "orientation": orient, "flipped": bool(flipped),
+                       "defect": orthogonality_defect(C), "C0": C0, "C": C})
+    ranked.sort(key=lambda r: (r["flipped"], r["defect"]))   # stable: ties keep the given order
+    return ranked
+
+
+def select_initial_map(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
+                       n_samples=None, nn_method="auto", targets=None, reversing=False):
+    """The best of several initial functional maps (see :func:`rank_initial_maps`).
+
+    Returns ``(C0, p2p, scores)``: the winner's initial map, its briefly refined
+    point map (dense, or with ``targets=(idx_a, idx_b)`` for the vertices idx_a
+    only, searched among idx_b), and the list of (k0, orientation, flipped,
+    defect) in the candidates' order.
+    """
+    ranked = rank_initial_maps(shape_a, shape_b, candidates, descriptor_step, weights,
+                               n_samples, nn_method, reversing)
+    best = ranked[0]
+    scores = [next((r["k0"], r["orientation"], r["flipped"], r["defect"]) for r in ranked
+                   if (r["k0"], r["orientation"]) == (k0, o)) for k0, o in candidates]
+    return best["C0"], _map_of(best["C"], shape_a, shape_b, targets, nn_method), scores
+
+
+def _map_of(C, shape_a, shape_b, targets=None, nn_method="auto"):
+    """Point map of a functional map: dense, or for targets=(idx_a, idx_b) among idx_b."""
+    sa, sb = shape_a.spectrum, shape_b.spectrum
     if targets is None:
-        p2p = pointmap_from_fmap(best[2], sa.evecs, sb.evecs, method=nn_method)
-    else:
-        ta, tb = targets
-        p2p = tb[pointmap_from_fmap(best[2], sa.evecs[ta], sb.evecs[tb], method=nn_method)]
-    return best[1], p2p, scores
+        return pointmap_from_fmap(C, sa.evecs, sb.evecs, method=nn_method)
+    ta, tb = targets
+    return tb[pointmap_from_fmap(C, sa.evecs[ta], sb.evecs[tb], method=nn_method)]
 
 
 def symmetry_map(shape, nn_method="auto"):
@@ -325,6 +358,71 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     return best[1], best[2], info
 
 
+def _refine_map(sa, sb, p2p, subset, schedule, nn_method, unflip, timings):
+    """Refinement with ``schedule``, then the partial-flip correction: (dense p2p, C)."""
+    t = time.perf_counter()
+    p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
+    timings["refine"] = timings.get("refine", 0.0) + time.perf_counter() - t
+    if unflip:
+        t = time.perf_counter()
+        for _ in range(FLIP_ROUNDS):
+            p2p, C_fix, _ = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method,
+                                          samples=subset)
+            if C_fix is None:
+                break
+            C = C_fix
+        timings["unflip"] = timings.get("unflip", 0.0) + time.perf_counter() - t
+    return p2p, C
+
+
+def _best_hypothesis(sa, sb, cands, params, subset, run):
+    """Refine the best-ranked initial maps of one or both directions; keep the smoothest.
+
+    The ``params["refined"]`` best candidates of :func:`rank_initial_maps` for a -> b
+    and, depending on ``params["directions"]``, for b -> a (whose refined maps are
+    turned into maps a -> b by :func:`sfop.pointmap.invert_map` and refined again)
+    are each fully refined. "both" always matches in the two directions, "forward"
+    never in the reverse one, "auto" (default) only when the best a -> b map is
+    suspect: flipped, or a stretch above :data:`BIDIR_STRETCH`. The winner
+    preserves orientation (its final map's :func:`orientation_ratio` below 1/2)
+    and, among those, has the lowest
+    :func:`sfop.symmetry.map_stretch`: a map that sends a part of a to the wrong
+    place tears it from its neighbours, which lengthens the image edges.
+    Returns ``(p2p, C, C0)`` on a's working mesh; C0 is the winner's initial map
+    (transposed when it came from b -> a: for a near-isometry, the inverse).
+    """
+    timings, nn_method = run["timings"], run["nn_method"]
+    n_best = int(params.get("refined", 1))
+    kq = min(max(k0 for k0, _ in cands), sa.spectrum.k, sb.spectrum.k)
+    ops = (fmap_operators(sa, kq, params["descriptor_step"])[2],
+           fmap_operators(sb, kq, params["descriptor_step"])[2])
+    mode = params.get("directions", "auto")
+    directions = [(sa, sb, subset), (sb, sa, None if subset is None else subset[::-1])]
+    best = None
+    for reverse, (X, Y, sub) in enumerate(directions):
+        if reverse and (mode == "forward" or (mode == "auto" and not best[0][0]
+                                              and best[0][1] <= BIDIR_STRETCH)):
+            break
+        t = time.perf_counter()
+        ranked = rank_initial_maps(X, Y, cands, params["descriptor_step"], params["weights"],
+                                   nn_method=nn_method)
+        timings["init"] = timings.get("init", 0.0) + time.perf_counter() - t
+        for r in ranked[:n_best]:
+            p2p, C = _refine_map(X, Y, _map_of(r["C"], X, Y, sub, nn_method), sub, **run)
+            if reverse:
+                t = time.perf_counter()
+                p2p = invert_map(p2p, sa.spectrum, sb.spectrum, subset, nn_method)
+                timings["init"] += time.perf_counter() - t
+                p2p, C = _refine_map(sa, sb, p2p, subset, **run)
+            score = (orientation_ratio(C, *ops) > 0.5, map_stretch(sa.spectrum, sb.spectrum, p2p))
+            log.info("hypothesis %s k0=%d orientation=%g: %s, stretch %.3f",
+                     "b->a" if reverse else "a->b", r["k0"], r["orientation"],
+                     "flipped" if score[0] else "orientation kept", score[1])
+            if best is None or score < best[0]:
+                best = (score, p2p, C, r["C0"].T if reverse else r["C0"])
+    return best[1], best[2], best[3]
+
+
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
           samples="auto", p2p_init=None, laplacian="auto", unflip=True):
     """Match mesh a to mesh b.
@@ -386,6 +484,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     timings["sampling"] = time.perf_counter() - t
     t = time.perf_counter()
     cands = params.get("candidates")
+    run = dict(schedule=schedule, nn_method=nn_method, unflip=unflip, timings=timings)
     if p2p_init is not None:
         p2p = np.asarray(p2p_init, dtype=np.int64)
         if p2p.shape != (sa.n_input,) or p2p.min() < 0 or p2p.max() >= sb.n_input:
@@ -395,27 +494,17 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         if subset is not None:
             p2p = p2p[subset[0]]          # on the samples of a, as refine expects
         C0 = None
+        timings["init"] = time.perf_counter() - t
+        p2p, C = _refine_map(sa, sb, p2p, subset, **run)
     elif cands:
         cands = [(c["k"], c.get("orientation", params["orientation"])) for c in cands]
-        C0, p2p, _ = select_initial_map(sa, sb, cands, params["descriptor_step"], params["weights"],
-                                        nn_method=nn_method, targets=subset)
+        p2p, C, C0 = _best_hypothesis(sa, sb, cands, params, subset, run)
     else:
         C0 = initial_fmap(sa, sb, k0=params["k"], descriptor_step=params["descriptor_step"],
                           weights=params["weights"], orientation=params["orientation"])
-        p2p = pointmap_from_fmap(C0, sa.spectrum.evecs, sb.spectrum.evecs, method=nn_method)
-    timings["init"] = time.perf_counter() - t
-    t = time.perf_counter()
-    p2p, C = refine(p2p, sa.spectrum, sb.spectrum, schedule, nn_method=nn_method, samples=subset)
-    timings["refine"] = time.perf_counter() - t
-    if unflip:
-        t = time.perf_counter()
-        for _ in range(FLIP_ROUNDS):
-            p2p, C_fix, _ = correct_flips(sa, sb, p2p, schedule, nn_method=nn_method,
-                                          samples=subset)
-            if C_fix is None:
-                break
-            C = C_fix
-        timings["unflip"] = time.perf_counter() - t
+        p2p = _map_of(C0, sa, sb, subset, nn_method)
+        timings["init"] = time.perf_counter() - t
+        p2p, C = _refine_map(sa, sb, p2p, subset, **run)
     p2p = sa.repair.pull_map(p2p, sb.repair)
     timings["total"] = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings)

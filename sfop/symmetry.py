@@ -70,15 +70,15 @@ def flip_region(field, mass):
 
 
 def map_stretch(spec_a, spec_b, p2p):
-    """Mean length on b of the images of a's edges, over b's mean edge length.
+    """Mean length on b of the images of a's edges, over a's mean edge length.
 
-    About 1 for a map as smooth as the two triangulations allow; a seam (a part
-    of a sent to the far side of b, as a partial flip does) raises it.
+    About 1 for a near-isometric map that is as smooth as the two triangulations
+    allow (both shapes have unit area); a seam (a part of a sent to the far side
+    of b, as a partial flip or a swapped limb does) raises it.
     """
-    Vb = spec_b.vertices
     E = edge_table(spec_a.faces)[0]
+    Va, Vb = spec_a.vertices, spec_b.vertices
     p2p = np.asarray(p2p, dtype=np.int64)
     image = np.linalg.norm(Vb[p2p[E[:, 0]]] - Vb[p2p[E[:, 1]]], axis=1).mean()
-    Fb = spec_b.faces
-    edge = np.linalg.norm(Vb[Fb[:, 0]] - Vb[Fb[:, 1]], axis=1).mean()
+    edge = np.linalg.norm(Va[E[:, 0]] - Va[E[:, 1]], axis=1).mean()
     return float(image / edge)

@@ -74,6 +74,10 @@ def jac(extra):
     ({"stage": []}, "stages: missing"),
     ({"stages": [{"family": "zoomout", "sizes": {"start": 50, "stop": 20}}]},
      "stages[0].sizes: stop (20) is below start (50)"),
+    ({"stages": [{"family": "zoomout", "sizes": 30}], "init": {"directions": True}},
+     'init.directions: expected one of auto, both, forward, got true'),
+    ({"stages": [{"family": "zoomout", "sizes": 30}], "init": {"refined": 0}},
+     "init.refined: expected an integer >= 1, got 0"),
 ])
 def test_schedule_errors_name_json_path(schedule, message):
     with pytest.raises(FilterBankError) as exc:
@@ -94,3 +98,9 @@ def test_load_schedule_reports_file_and_line(tmp_path):
 def test_unknown_preset():
     with pytest.raises(FilterBankError, match="unknown preset 'nope' \\(available: .*default"):
         sfop.load_preset("nope")
+
+
+def test_init_directions_and_refined_are_kept():
+    s = parse_schedule({"stages": [{"family": "zoomout", "sizes": 30}],
+                        "init": {"directions": "both", "refined": 2}})
+    assert s.init == {"directions": "both", "refined": 2}

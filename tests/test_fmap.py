@@ -50,3 +50,36 @@ def test_nearest_neighbors_methods_agree(dim):
     ref = np.argmin(((X[:, None] - Y[None]) ** 2).sum(-1), axis=1)
     for method in ("auto", "kdtree", "blas"):
         np.testing.assert_array_equal(nearest_neighbors(X, Y, method), ref)
+
+
+def test_nested_terms_equal_terms_of_sliced_operators():
+    from sfop.fmap import fmap_terms, nested_fmap_terms, solve_fmap
+    rng = np.random.default_rng(5)
+    K, d = 9, 4
+    la, lb = np.sort(rng.uniform(0, 50, K)), np.sort(rng.uniform(0, 50, K))
+    Pa, Pb = rng.normal(size=(K, d)), rng.normal(size=(K, d))
+    Xa, Xb, Qa, Qb = (rng.normal(size=(d, K, K)) for _ in range(4))
+    nested = nested_fmap_terms(la, lb, Pa, Pb, Xa, Xb, Qa, Qb, sizes=[4, 6, 9], orientation_sign=-1.0)
+    assert sorted(nested) == [4, 6, 9]
+    for k, terms in nested.items():
+        c = (lambda O: O[:, :k, :k])
+        direct = fmap_terms(la[:k], lb[:k], Pa[:k], Pb[:k], c(Xa), c(Xb), c(Qa), c(Qb), -1.0)
+        for name in direct:
+            np.testing.assert_allclose(terms[name][0], direct[name][0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(solve_fmap(terms, {"orientation": 2.0}),
+                                   solve_fmap(direct, {"orientation": 2.0}), rtol=1e-10)
+
+
+def test_solve_fmap_minimises_the_dense_energy():
+    # the compact descriptor block must act as kron(I, B): compare with a dense solve
+    from sfop.fmap import fmap_terms, solve_fmap
+    rng = np.random.default_rng(6)
+    ka, kb, d = 5, 4, 6
+    la, lb = np.sort(rng.uniform(0, 9, ka)), np.sort(rng.uniform(0, 9, kb))
+    Pa, Pb = rng.normal(size=(ka, d)), rng.normal(size=(kb, d))
+    Xa, Xb = rng.normal(size=(2, ka, ka)), rng.normal(size=(2, kb, kb))
+    w = {"descriptor": 1.0, "laplacian": 0.5, "commutativity": 0.7, "orientation": 0}
+    terms = fmap_terms(la, lb, Pa, Pb, Xa, Xb)
+    B, g = terms["descriptor"]
+    H = np.kron(np.eye(ka), B) + 0.5 * np.diag(terms["laplacian"][0]) + 0.7 * terms["commutativity"][0]
+    np.testing.assert_allclose(solve_fmap(terms, w), np.linalg.solve(H, g), rtol=1e-7)

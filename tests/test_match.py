@@ -87,3 +87,76 @@ def test_scale_and_translation_do_not_change_the_map(example_paths, scale):
     ref = sfop.match((Va, Fa), (Vb, Fb), "meyer").p2p
     moved = sfop.match((Va * scale + 7.0, Fa), (Vb * scale - 3.0, Fb), "meyer").p2p
     assert (moved != ref).mean() < 0.001
+
+
+def test_invert_map_recovers_the_inverse_of_an_isometry(mesh_a):
+    V, F = mesh_a
+    perm = np.random.default_rng(7).permutation(len(V))
+    inv = np.argsort(perm)
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    # q: b -> a, the true map (new vertex j is old vertex perm[j]); its inverse is inv
+    p = sfop.invert_map(perm, A.spectrum, B.spectrum)
+    assert p.shape == (len(V),) and (p == inv).mean() > 0.95
+    # on samples: only the sampled vertices of a, among the samples of b
+    ia = np.arange(0, len(V), 3)
+    ib = inv[ia]                                # the images of a's samples are b's samples
+    ps = sfop.invert_map(perm, A.spectrum, B.spectrum, samples=(ia, ib))
+    assert ps.shape == ia.shape and (ps == inv[ia]).mean() > 0.95
+
+
+@pytest.fixture
+def torn(mesh_a):
+    """A shuffled copy and a map that sends the top of a to the bottom of b and back."""
+    V, F = mesh_a
+    perm = np.random.default_rng(8).permutation(len(V))
+    inv = np.argsort(perm)
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    z = V[:, 2]
+    top, bottom = np.flatnonzero(z > np.quantile(z, 0.8)), np.flatnonzero(z < np.quantile(z, 0.2))
+    bad = inv.copy()
+    bad[top] = inv[bottom[np.random.default_rng(9).integers(0, len(bottom), len(top))]]
+    return A, B, inv, perm, bad
+
+
+@pytest.mark.parametrize("directions", ["both", "auto", "forward"])
+def test_the_smoother_direction_wins(torn, monkeypatch, directions):
+    from sfop import pipeline
+    from sfop.symmetry import map_stretch
+    A, B, truth, truth_ba, bad = torn
+    assert map_stretch(A.spectrum, B.spectrum, bad) > pipeline.BIDIR_STRETCH
+    assert map_stretch(A.spectrum, B.spectrum, truth) < pipeline.BIDIR_STRETCH
+    calls = []
+
+    def fake_refine(X, Y, p2p, subset, **kw):
+        # a -> b refinement "lands" on the torn map; b -> a finds the truth; the
+        # inverted map (a -> b again) is returned as it is
+        calls.append("a" if X is A else "b")
+        if X is B:
+            q = truth_ba
+        else:
+            q = bad if calls.count("a") == 1 else p2p
+        return q, sfop.fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
+    monkeypatch.setattr(pipeline, "_refine_map", fake_refine)
+    res = sfop.match(A, B, init={"directions": directions})
+    if directions == "forward":
+        assert calls == ["a"] and np.array_equal(res.p2p, bad)
+    else:
+        assert calls == ["a", "b", "a"]
+        assert (res.p2p == truth).mean() > 0.95
+
+
+def test_faust_reverse_direction_rescues_a_torn_map(faust_dir):
+    """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part (error > 10);
+    the b -> a search finds the right map, and its stretch tells which to keep."""
+    import os
+
+    def load(name):
+        V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))[:2]
+        gt = np.loadtxt(os.path.join(faust_dir, "corres", name + ".vts"), dtype=np.int64) - 1
+        return V, F, gt
+    Va, Fa, ga = load("tr_reg_085")
+    Vb, Fb, gb = load("tr_reg_094")
+    A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
+    err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
+    assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.08
+    assert err(sfop.match(A, B).p2p) < 0.04

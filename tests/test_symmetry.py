@@ -112,7 +112,8 @@ def test_faust_partial_flip_is_undone(faust_dir):
     Vb, Fb, gb = load("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
     err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
-    raw = sfop.match(A, B, unflip=False).p2p
-    fixed = sfop.match(A, B).p2p
+    one = {"directions": "forward", "refined": 1}     # the flip check alone, no other hypotheses
+    raw = sfop.match(A, B, unflip=False, init=one).p2p
+    fixed = sfop.match(A, B, init=one).p2p
     assert err(raw) > 0.08          # the flip: Euclidean error above 8 (x100)
     assert err(fixed) < 0.04        # undone: below 4
