@@ -8,7 +8,7 @@ the default init block), whose hypotheses are then refined with the preset's own
 schedule and chosen by the smoothness of that preset's final maps.
 
     python benchmarks/accuracy.py [--data ../shared/data] [--datasets faust tosca_iso tosca_noniso]
-                                  [--presets default zoomout ...] [--jobs 2] [--limit N]
+                                  [--presets default zoomout ...] [--jobs 2] [--limit N] [--every N]
 
 FAUST_r: the 190 unordered pairs of tr_reg_080..099, matched in one direction
 (lower number -> higher). TOSCA_r: the pairs of bcicp_test_pairs.txt.
@@ -82,6 +82,7 @@ def main():
     ap.add_argument("--presets", nargs="+", default=sfop.preset_names())
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="first N pairs only (quick look)")
+    ap.add_argument("--every", type=int, default=1, help="every N-th pair only (a spread-out subset)")
     ap.add_argument("--per-pair", default=None, help="also write one JSON line per pair to this file")
     args = ap.parse_args()
     from multiprocessing import Pool
@@ -93,6 +94,7 @@ def main():
         if not os.path.isdir(off):
             print(f"# {ds}: no data at {off}, skipped", file=sys.stderr)
             continue
+        pairs = pairs[::args.every]
         pairs = pairs[:args.limit] if args.limit else pairs
         gt = {n: np.loadtxt(os.path.join(corres, n + ".vts"), dtype=np.int64) - 1
               for n in {x for p in pairs for x in p}}
