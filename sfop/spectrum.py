@@ -165,7 +165,10 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
                             f"Laplacian is not finite or has zero-area vertices (degenerate faces?)")
     M = sp.diags(A).tocsc()
     try:
-        evals, evecs = eigsh(W, k=int(k), M=M, sigma=-0.01, which="LM", tol=0)
+        # a fixed start vector: ARPACK's own is random, which makes the basis of a
+        # (near-)repeated eigenvalue, and so the map of a very symmetric shape, vary by run
+        v0 = np.random.default_rng(0).standard_normal(n)
+        evals, evecs = eigsh(W, k=int(k), M=M, sigma=-0.01, which="LM", tol=0, v0=v0)
     except (ArpackError, ArpackNoConvergence, RuntimeError) as exc:
         raise SpectrumError(f"{name}: eigensolver failed ({str(exc).splitlines()[0][:120]})") from None
     order = np.argsort(evals)

@@ -211,9 +211,9 @@ def test_no_unflip_skips_the_flip_check(runner, tmp_path, example_paths, monkeyp
         calls.append(1)
         return real(*args, **kwargs)
     monkeypatch.setattr(sfop.pipeline, "correct_flips", spy)
-    r = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "--preset", "zoomout")
-    assert r.exit_code == 0 and len(calls) == 1
-    r = run(runner, "match", *example_paths, "-o", tmp_path / "m2.txt", "--preset", "zoomout",
+    r = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "--preset", "fast")
+    assert r.exit_code == 0 and len(calls) == 1          # one hypothesis, one check
+    r = run(runner, "match", *example_paths, "-o", tmp_path / "m2.txt", "--preset", "fast",
             "--no-unflip")
     assert r.exit_code == 0 and len(calls) == 1
 

@@ -137,7 +137,7 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
             q = bad if calls.count("a") == 1 else p2p
         return q, sfop.fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
     monkeypatch.setattr(pipeline, "_refine_map", fake_refine)
-    res = sfop.match(A, B, init={"directions": directions})
+    res = sfop.match(A, B, init={"directions": directions, "refined": 1})
     if directions == "forward":
         assert calls == ["a"] and np.array_equal(res.p2p, bad)
     else:

@@ -66,3 +66,15 @@ def test_robust_equals_cotan_on_a_clean_mesh(mesh_a):
     a = sfop.spectrum(V, F, k=15, laplacian_kind="cotan").evals
     b = sfop.spectrum(V, F, k=15, laplacian_kind="robust").evals
     np.testing.assert_allclose(b[1:], a[1:], rtol=1e-2)
+
+
+def test_spectrum_is_the_same_on_every_run():
+    # an ellipsoid has near-repeated eigenvalues: with ARPACK's random start vector the
+    # basis of such an eigenspace (and so a map) changed from run to run
+    import sys, os
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
+    from make_pair import icosphere
+    V, F = icosphere(3)
+    V = V * np.array([1.0, 0.8, 1.3])
+    s1, s2 = sfop.spectrum(V, F, k=30), sfop.spectrum(V, F, k=30)
+    np.testing.assert_array_equal(s1.evecs, s2.evecs)
