@@ -146,8 +146,9 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
 
 
 def test_faust_reverse_direction_rescues_a_torn_map(faust_dir):
-    """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part (error > 10);
-    the b -> a search finds the right map, and its stretch tells which to keep."""
+    """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part;
+    the b -> a search finds the right map, and its stretch tells which to keep
+    (geodesic error 15.5 against 1.5; the Euclidean proxy here reads about 7.8 and 1.4)."""
     import os
 
     def load(name):
@@ -158,5 +159,5 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_dir):
     Vb, Fb, gb = load("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
     err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
-    assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.08
+    assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.06   # torn (Euclidean x100 > 6)
     assert err(sfop.match(A, B).p2p) < 0.04
