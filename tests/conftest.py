@@ -32,6 +32,14 @@ def faust_dir():
     return d
 
 
+def load_faust(faust_dir, name):
+    """(V, F, 0-based ground-truth indices) of one FAUST_r shape."""
+    import sfop
+    V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))[:2]
+    gt = np.loadtxt(os.path.join(faust_dir, "corres", name + ".vts"), dtype=np.int64) - 1
+    return V, F, gt
+
+
 def write_off(path, V, F, header="OFF"):
     with open(path, "w") as fh:
         fh.write(f"{header}\n{len(V)} {len(F)} 0\n")

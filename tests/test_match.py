@@ -149,14 +149,10 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_dir):
     """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part;
     the b -> a search finds the right map, and its stretch tells which to keep
     (geodesic error 15.5 against 1.5; the Euclidean proxy here reads about 7.8 and 1.4)."""
-    import os
+    from conftest import load_faust
 
-    def load(name):
-        V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))[:2]
-        gt = np.loadtxt(os.path.join(faust_dir, "corres", name + ".vts"), dtype=np.int64) - 1
-        return V, F, gt
-    Va, Fa, ga = load("tr_reg_085")
-    Vb, Fb, gb = load("tr_reg_094")
+    Va, Fa, ga = load_faust(faust_dir, "tr_reg_085")
+    Vb, Fb, gb = load_faust(faust_dir, "tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
     err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
     assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.06   # torn (Euclidean x100 > 6)

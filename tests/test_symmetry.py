@@ -11,6 +11,7 @@ from sfop.symmetry import face_orientation, flip_region, map_stretch, orientatio
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
 from make_pair import icosphere  # noqa: E402
+from conftest import load_faust  # noqa: E402
 
 # a blob symmetric under x -> -x (the icosphere's vertex set is), and nothing else
 LOBES = [((0.0, 0.0, 1.0), 0.8, 0.35), ((0.8, 0.3, -0.5), 0.6, 0.3), ((-0.8, 0.3, -0.5), 0.6, 0.3),
@@ -104,12 +105,8 @@ def test_correct_flips_undoes_a_partial_flip(pair):
 def test_faust_partial_flip_is_undone(faust_dir):
     """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
     left/right swapped; correct_flips finds the part and the corrected map is right."""
-    def load(name):
-        V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))[:2]
-        gt = np.loadtxt(os.path.join(faust_dir, "corres", name + ".vts"), dtype=np.int64) - 1
-        return V, F, gt
-    Va, Fa, ga = load("tr_reg_089")
-    Vb, Fb, gb = load("tr_reg_094")
+    Va, Fa, ga = load_faust(faust_dir, "tr_reg_089")
+    Vb, Fb, gb = load_faust(faust_dir, "tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
     err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
     one = {"directions": "forward", "refined": 1}     # the flip check alone, no other hypotheses
