@@ -9,6 +9,14 @@ schedule and chosen by the smoothness of that preset's final maps.
 
     python benchmarks/accuracy.py [--data ../shared/data] [--datasets faust tosca_iso tosca_noniso]
                                   [--presets default zoomout ...] [--jobs 2] [--limit N] [--every N]
+                                  [--same-init] [--per-pair FILE]
+
+With ``--same-init`` only the first preset runs the whole match; every other
+preset refines the same start: the point map the first preset's winning
+hypothesis was refined from (``MatchResult.p2p_init``), through
+``sfop.match(..., p2p_init=...)`` (its refinement and flip check only). That
+compares the refinements themselves, e.g. the default against plain ZoomOut from
+the same initialisation; their s / pair is then the refinement's time alone.
 
 FAUST_r: the 190 unordered pairs of tr_reg_080..099, matched in one direction
 (lower number -> higher). TOSCA_r: the pairs of bcicp_test_pairs.txt.
@@ -55,13 +63,15 @@ def _shape(off, name):
 
 def _match(job):
     """Every preset on one pair, each a whole `sfop.match` (initial-map search included)."""
-    off, a, b, presets = job
+    off, a, b, presets, same_init = job
     A, B = _shape(off, a), _shape(off, b)
-    out = []
+    out, start = [], None
     for preset in presets:
         t = time.perf_counter()
-        res = sfop.match(A, B, preset)
+        res = sfop.match(A, B, preset, p2p_init=start)
         out.append((a, b, preset, res.p2p, time.perf_counter() - t))
+        if same_init and start is None:
+            start = res.p2p_init
     return out
 
 
@@ -83,10 +93,13 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="first N pairs only (quick look)")
     ap.add_argument("--every", type=int, default=1, help="every N-th pair only (a spread-out subset)")
+    ap.add_argument("--same-init", action="store_true",
+                    help="presets after the first refine the first one's start map")
     ap.add_argument("--per-pair", default=None, help="also write one JSON line per pair to this file")
     args = ap.parse_args()
     from multiprocessing import Pool
-    print(f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}")
+    print(f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}"
+          + (f", same init: presets after {args.presets[0]} refine its start map" if args.same_init else ""))
     print("| dataset | preset | pairs | mean | median | pairs > 10 | s / pair |")
     print("|---|---|---|---|---|---|---|")
     for ds in args.datasets:
@@ -101,7 +114,7 @@ def main():
         with Pool(args.jobs) as pool:
             dist = {b: (u, D) for b, u, D in pool.imap_unordered(
                 _distances, [(off, corres, b) for b in sorted({p[1] for p in pairs})])}
-            jobs = [(off, a, b, args.presets) for a, b in pairs]
+            jobs = [(off, a, b, args.presets, args.same_init) for a, b in pairs]
             results = [r for rs in pool.map(_match, jobs, chunksize=2) for r in rs]
         for pr in args.presets:
             errs, secs = [], []

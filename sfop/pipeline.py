@@ -14,7 +14,7 @@ from .errors import InputError
 from .filters import get_schedule
 from .fmap import (fmap_terms, multiplication_operators, nested_fmap_terms, orientation_operators,
                    solve_fmap)
-from .pointmap import invert_map, pointmap_from_fmap
+from .pointmap import pointmap_from_fmap
 from .refine import refine
 from .repair import identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
@@ -85,11 +85,16 @@ class MatchResult:
     fmap_init : (k0, k0) the initial functional map (None when p2p_init was given;
         the transpose of b -> a's when the winning hypothesis came from that direction).
     timings : dict stage name -> seconds.
+    p2p_init : (n_a,) int64, the point map the refinement of the winning hypothesis
+        started from (input vertices), to refine the same start with another
+        schedule (``match(..., p2p_init=result.p2p_init)``); None when the
+        refinement ran on samples (its start is then a map of the samples only).
     """
     p2p: np.ndarray
     fmap: np.ndarray
     fmap_init: np.ndarray
     timings: dict
+    p2p_init: np.ndarray = None
 
 
 def prepare(mesh, k=None, n_energies=100, name=None, k_default=DEFAULT_K, k_min=2, cache_dir=None,
@@ -379,17 +384,17 @@ def _best_hypothesis(sa, sb, cands, params, subset, run):
     """Refine the best-ranked initial maps of one or both directions; keep the smoothest.
 
     The ``params["refined"]`` best candidates of :func:`rank_initial_maps` for a -> b
-    and, depending on ``params["directions"]``, for b -> a (whose refined maps are
-    turned into maps a -> b by :func:`sfop.pointmap.invert_map` and refined again)
-    are each fully refined. "both" always matches in the two directions, "forward"
+    and, depending on ``params["directions"]``, for b -> a (each turned into a map
+    a -> b through its transposed functional map) are each fully refined a -> b. "both" always matches in the two directions, "forward"
     never in the reverse one, "auto" (default) only when the best a -> b map is
     suspect: flipped, or a stretch above :data:`BIDIR_STRETCH`. The winner
     preserves orientation (its final map's :func:`orientation_ratio` below 1/2)
     and, among those, has the lowest
     :func:`sfop.symmetry.map_stretch`: a map that sends a part of a to the wrong
     place tears it from its neighbours, which lengthens the image edges.
-    Returns ``(p2p, C, C0)`` on a's working mesh; C0 is the winner's initial map
-    (transposed when it came from b -> a: for a near-isometry, the inverse).
+    Returns ``(p2p, C, C0, start)`` on a's working mesh; C0 is the winner's initial
+    map (transposed when it came from b -> a: for a near-isometry, the inverse) and
+    ``start`` the point map a -> b its last refinement started from.
     """
     timings, nn_method = run["timings"], run["nn_method"]
     n_best = int(params.get("refined", 1))
@@ -397,9 +402,9 @@ def _best_hypothesis(sa, sb, cands, params, subset, run):
     ops = (fmap_operators(sa, kq, params["descriptor_step"])[2],
            fmap_operators(sb, kq, params["descriptor_step"])[2])
     mode = params.get("directions", "auto")
-    directions = [(sa, sb, subset), (sb, sa, None if subset is None else subset[::-1])]
+    directions = [(sa, sb), (sb, sa)]
     best = None
-    for reverse, (X, Y, sub) in enumerate(directions):
+    for reverse, (X, Y) in enumerate(directions):
         if reverse and (mode == "forward" or (mode == "auto" and not best[0][0]
                                               and best[0][1] <= BIDIR_STRETCH)):
             break
@@ -408,19 +413,19 @@ def _best_hypothesis(sa, sb, cands, params, subset, run):
                                    nn_method=nn_method)
         timings["init"] = timings.get("init", 0.0) + time.perf_counter() - t
         for r in ranked[:n_best]:
-            p2p, C = _refine_map(X, Y, _map_of(r["C"], X, Y, sub, nn_method), sub, **run)
-            if reverse:
-                t = time.perf_counter()
-                p2p = invert_map(p2p, sa.spectrum, sb.spectrum, subset, nn_method)
-                timings["init"] += time.perf_counter() - t
-                p2p, C = _refine_map(sa, sb, p2p, subset, **run)
+            # a b -> a hypothesis starts a -> b from its transposed functional map
+            # (for a near-isometry, the inverse map's)
+            t = time.perf_counter()
+            start = _map_of(r["C"].T if reverse else r["C"], sa, sb, subset, nn_method)
+            timings["init"] += time.perf_counter() - t
+            p2p, C = _refine_map(sa, sb, start, subset, **run)
             score = (orientation_ratio(C, *ops) > 0.5, map_stretch(sa.spectrum, sb.spectrum, p2p))
             log.info("hypothesis %s k0=%d orientation=%g: %s, stretch %.3f",
                      "b->a" if reverse else "a->b", r["k0"], r["orientation"],
                      "flipped" if score[0] else "orientation kept", score[1])
             if best is None or score < best[0]:
-                best = (score, p2p, C, r["C0"].T if reverse else r["C0"])
-    return best[1], best[2], best[3]
+                best = (score, p2p, C, r["C0"].T if reverse else r["C0"], start)
+    return best[1:]
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
@@ -493,18 +498,19 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         p2p = sb.repair.nearest[p2p[sa.repair.original]]
         if subset is not None:
             p2p = p2p[subset[0]]          # on the samples of a, as refine expects
-        C0 = None
+        C0, start = None, p2p
         timings["init"] = time.perf_counter() - t
         p2p, C = _refine_map(sa, sb, p2p, subset, **run)
     elif cands:
         cands = [(c["k"], c.get("orientation", params["orientation"])) for c in cands]
-        p2p, C, C0 = _best_hypothesis(sa, sb, cands, params, subset, run)
+        p2p, C, C0, start = _best_hypothesis(sa, sb, cands, params, subset, run)
     else:
         C0 = initial_fmap(sa, sb, k0=params["k"], descriptor_step=params["descriptor_step"],
                           weights=params["weights"], orientation=params["orientation"])
-        p2p = _map_of(C0, sa, sb, subset, nn_method)
+        start = p2p = _map_of(C0, sa, sb, subset, nn_method)
         timings["init"] = time.perf_counter() - t
         p2p, C = _refine_map(sa, sb, p2p, subset, **run)
     p2p = sa.repair.pull_map(p2p, sb.repair)
+    start = sa.repair.pull_map(start, sb.repair) if subset is None else None
     timings["total"] = time.perf_counter() - t0
-    return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings)
+    return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings, p2p_init=start)

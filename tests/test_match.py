@@ -42,6 +42,19 @@ def test_example_pair_accuracy(example_paths, example_gt):
     assert set(res.timings) >= {"spectrum_a", "spectrum_b", "init", "refine", "total"}
 
 
+def test_p2p_init_restarts_the_winning_refinement(example_paths):
+    # the start map of the winning hypothesis, given back as p2p_init with the same
+    # schedule, reruns exactly that refinement: the same map
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    res = sfop.match(A, B, init={"directions": "both"})
+    assert res.p2p_init.shape == res.p2p.shape and res.p2p_init.dtype == np.int64
+    again = sfop.match(A, B, p2p_init=res.p2p_init)
+    assert np.array_equal(again.p2p, res.p2p)
+    assert np.array_equal(again.p2p_init, res.p2p_init)
+    # on samples there is no dense start to report
+    assert sfop.match(A, B, "meyer", samples=800).p2p_init is None
+
+
 def test_sampled_refinement_close_to_dense(example_paths, example_gt):
     Vb, Fb = sfop.read_mesh(example_paths[1])
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
@@ -128,21 +141,24 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
     calls = []
 
     def fake_refine(X, Y, p2p, subset, **kw):
-        # a -> b refinement "lands" on the torn map; b -> a finds the truth; the
-        # inverted map (a -> b again) is returned as it is
-        calls.append("a" if X is A else "b")
-        if X is B:
-            q = truth_ba
-        else:
-            q = bad if calls.count("a") == 1 else p2p
+        # the refinement of the a -> b hypothesis "lands" on the torn map; the b -> a
+        # hypothesis (turned into a start a -> b) is returned as it starts
+        assert X is A and Y is B
+        calls.append(len(calls))
+        q = bad if len(calls) == 1 else p2p
         return q, sfop.fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
     monkeypatch.setattr(pipeline, "_refine_map", fake_refine)
+    ranks = []
+    real_rank = pipeline.rank_initial_maps
+    monkeypatch.setattr(pipeline, "rank_initial_maps",
+                        lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k))
     res = sfop.match(A, B, init={"directions": directions, "refined": 1})
     if directions == "forward":
-        assert calls == ["a"] and np.array_equal(res.p2p, bad)
+        assert ranks == ["a"] and calls == [0] and np.array_equal(res.p2p, bad)
     else:
-        assert calls == ["a", "b", "a"]
+        assert ranks == ["a", "b"] and calls == [0, 1]
         assert (res.p2p == truth).mean() > 0.95
+        assert (res.p2p_init == truth).mean() > 0.95    # the start of the b -> a hypothesis
 
 
 def test_faust_reverse_direction_rescues_a_torn_map(faust_dir):
