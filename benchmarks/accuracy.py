@@ -62,7 +62,8 @@ def _shape(off, name):
 
 
 def _match(job):
-    """Every preset on one pair, each a whole `sfop.match` (initial-map search included)."""
+    """Every preset on one pair: each a whole `sfop.match`, or with same_init the presets
+    after the first refine the first one's start map (`p2p_init`)."""
     off, a, b, presets, same_init = job
     A, B = _shape(off, a), _shape(off, b)
     out, start = [], None
