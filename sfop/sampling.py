@@ -15,8 +15,16 @@ def farthest_point_sampling(V, n_samples, start=None):
         start = int(np.argmax(((V - V.mean(axis=0)) ** 2).sum(axis=1)))
     idx = np.empty(n_samples, dtype=np.int64)
     idx[0] = start
-    dist = ((V - V[start]) ** 2).sum(axis=1)
-    for i in range(1, n_samples):
-        idx[i] = int(np.argmax(dist))
-        np.minimum(dist, ((V - V[idx[i]]) ** 2).sum(axis=1), out=dist)
+    x, y, z = (np.ascontiguousarray(V[:, c]) for c in range(3))
+    dist = np.full(n, np.inf)
+    d, t = np.empty(n), np.empty(n)
+    for i in range(n_samples):
+        if i:
+            idx[i] = int(np.argmax(dist))
+        px, py, pz = V[idx[i]]
+        # squared distance to the new sample, in place (no (n, 3) temporaries)
+        np.subtract(x, px, out=d); np.multiply(d, d, out=d)
+        np.subtract(y, py, out=t); np.multiply(t, t, out=t); d += t
+        np.subtract(z, pz, out=t); np.multiply(t, t, out=t); d += t
+        np.minimum(dist, d, out=dist)
     return idx
