@@ -5,6 +5,10 @@ tr_reg_080 -> tr_reg_081, each subdivided 0..L times with libigl's Loop scheme
 first, so the FAUST_r ground truth carries over by index. Each size: `sfop match`
 (default preset, cold, process start to map written) under /usr/bin/time for wall
 time and peak memory, then `sfop eval` on the original ground-truth points.
+Error depends on the mesh it is measured on (heat-method geodesics on a finer mesh
+are longer), so each level also scores the level-0 map on that level's target
+mesh ("5K map here"): the loss that comes from matching at this size is the
+difference between the two error columns.
 
     python benchmarks/scale.py [--data ../shared/data] [--levels 0 1 2] [--gt-every 5]
 """
@@ -37,9 +41,10 @@ def main():
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     tmp = tempfile.mkdtemp()
-    print("| vertices (a / b) | wall s | peak MB | error x100 |")
-    print("|---|---|---|---|")
-    for level in args.levels:
+    print("| vertices (a / b) | wall s | peak MB | error x100 | 5K map here x100 |")
+    print("|---|---|---|---|---|")
+    base = None   # (level-0 a path, its map), when level 0 is run
+    for level in sorted(args.levels):
         paths = []
         for name in ("tr_reg_080", "tr_reg_081"):
             V, F = sfop.read_mesh(os.path.join(root, "off", name + ".off"))
@@ -58,10 +63,15 @@ def main():
             g = np.loadtxt(os.path.join(root, "corres", name + ".vts"), dtype=np.int64)[::args.gt_every]
             gts.append(os.path.join(tmp, f"{name}_every{args.gt_every}.vts"))
             np.savetxt(gts[-1], g, fmt="%d")
-        ev = subprocess.run(["sfop", "eval", paths[0][0], paths[1][0], out, "--gt-a", gts[0], "--gt-b", gts[1]],
-                            check=True, capture_output=True, text=True).stdout
+        def error(a, m):
+            ev = subprocess.run(["sfop", "eval", a, paths[1][0], m, "--gt-a", gts[0], "--gt-b", gts[1]],
+                                check=True, capture_output=True, text=True).stdout
+            return float(ev.split()[3])
+        if level == 0:
+            base = (paths[0][0], out)
+        here = f"{error(*base):.2f}" if base else "-"
         print(f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {float(kb) / 1024:.0f} | "
-              f"{float(ev.split()[3]):.2f} |", flush=True)
+              f"{error(paths[0][0], out):.2f} | {here} |", flush=True)
 
 
 if __name__ == "__main__":

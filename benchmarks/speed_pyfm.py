@@ -5,11 +5,11 @@ For each pair, two fresh processes, each timed from process start to map written
   - pyFM (`pip install pyfmaps`): TriMesh.process(k=200), WKS (100 energies, every
     5th kept), fit with the orientation term at K=(50, 50), ZoomOut 50 -> 200
     (step 10), point map;
-  - `sfop match` with the default preset (cold: no cache), and again with a warm
-    `--cache`.
-Both maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)).
+  - `sfop match` with each preset asked for (cold: no cache), and again with a
+    warm `--cache`.
+All maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)).
 
-    python benchmarks/speed_pyfm.py [--data ../shared/data] [--pairs 3]
+    python benchmarks/speed_pyfm.py [--data ../shared/data] [--pairs 3] [--presets default fast]
 """
 import argparse
 import os
@@ -55,25 +55,29 @@ def main():
     ap = argparse.ArgumentParser(description="sfop vs pyFM speed")
     ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
     ap.add_argument("--pairs", type=int, default=3)
+    ap.add_argument("--presets", nargs="+", default=["default"])
     args = ap.parse_args()
     off = os.path.join(args.data, "FAUST_r", "off")
     corres = lambda p: os.path.join(args.data, "FAUST_r", "corres", os.path.basename(p)[:-4] + ".vts")  # noqa: E731
     pairs = [(f"tr_reg_{80 + i:03d}", f"tr_reg_{90 + i:03d}") for i in range(args.pairs)]
-    print("| pair | pyFM s | pyFM MB | pyFM err | sfop cold s | sfop MB | sfop err | speed-up | sfop warm s |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| pair | pyFM s | pyFM MB | pyFM err | preset | sfop cold s | sfop MB | sfop err | speed-up | sfop warm s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     tmp = tempfile.mkdtemp()
     for a, b in pairs:
         pa, pb = os.path.join(off, a + ".off"), os.path.join(off, b + ".off")
-        m1, m2 = os.path.join(tmp, "pyfm.txt"), os.path.join(tmp, "sfop.txt")
-        ts, ms = timed(["sfop", "match", pa, pb, "-o", m2, "--force"])
+        m1 = os.path.join(tmp, "pyfm.txt")
         tp, mp = timed([sys.executable, "-c", PYFM, pa, pb, m1])
+        ep = evaluate(pa, pb, m1, corres)
         cache = os.path.join(tmp, "cache")
         subprocess.run(["sfop", "prepare", pa, pb, "--cache", cache], check=True)
-        tw, _ = timed(["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache, "--force"])
-        ep, es = evaluate(pa, pb, m1, corres), evaluate(pa, pb, m2, corres)
-        print(f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {ts:.1f} | {ms:.0f} | {es:.2f} | "
-              f"{tp / ts:.1f}x | {tw:.1f} |", flush=True)
-
+        for preset in args.presets:
+            m2 = os.path.join(tmp, f"sfop_{preset}.txt")
+            ts, ms = timed(["sfop", "match", pa, pb, "-o", m2, "--force", "--preset", preset])
+            tw, _ = timed(["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache, "--force",
+                           "--preset", preset])
+            es = evaluate(pa, pb, m2, corres)
+            print(f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {preset} | {ts:.1f} | {ms:.0f} | "
+                  f"{es:.2f} | {tp / ts:.1f}x | {tw:.1f} |", flush=True)
 
 if __name__ == "__main__":
     main()

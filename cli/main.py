@@ -95,7 +95,7 @@ def main():
               help="Folder of cached spectra (see `sfop prepare`); also $SFOP_CACHE.")
 @click.option("--samples", default="auto", show_default=True,
               help="Refine on N farthest-point samples per shape (0: all vertices; auto: 5000 "
-                   "above 20,000 vertices). The map written is always dense.")
+                   "above 10,000 vertices). The map written is always dense.")
 @click.option("--colored", "colored_dir", type=click.Path(file_okay=False), default=None,
               help="Also write SOURCE and TARGET as PLY with vertex colours (target by position, "
                    "source through the map) into this folder, for MeshLab or Blender.")

@@ -24,7 +24,7 @@ from .spectrum import Spectrum, spectrum
 log = logging.getLogger("sfop")
 
 DEFAULT_K = 200
-SAMPLE_THRESHOLD = 20000   # above this vertex count the refinement runs on samples
+SAMPLE_THRESHOLD = 10000   # above this vertex count the refinement runs on samples
 DEFAULT_SAMPLES = 5000     # ... this many per shape
 PROBE_SAMPLES = 1000       # samples for the brief refinement of each candidate initial map
 SYMMETRY_CANDIDATES = [(k, -o) for k in (6, 10, 15, 20, 30) for o in (1.0, 3.0)]
@@ -443,7 +443,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     cache_dir : optional folder of cached spectra (``sfop prepare``).
     laplacian : "auto" (cotangent, robust where it is not valid), "cotan", "robust".
     samples : refinement on farthest-point samples: an int (0: dense), or
-        "auto" (5,000 samples when a mesh has more than 20,000 vertices). The
+        "auto" (5,000 samples when a mesh has more than 10,000 vertices). The
         final point map is always dense.
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or :func:`select_initial_map`); skips the initial-map step.
