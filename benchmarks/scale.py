@@ -32,6 +32,13 @@ def write_off(path, V, F):
         np.savetxt(fh, np.c_[np.full(len(F), 3), F], fmt="%d")
 
 
+def error(a, b, m, gts):
+    """Mean geodesic error x100 of map file m (a -> b) on ground-truth files gts, by `sfop eval`."""
+    ev = subprocess.run(["sfop", "eval", a, b, m, "--gt-a", gts[0], "--gt-b", gts[1]],
+                        check=True, capture_output=True, text=True).stdout
+    return float(ev.split()[3])
+
+
 def main():
     ap = argparse.ArgumentParser(description="sfop scale curve")
     ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
@@ -63,15 +70,11 @@ def main():
             g = np.loadtxt(os.path.join(root, "corres", name + ".vts"), dtype=np.int64)[::args.gt_every]
             gts.append(os.path.join(tmp, f"{name}_every{args.gt_every}.vts"))
             np.savetxt(gts[-1], g, fmt="%d")
-        def error(a, m):
-            ev = subprocess.run(["sfop", "eval", a, paths[1][0], m, "--gt-a", gts[0], "--gt-b", gts[1]],
-                                check=True, capture_output=True, text=True).stdout
-            return float(ev.split()[3])
         if level == 0:
             base = (paths[0][0], out)
-        here = f"{error(*base):.2f}" if base else "-"
+        here = f"{error(base[0], paths[1][0], base[1], gts):.2f}" if base else "-"
         print(f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {float(kb) / 1024:.0f} | "
-              f"{error(paths[0][0], out):.2f} | {here} |", flush=True)
+              f"{error(paths[0][0], paths[1][0], out, gts):.2f} | {here} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -79,5 +79,6 @@ def main():
             print(f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {preset} | {ts:.1f} | {ms:.0f} | "
                   f"{es:.2f} | {tp / ts:.1f}x | {tw:.1f} |", flush=True)
 
+
 if __name__ == "__main__":
     main()
