@@ -386,11 +386,11 @@ def _best_hypothesis(sa, sb, cands, params, subset, run):
     The ``params["refined"]`` best candidates of :func:`rank_initial_maps` for a -> b
     and, depending on ``params["directions"]``, for b -> a (each turned into a map
     a -> b through its transposed functional map) are each fully refined a -> b.
-    "both" always matches in the two directions, "forward" never in the reverse one, "auto" (default) only when the best a -> b map is
-    suspect: flipped, or a stretch above :data:`BIDIR_STRETCH`. The winner
-    preserves orientation (its final map's :func:`orientation_ratio` below 1/2)
-    and, among those, has the lowest
-    :func:`sfop.symmetry.map_stretch`: a map that sends a part of a to the wrong
+    "both" always matches in the two directions, "forward" never in the reverse
+    one, "auto" (default) only when the best a -> b map is suspect: flipped, or a
+    stretch above :data:`BIDIR_STRETCH`. The winner preserves orientation (its
+    final map's :func:`orientation_ratio` below 1/2) and, among those, has the
+    lowest :func:`sfop.symmetry.map_stretch`: a map that sends a part of a to the wrong
     place tears it from its neighbours, which lengthens the image edges.
     Returns ``(p2p, C, C0, start)`` on a's working mesh; C0 is the winner's initial
     map (transposed when it came from b -> a: for a near-isometry, the inverse) and
