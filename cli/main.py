@@ -16,20 +16,13 @@ _T0 = time.perf_counter()
 log = logging.getLogger("sfop")
 
 
-def _setup_logging(verbose, quiet):
-    level = logging.ERROR if quiet else (logging.INFO if verbose else logging.WARNING)
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("sfop: %(message)s"))
-    log.handlers[:] = [handler]
-    log.setLevel(level)
-    log.propagate = False
-
-
 def _user_errors(fn):
     """Turn sfop.InputError into one stderr line and exit status 1."""
+
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
         from sfop.errors import InputError
+
         try:
             return fn(*args, **kwargs)
         except InputError as exc:
@@ -38,31 +31,105 @@ def _user_errors(fn):
         except MemoryError:
             click.echo("sfop: error: out of memory", err=True)
             sys.exit(1)
+
     return wrapper
 
 
-_force_option = click.option("--force", is_flag=True,
-                             help="Overwrite output files that exist (default: refuse).")
+def _verbosity(fn):
+    """-v / -q, and the one place where the command line configures logging."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, verbose, quiet, **kwargs):
+        level = logging.ERROR if quiet else (logging.INFO if verbose else logging.WARNING)
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("sfop: %(message)s"))
+        log.handlers[:] = [handler]
+        log.setLevel(level)
+        log.propagate = False
+        return fn(*args, verbose=verbose, quiet=quiet, **kwargs)
+
+    wrapper = click.option("-q", "--quiet", is_flag=True, help="Print errors only.")(wrapper)
+    return click.option("-v", "--verbose", is_flag=True, help="Print progress and per-stage timings.")(wrapper)
+
+
+_force_option = click.option("--force", is_flag=True, help="Overwrite output files that exist (default: refuse).")
 
 
 def _check_output(path, force):
     """Refuse to overwrite an existing output unless --force; check it can be written."""
     from sfop import io
     from sfop.errors import InputError
+
     if not force and os.path.lexists(path):
         raise InputError(f"{path}: output exists; use --force to overwrite it")
     io.check_writable(path)
 
 
+_k_option = click.option(
+    "-k", "k", type=click.IntRange(min=2), default=None,
+    help="Eigenpairs per shape (default: what the schedule needs, 200 for the default; "
+         "capped below the vertex count; use the same -k with prepare and match).",
+)  # fmt: skip
+_cache_option = click.option(
+    "--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
+    help="Folder of cached spectra (see `sfop prepare`); also $SFOP_CACHE.",
+)  # fmt: skip
 _laplacian_option = click.option(
     "--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
-    help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.")
+    help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.",
+)  # fmt: skip
+_one_based_option = click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
 
 
-def _verbosity(fn):
-    fn = click.option("-q", "--quiet", is_flag=True, help="Print errors only.")(fn)
-    fn = click.option("-v", "--verbose", is_flag=True, help="Print progress and per-stage timings.")(fn)
-    return fn
+def _match_options(fn):
+    """Every option that changes the map, declared once for `sfop match` and `sfop batch`.
+
+    The command receives them as one ``options`` value (:class:`sfop.pipeline.MatchOptions`).
+    """
+    decorators = [
+        click.option("-p", "--preset", default=None,
+                     help="Refinement preset (see `sfop presets`). Default: default."),
+        click.option("-f", "--filters", "filters_file", default=None, type=click.Path(dir_okay=False),
+                     help="Filter-bank schedule as a JSON file (format in docs/schedules.md)."),
+        _k_option,
+        click.option("--samples", default="auto", show_default=True,
+                     help="Refine on N farthest-point samples per shape (0: all vertices; auto: "
+                          "5000 above 10,000 vertices). The map written is always dense."),
+        click.option("--unflip/--no-unflip", default=True, show_default=True,
+                     help="Look for a part of the map that is left/right mirrored (a partial "
+                          "symmetric flip) and undo it through the shapes' self-symmetries."),
+        click.option("--directions", type=click.Choice(["auto", "both", "forward"]), default=None,
+                     help="Also match TARGET to SOURCE and keep the smoother of the two maps: "
+                          "'both' always, 'forward' never, 'auto' (default) when the first map "
+                          "looks torn."),
+        _laplacian_option,
+    ]  # fmt: skip
+
+    @functools.wraps(fn)
+    def wrapper(*args, preset, filters_file, k, samples, unflip, directions, laplacian, **kwargs):
+        return fn(*args, options=_resolve_options(preset, filters_file, k, samples, unflip,
+                                                  directions, laplacian), **kwargs)  # fmt: skip
+
+    for dec in reversed(decorators):
+        wrapper = dec(wrapper)
+    return wrapper
+
+
+def _resolve_options(preset, filters_file, k, samples, unflip, directions, laplacian):
+    """The MatchOptions of the shared options; the schedule is read and checked here."""
+    import sfop
+    from sfop.pipeline import MatchOptions
+
+    if preset and filters_file:
+        raise click.UsageError("give either --preset or --filters, not both")
+    schedule = sfop.load_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
+    if samples != "auto":
+        if not samples.isdigit():
+            raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {samples!r}",
+                                     param_hint="--samples")  # fmt: skip
+        samples = int(samples)
+    return MatchOptions(filters=schedule, k=k, samples=samples, laplacian=laplacian, unflip=unflip,
+                        init={"directions": directions} if directions else None)  # fmt: skip
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -85,34 +152,19 @@ def main():
 @click.argument("target", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="Map file: line i holds the vertex of TARGET matched to vertex i of SOURCE.")
-@click.option("-p", "--preset", default=None, help="Refinement preset (see `sfop presets`). Default: default.")
-@click.option("-f", "--filters", "filters_file", default=None, type=click.Path(dir_okay=False),
-              help="Filter-bank schedule as a JSON file (format in the README).")
-@click.option("-k", "k", type=click.IntRange(min=2), default=None,
-              help="Eigenpairs per shape (default: what the schedule needs, 200 for the default).")
-@click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
-@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
-              help="Folder of cached spectra (see `sfop prepare`); also $SFOP_CACHE.")
-@click.option("--samples", default="auto", show_default=True,
-              help="Refine on N farthest-point samples per shape (0: all vertices; auto: 5000 "
-                   "above 10,000 vertices). The map written is always dense.")
+@_one_based_option
+@_cache_option
 @click.option("--colored", "colored_dir", type=click.Path(file_okay=False), default=None,
               help="Also write SOURCE and TARGET as PLY with vertex colours (target by position, "
                    "source through the map) into this folder, for MeshLab or Blender.")
 @click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
               help="Also write the final functional map (k x k, text).")
-@click.option("--unflip/--no-unflip", default=True, show_default=True,
-              help="Look for a part of the map that is left/right mirrored (a partial symmetric "
-                   "flip) and undo it through the shapes' self-symmetries.")
-@click.option("--directions", type=click.Choice(["auto", "both", "forward"]), default=None,
-              help="Also match TARGET to SOURCE and keep the smoother of the two maps: 'both' "
-                   "always, 'forward' never, 'auto' (default) when the first map looks torn.")
 @_force_option
-@_laplacian_option
-@_verbosity
 @_user_errors
-def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_dir, samples, colored_dir,
-              fmap_out, unflip, directions, force, laplacian, verbose, quiet):
+@_verbosity
+@_match_options
+def match_cmd(source, target, output, one_based, cache_dir, colored_dir, fmap_out, force, options,
+              verbose, quiet):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -121,41 +173,50 @@ def match_cmd(source, target, output, preset, filters_file, k, one_based, cache_
       sfop match a.ply b.ply -o map.txt --preset meyer -k 128 --fmap C.txt -v
       sfop match a.off b.off -o map.txt --filters my_bank.json --one-based
     """
-    _setup_logging(verbose, quiet)
-    if preset and filters_file:
-        raise click.UsageError("give either --preset or --filters, not both")
     import sfop
     from sfop import io
-    schedule = sfop.get_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
+
     _check_output(output, force)
     if fmap_out:
         _check_output(fmap_out, force)
-    if samples != "auto":
-        if not samples.isdigit():
-            raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {samples!r}",
-                                     param_hint="--samples")
-        samples = int(samples)
-    res = sfop.match(source, target, filters=schedule, k=k, cache_dir=cache_dir, samples=samples,
-                     laplacian=laplacian, unflip=unflip,
-                     init={"directions": directions} if directions else None)
+    res = sfop.match(source, target, cache_dir=cache_dir, **options.kwargs())
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:
         io.write_matrix(fmap_out, res.fmap)
     if colored_dir:
         _write_colored(colored_dir, source, target, res.p2p, force)
-    res.timings["write"] = time.perf_counter() - t
+    res.timings.write = time.perf_counter() - t
     for name, sec in res.timings.items():
         log.info("%-11s %7.3f s", name, sec)
     log.info("%-11s %7.3f s (since the command started)", "wall", time.perf_counter() - _T0)
 
 
-def _read_indices(path, base, what):
-    """Read a ground-truth index file (one or two integer columns)."""
+def _ground_truth(path, base, n_a, n_b):
+    """(idx_a, idx_b) from one ground-truth file, checked against the vertex counts."""
     from sfop import io
-    if base == "auto":
-        base = 1 if path.endswith(".vts") else 0
-    return io.read_index_table(path, what)[0] - int(base)
+    from sfop.errors import InputError
+
+    ia, ib = io.ground_truth_pairs(io.read_ground_truth(path, base))
+    if ia.min() < 0 or ia.max() >= n_a:
+        raise InputError(f"{path}: ground-truth index out of range for the source ({n_a} vertices)")
+    if ib.min() < 0 or ib.max() >= n_b:
+        raise InputError(f"{path}: ground-truth index out of range for the target ({n_b} vertices)")
+    return ia, ib
+
+
+def _vertex_list(path, base, n, side):
+    """The vertices of a one-column ground-truth file (a .vts), checked against the count."""
+    from sfop import io
+    from sfop.errors import InputError
+
+    table = io.read_ground_truth(path, base)
+    if table.shape[1] != 1:
+        raise InputError(f"{path}: expected one vertex index per line, got {table.shape[1]} columns")
+    idx = table[:, 0]
+    if idx.min() < 0 or idx.max() >= n:
+        raise InputError(f"{path}: ground-truth index out of range for the {side} ({n} vertices)")
+    return idx
 
 
 @main.command("eval")
@@ -178,8 +239,8 @@ def _read_indices(path, base, what):
 @click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
               help="Write the cumulative error curve(s) as a PNG (needs matplotlib).")
 @_force_option
-@_verbosity
 @_user_errors
+@_verbosity
 def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, one_based, normalize,
              as_json, plot_out, force, verbose, quiet):
     """Mean geodesic error of each MAP (SOURCE -> TARGET) against ground truth.
@@ -194,11 +255,10 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
       sfop eval tr_reg_080.off tr_reg_081.off map.txt --gt-a tr_reg_080.vts \\
           --gt-b tr_reg_081.vts --gt-b-sym tr_reg_081.sym.vts --json
     """
-    _setup_logging(verbose, quiet)
-    import numpy as np
     import sfop
     from sfop.errors import InputError
-    from sfop.evaluate import geodesic_error
+    from sfop.evaluate import HeatGeodesics, geodesic_error
+
     if gt_pairs and (gt_a or gt_b):
         raise click.UsageError("give either --gt or --gt-a/--gt-b, not both")
     if not gt_pairs and not (gt_a and gt_b):
@@ -209,25 +269,17 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
     if plot_out:
         _check_output(plot_out, force)
     if gt_pairs:
-        g = _read_indices(gt_pairs, gt_base, "ground truth")
-        ia, ib = (np.arange(len(g)), g[:, 0]) if g.shape[1] == 1 else (g[:, 0], g[:, 1])
-        where_a = where_b = gt_pairs
+        ia, ib = _ground_truth(gt_pairs, gt_base, len(Va), len(Vb))
     else:
-        ia = _read_indices(gt_a, gt_base, "ground truth")[:, 0]
-        ib = _read_indices(gt_b, gt_base, "ground truth")[:, 0]
-        where_a, where_b = gt_a, gt_b
+        ia = _vertex_list(gt_a, gt_base, len(Va), "source")
+        ib = _vertex_list(gt_b, gt_base, len(Vb), "target")
         if len(ia) != len(ib):
             raise InputError(f"{gt_b}: {len(ib)} ground-truth rows but {gt_a} has {len(ia)}")
-    if ia.min() < 0 or ia.max() >= len(Va):
-        raise InputError(f"{where_a}: ground-truth index out of range for {source} ({len(Va)} vertices)")
-    if ib.min() < 0 or ib.max() >= len(Vb):
-        raise InputError(f"{where_b}: ground-truth index out of range for {target} ({len(Vb)} vertices)")
     isym = None
     if gt_b_sym:
-        isym = _read_indices(gt_b_sym, gt_base, "mirrored ground truth")[:, 0]
-        if len(isym) != len(ib) or isym.min() < 0 or isym.max() >= len(Vb):
+        isym = _vertex_list(gt_b_sym, gt_base, len(Vb), "target")
+        if len(isym) != len(ib):
             raise InputError(f"{gt_b_sym}: expected {len(ib)} in-range rows like the ground truth")
-    from sfop.evaluate import HeatGeodesics
     geo = HeatGeodesics(Vb, Fb)
     evs = [geodesic_error(p2p, Vb, Fb, ia, ib, gt_b_sym=isym, normalize=normalize, geo=geo) for p2p in maps]
     if plot_out:
@@ -255,11 +307,10 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
 @click.argument("meshes", nargs=-1, required=True, type=click.Path(dir_okay=False))
 @click.option("--cache", "cache_dir", required=True, type=click.Path(file_okay=False), envvar="SFOP_CACHE",
               help="Folder to store the spectra in (created if missing); also $SFOP_CACHE.")
-@click.option("-k", "k", type=click.IntRange(min=2), default=None,
-              help="Eigenpairs per shape (default 200, capped below the vertex count; use the same -k with match).")
+@_k_option
 @_laplacian_option
-@_verbosity
 @_user_errors
+@_verbosity
 def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
     """Compute and cache the spectrum and descriptors of each mesh once.
 
@@ -268,8 +319,8 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
       sfop prepare shapes/*.off --cache spectra/
       SFOP_CACHE=spectra/ sfop match shapes/a.off shapes/b.off -o map.txt
     """
-    _setup_logging(verbose, quiet)
     import sfop
+
     for path in meshes:
         t = time.perf_counter()
         sfop.prepare(path, k=k, cache_dir=cache_dir, laplacian=laplacian)
@@ -285,13 +336,8 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
               help="INPUTS are meshes: match each one to this template.")
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Processes.")
 @click.option("--shard", default=None, help="Run only part I of N (1-based), e.g. --shard 3/8.")
-@click.option("-p", "--preset", default=None, help="Refinement preset (default: default).")
-@click.option("-f", "--filters", "filters_file", default=None, type=click.Path(dir_okay=False),
-              help="Filter-bank schedule JSON file.")
-@click.option("-k", "k", type=click.IntRange(min=2), default=None, help="Eigenpairs per shape.")
-@click.option("--cache", "cache_dir", type=click.Path(file_okay=False), envvar="SFOP_CACHE",
-              help="Folder of cached spectra; also $SFOP_CACHE.")
-@click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+@_one_based_option
+@_cache_option
 @click.option("--gt-dir", type=click.Path(file_okay=False, exists=True), default=None,
               help="Folder of STEM.vts ground truth (1-based, FAUST_r/TOSCA_r layout): the summary "
                    "then holds each pair's mean geodesic error (x100, sqrt-area).")
@@ -299,31 +345,29 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the pairs on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786; "
                    "needs pip install 'sfop[dask]'); --out and --cache must be visible to its workers.")
-@_laplacian_option
-@_verbosity
 @_user_errors
-def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters_file, k, cache_dir,
-              one_based, gt_dir, force, scheduler, laplacian, verbose, quiet):
+@_verbosity
+@_match_options
+def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, one_based, cache_dir, gt_dir, force,
+              scheduler, options, verbose, quiet):
     """Match many pairs: from a pair list, all pairs, or against a template.
 
     A pair list has one 'source target [name]' per line (spaces or commas; paths
-    relative to the list's folder). Pairs whose map exists are skipped (unless
-    --force), so a killed batch resumes. A failing pair is recorded in OUT/summary.jsonl and
-    the batch goes on; the exit status is 1 if any pair failed.
+    relative to the list's folder). Every option of `sfop match` that changes
+    the map applies to each pair. Pairs whose map exists are skipped (unless
+    --force), so a killed batch resumes. A failing pair is recorded in
+    OUT/summary.jsonl and the batch goes on; the exit status is 1 if any pair failed.
 
     \b
     Examples:
       sfop batch pairs.txt --out maps/ --jobs 2
-      sfop batch --all-pairs shapes/*.off --out maps/ --cache spectra/
+      sfop batch --all-pairs shapes/*.off --out maps/ --cache spectra/ --preset fast
       sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
       sfop batch --all-pairs FAUST_r/off/tr_reg_08*.off --out maps/ --gt-dir FAUST_r/corres
       sfop batch pairs.txt --out /shared/maps --cache /shared/spectra --scheduler tcp://head:8786
     """
-    _setup_logging(verbose, quiet)
-    import sfop
     from sfop import batch
-    if preset and filters_file:
-        raise click.UsageError("give either --preset or --filters, not both")
+
     if all_pairs and template:
         raise click.UsageError("give either --all-pairs or --template, not both")
     if all_pairs:
@@ -336,17 +380,16 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, preset, filters
         pairs = batch.read_pairs(inputs[0])
     if shard:
         pairs = batch.shard(pairs, shard)
-    schedule = sfop.get_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
     show = not quiet and sys.stderr.isatty() or verbose
 
     def progress(done, total, failures, eta):
         if show:
             click.echo(f"\r[{done}/{total}] failures {failures}, ETA {int(eta) // 60}m{int(eta) % 60:02d}s ",
-                       err=True, nl=False)
+                       err=True, nl=False)  # fmt: skip
 
-    records, skipped = batch.run_batch(pairs, out_dir, schedule, k=k, cache_dir=cache_dir, jobs=jobs,
-                                       one_based=one_based, progress=progress, laplacian=laplacian,
-                                       gt_dir=gt_dir, force=force, scheduler=scheduler)
+    records, skipped = batch.run_batch(pairs, out_dir, options, cache_dir=cache_dir, jobs=jobs,
+                                       one_based=one_based, progress=progress, gt_dir=gt_dir,
+                                       force=force, scheduler=scheduler)  # fmt: skip
     if show:
         click.echo("", err=True)
     failed = [r for r in records if r["status"] != "ok"]
@@ -420,7 +463,7 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view, force)
     import numpy as np
     import sfop
     from sfop import viz
-    from sfop.spectrum import unit_area
+    from sfop.geometry import unit_area
     Va, Fa = sfop.read_mesh(source)
     Vb, Fb = sfop.read_mesh(target)
     p2p = sfop.read_map(map_file, len(Va), len(Vb), one_based=one_based)
@@ -430,8 +473,7 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view, force)
     panels = [("source (through the map)", Na, Fa, viz.transfer_colors(p2p, cb)), ("target", Nb, Fb, cb)]
     if gt_pairs:
         from sfop.evaluate import geodesic_error
-        g = _read_indices(gt_pairs, "auto", "ground truth")
-        ia, ib = (np.arange(len(g)), g[:, 0]) if g.shape[1] == 1 else (g[:, 0], g[:, 1])
+        ia, ib = _ground_truth(gt_pairs, "auto", len(Va), len(Vb))
         ev = geodesic_error(p2p, Vb, Fb, ia, ib)
         panels.append((f"error (mean {100 * ev.mean:.2f})", Na, Fa, viz.error_colors(len(Va), ia, ev.errors)))
     viz.render_panels(panels, output, elev=view[0], azim=view[1])

@@ -16,35 +16,14 @@ import os
 import numpy as np
 from scipy.spatial import ConvexHull, cKDTree
 
+from sfop.geometry import icosphere
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 # lobe directions (unit vectors), heights and widths: generic, so no symmetry
 LOBES = [((0.0, 0.0, 1.0), 0.9, 0.35), ((0.9, 0.1, -0.4), 0.6, 0.30),
          ((-0.5, 0.8, -0.3), 0.45, 0.28), ((-0.3, -0.9, -0.2), 0.7, 0.25),
          ((0.2, 0.5, 0.8), 0.25, 0.40)]
-
-
-def icosphere(level):
-    """Unit icosphere: (V, F) with outward-oriented faces."""
-    t = (1 + 5 ** 0.5) / 2
-    V = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
-                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
-    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
-                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
-                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
-                  [8, 6, 7], [9, 8, 1]])
-    V /= np.linalg.norm(V, axis=1, keepdims=True)
-    for _ in range(level):
-        edges = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-        uniq, inv = np.unique(edges, axis=0, return_inverse=True)
-        mid = V[uniq].mean(axis=1)
-        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
-        m = len(F)
-        e01, e12, e20 = (len(V) + inv.reshape(-1)[i * m:(i + 1) * m] for i in range(3))
-        V = np.vstack([V, mid])
-        F = np.vstack([np.c_[F[:, 0], e01, e20], np.c_[F[:, 1], e12, e01],
-                       np.c_[F[:, 2], e20, e12], np.c_[e01, e12, e20]])
-    return V, F
 
 
 def fibonacci_sphere(n):

@@ -105,38 +105,33 @@ def _init_worker(options):
     _WORKER["geodesics"] = {}
 
 
-def _prepared(path):
-    from .pipeline import prepare
+def _prepared(paths):
+    """The prepared shapes of ``paths``, memoised per worker; every mesh not yet
+    prepared is read and checked before any spectrum is computed."""
+    from .shape import load_mesh, prepare_arrays
+
     shapes = _WORKER["shapes"]
-    if path not in shapes:
+    meshes = {p: load_mesh(p) for p in dict.fromkeys(paths) if p not in shapes}
+    opts, (k_default, k_min) = _WORKER["options"], _WORKER["sizes"]
+    for path, mesh in meshes.items():
         if len(shapes) >= 32:
             shapes.pop(next(iter(shapes)))
-        shapes[path] = prepare(path, k=_WORKER["k"], cache_dir=_WORKER["cache_dir"],
-                               laplacian=_WORKER["laplacian"])
-    return shapes[path]
+        shapes[path] = prepare_arrays(*mesh, k=opts.k, k_default=k_default, k_min=k_min,
+                                      cache_dir=_WORKER["cache_dir"], laplacian=opts.laplacian)  # fmt: skip
+    return [shapes[p] for p in paths]
 
 
-def read_vts(path):
-    """A ``.vts`` ground-truth file (one 1-based vertex index per line) as 0-based indices."""
-    from .io import read_index_table
-    if not os.path.exists(path):
-        raise InputError(f"{path}: no ground-truth file")
-    g = read_index_table(path, "ground truth", max_columns=1)[0][:, 0]
-    if g.min() < 1:
-        raise InputError(f"{path}: expected 1-based vertex indices, found {g.min()}")
-    return g - 1
-
-
-def _pair_error(pair, p2p):
+def _pair_error(pair, p2p, target):
     """Mean geodesic error (x100, sqrt-area) of a pair's map from STEM.vts files in gt_dir."""
     from .evaluate import HeatGeodesics, geodesic_error
+    from .io import read_ground_truth
+
     gt = _WORKER["gt_dir"]
-    ia = read_vts(os.path.join(gt, _stem(pair.source) + ".vts"))
-    ib = read_vts(os.path.join(gt, _stem(pair.target) + ".vts"))
+    ia = read_ground_truth(os.path.join(gt, _stem(pair.source) + ".vts"))[:, 0]
+    ib = read_ground_truth(os.path.join(gt, _stem(pair.target) + ".vts"))[:, 0]
     cache = _WORKER["geodesics"]
     geo = cache.get(pair.target)
     if geo is None:
-        target = _prepared(pair.target)
         if target.repair.changed:
             raise InputError(f"{pair.target}: ground-truth error needs a mesh without repairs")
         # the unit-area working mesh: the sqrt-area error does not depend on the scale
@@ -150,26 +145,27 @@ def _pair_error(pair, p2p):
 def _run_pair(pair):
     from .io import write_map
     from .pipeline import match
+
     t = time.perf_counter()
     out = os.path.join(_WORKER["out"], pair.name + ".txt")
+    base = {"pair": pair.name, "source": pair.source, "target": pair.target}
     try:
-        res = match(_prepared(pair.source), _prepared(pair.target), filters=_WORKER["schedule"])
+        source, target = _prepared([pair.source, pair.target])
+        res = match(source, target, **_WORKER["options"].kwargs())
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
-        rec = {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "ok",
-               "seconds": round(time.perf_counter() - t, 3), "output": out}
+        rec = dict(base, status="ok", seconds=round(time.perf_counter() - t, 3), output=out)
         if _WORKER.get("gt_dir"):
             try:
-                rec["geodesic_error"] = _pair_error(pair, res.p2p)
+                rec["geodesic_error"] = _pair_error(pair, res.p2p, target)
             except InputError as exc:
                 rec["geodesic_error"] = None
                 rec["geodesic_error_note"] = str(exc)
         return rec
     except InputError as exc:
-        return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "failed",
-                "seconds": round(time.perf_counter() - t, 3), "error": str(exc)}
-    except Exception as exc:  # a crash on one pair must not stop the batch
-        return {"pair": pair.name, "source": pair.source, "target": pair.target, "status": "failed",
-                "seconds": round(time.perf_counter() - t, 3), "error": f"{type(exc).__name__}: {exc}"}
+        error = str(exc)
+    except Exception as exc:  # noqa: BLE001 - a crash on one pair must not stop the batch
+        error = f"{type(exc).__name__}: {exc}"
+    return dict(base, status="failed", seconds=round(time.perf_counter() - t, 3), error=error)
 
 
 def _run_pair_with(options, pair):
@@ -198,9 +194,12 @@ def _dask_results(address, options, todo):
         client.close()
 
 
-def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_based=False,
-              progress=None, laplacian="auto", gt_dir=None, force=False, scheduler=None):
+def run_batch(pairs, out_dir, options=None, cache_dir=None, jobs=1, one_based=False,
+              progress=None, gt_dir=None, force=False, scheduler=None):  # fmt: skip
     """Match every pair whose output is missing (every pair with ``force``).
+
+    ``options``: a :class:`sfop.pipeline.MatchOptions` (schedule, k, samples,
+    Laplacian, flip correction, init overrides), the same for every pair.
 
     ``gt_dir``: folder of ``STEM.vts`` ground-truth files (FAUST/TOSCA layout,
     1-based); each record then holds the pair's mean geodesic error (x100).
@@ -212,27 +211,33 @@ def run_batch(pairs, out_dir, schedule, k=None, cache_dir=None, jobs=1, one_base
     many pairs were skipped because their map exists.
     """
     from .filters import get_schedule
-    schedule = get_schedule(schedule)
+    from .init import InitSettings
+    from .pipeline import MatchOptions, spectral_sizes
+
+    options = options or MatchOptions()
+    schedule = get_schedule(options.filters)
+    options = dataclasses.replace(options, filters=schedule)
+    sizes = spectral_sizes(schedule, InitSettings.from_blocks(schedule.init, options.init))
     check_names(pairs)
     os.makedirs(out_dir, exist_ok=True)
     todo = [p for p in pairs if force or not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
     skipped = len(pairs) - len(todo)
     todo.sort(key=lambda p: (p.source, p.target))  # neighbours share prepared shapes
-    options = {"out": out_dir, "schedule": schedule, "k": k, "cache_dir": cache_dir,
-               "one_based": one_based, "laplacian": laplacian, "gt_dir": gt_dir}
+    state = {"out": out_dir, "options": options, "sizes": sizes, "cache_dir": cache_dir,
+             "one_based": one_based, "gt_dir": gt_dir, "token": f"{os.getpid()}-{time.time_ns()}"}  # fmt: skip
     records, failures, t0 = [], 0, time.perf_counter()
     summary = os.path.join(out_dir, SUMMARY)
-    options["token"] = f"{os.getpid()}-{time.time_ns()}"
     if scheduler:
-        results = _dask_results(scheduler, options, todo)
+        results = _dask_results(scheduler, state, todo)
         pool = None
     elif jobs <= 1:
-        _init_worker(options)
+        _init_worker(state)
         results = map(_run_pair, todo)
         pool = None
     else:
         import multiprocessing
-        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(options,))
+
+        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(state,))
         results = pool.imap_unordered(_run_pair, todo)
     try:
         with open(summary, "a") as fh:

@@ -1,8 +1,8 @@
 """Mesh check: the facts that decide whether a mesh is fit for matching."""
 import numpy as np
 
-from .io import n_components, prescale
-from .repair import weld_classes, edge_table, pair_components, repeats_vertex
+from .geometry import edge_table, face_areas, n_components, pair_components, prescale
+from .repair import repeats_vertex, weld_classes
 
 
 def mesh_report(V, F):
@@ -30,8 +30,7 @@ def mesh_report(V, F):
         Vs[finite] = P
     else:
         s0 = 1.0
-    cross = np.cross(Vs[Fv[:, 1]] - Vs[Fv[:, 0]], Vs[Fv[:, 2]] - Vs[Fv[:, 0]])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
+    area = face_areas(Vs, Fv)
     tiny = area <= 1e-12 * max(area.mean() if len(area) else 0.0, 1e-300)
     r["degenerate_faces"] = int((repeat | tiny).sum())
     r["faces_repeating_a_vertex"] = int(repeat.sum())

@@ -12,7 +12,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from .errors import InputError
-from .spectrum import face_normals_areas, gradient_operator, laplacian
+from .geometry import face_normals_areas, gradient_operator
+from .spectrum import laplacian
 
 THRESHOLDS = (0.01, 0.025, 0.05, 0.1, 0.25)
 

@@ -30,9 +30,6 @@ import numpy as np
 
 from .errors import FilterBankError
 
-FAMILIES = ("heat", "meyer", "zoomout", "jacobi", "laplacian")
-
-
 # ----------------------------------------------------------------------------- kernels
 def _meyer_v(x):
     return x ** 4 * (35 - 84 * x + 70 * x ** 2 - 20 * x ** 3)
@@ -134,23 +131,7 @@ class Stage:
 
     def bank(self, lam, lam_max):
         """Filter values (S, k) at eigenvalues ``lam`` (one shape), given its lam_max."""
-        p = self.params
-        lam = np.asarray(lam, dtype=np.float64)
-        if self.family == "zoomout":
-            return np.ones((1, lam.size))
-        if self.family == "heat":
-            times = np.asarray(p["times"], dtype=np.float64)
-            if p.get("relative", False):
-                times = times / lam_max
-            return heat(lam, times)
-        if self.family == "meyer":
-            return meyer(lam, p["filters"], lam_max)
-        if self.family == "laplacian":
-            return (lam + p.get("shift", 1e-2) * lam_max)[None, :]
-        if self.family == "jacobi":
-            x = np.clip(2.0 * lam / lam_max - 1.0, -1.0, 1.0)
-            return np.asarray(p["coefficients"]) @ jacobi_basis(x, p["a"], p["b"], p["order"])
-        raise FilterBankError(f"unknown filter family {self.family!r}")  # pragma: no cover
+        return FAMILIES[self.family].bank(self.params, np.asarray(lam, dtype=np.float64), lam_max)
 
     def lam_max(self, evals_a, evals_b, k):
         """(lam_max for a, lam_max for b) at spectral size k."""
@@ -198,7 +179,10 @@ def _number(v, path, positive=False, nonneg=False):
     return float(v)
 
 
-def _integer(v, path, minimum=None):
+MAX_SIZE = 10000  # largest spectral size a schedule may name (sizes above k are clipped to k)
+
+
+def _integer(v, path, minimum=None, maximum=None):
     if isinstance(v, bool) or not isinstance(v, int):
         if isinstance(v, float) and v.is_integer():
             v = int(v)
@@ -206,6 +190,8 @@ def _integer(v, path, minimum=None):
             raise _err(path, f"expected an integer, got {json.dumps(v)[:40]}")
     if minimum is not None and v < minimum:
         raise _err(path, f"expected an integer >= {minimum}, got {v}")
+    if maximum is not None and v > maximum:
+        raise _err(path, f"expected an integer <= {maximum}, got {v}")
     return v
 
 
@@ -238,8 +224,8 @@ def _vector(v, path, length=None):
 def _sizes(v, path):
     if isinstance(v, dict):
         _keys(v, path, {"start", "stop", "step"}, {"start", "stop"})
-        start = _integer(v["start"], f"{path}.start", 2)
-        stop = _integer(v["stop"], f"{path}.stop", 2)
+        start = _integer(v["start"], f"{path}.start", 2, MAX_SIZE)
+        stop = _integer(v["stop"], f"{path}.stop", 2, MAX_SIZE)
         step = _integer(v.get("step", 1), f"{path}.step", 1)
         if stop < start:
             raise _err(path, f"stop ({stop}) is below start ({start})")
@@ -250,8 +236,8 @@ def _sizes(v, path):
     if isinstance(v, list):
         if not v:
             raise _err(path, "expected at least one spectral size")
-        return [_integer(x, f"{path}[{i}]", 2) for i, x in enumerate(v)]
-    return [_integer(v, path, 2)]
+        return [_integer(x, f"{path}[{i}]", 2, MAX_SIZE) for i, x in enumerate(v)]
+    return [_integer(v, path, 2, MAX_SIZE)]
 
 
 def _keys(d, path, allowed, required=()):
@@ -266,14 +252,6 @@ def _keys(d, path, allowed, required=()):
             raise _err(where, f"unknown key (expected one of {', '.join(sorted(allowed))})")
 
 
-_COMMON = {"family", "sizes", "k", "iterations", "lambda_max", "bidirectional", "comment"}
-_FAMILY_KEYS = {
-    "zoomout": (set(), set()),
-    "heat": ({"times", "relative"}, {"times"}),
-    "meyer": ({"filters"}, {"filters"}),
-    "laplacian": ({"shift"}, set()),
-    "jacobi": ({"a", "b", "order", "filters", "coefficients", "pcd"}, {"order"}),
-}
 INIT_KEYS = {"k", "descriptor_step", "weights", "orientation", "candidates", "directions", "refined"}
 DIRECTIONS = ("auto", "both", "forward")
 WEIGHT_KEYS = {"descriptor", "laplacian", "commutativity", "orientation"}
@@ -310,22 +288,141 @@ def parse_init(d, path="init"):
             _keys(cand, where, {"k", "orientation"}, {"k"})
             out["candidates"].append({
                 "k": _integer(cand["k"], f"{where}.k", 2),
-                "orientation": _number(cand.get("orientation", 1.0), f"{where}.orientation")})
+                "orientation": (_number(cand["orientation"], f"{where}.orientation")
+                                if "orientation" in cand else None)})
     return out
+
+
+# ----------------------------------------------------------------------------- families
+class Family:
+    """A filter family: the keys of its stages, their validation and its bank.
+
+    Adding a family is one subclass here and one entry in :data:`FAMILIES`.
+    ``keys``: the family's own stage keys; ``required``: those that must be given.
+    """
+
+    name = ""
+    keys = frozenset()
+    required = frozenset()
+
+    def parse(self, d, path):
+        """The family's validated parameters from stage object ``d`` (JSON path ``path``)."""
+        return {}
+
+    def bank(self, params, lam, lam_max):
+        """Filter values (S, k) at eigenvalues ``lam`` of one shape with largest eigenvalue lam_max."""
+        raise NotImplementedError
+
+
+class ZoomOut(Family):
+    """The ideal filter h = 1 on the stage's spectral size (ZoomOut)."""
+
+    name = "zoomout"
+
+    def bank(self, params, lam, lam_max):
+        return np.ones((1, lam.size))
+
+
+class Heat(Family):
+    """Heat kernels exp(-t lam); times absolute on unit-area shapes, or relative to lam_max."""
+
+    name = "heat"
+    keys = frozenset({"times", "relative"})
+    required = frozenset({"times"})
+
+    def parse(self, d, path):
+        times = _vector(d["times"], f"{path}.times")
+        for i, t in enumerate(times):
+            _number(t, f"{path}.times[{i}]", nonneg=True)
+        rel = d.get("relative", False)
+        if not isinstance(rel, bool):
+            raise _err(f"{path}.relative", "expected true or false")
+        return {"times": times, "relative": rel}
+
+    def bank(self, params, lam, lam_max):
+        times = np.asarray(params["times"], dtype=np.float64)
+        if params.get("relative", False):
+            times = times / lam_max
+        return heat(lam, times)
+
+
+class Meyer(Family):
+    """The tight-frame Meyer bank of wavelet preservation (sum h^2 = 1 on [0, lam_max])."""
+
+    name = "meyer"
+    keys = frozenset({"filters"})
+    required = frozenset({"filters"})
+
+    def parse(self, d, path):
+        return {"filters": _integer(d["filters"], f"{path}.filters", 2)}
+
+    def bank(self, params, lam, lam_max):
+        return meyer(lam, params["filters"], lam_max)
+
+
+class Laplacian(Family):
+    """h(lam) = lam + shift * lam_max: commutativity with the Laplacian."""
+
+    name = "laplacian"
+    keys = frozenset({"shift"})
+
+    def parse(self, d, path):
+        return {"shift": _number(d.get("shift", 1e-2), f"{path}.shift", positive=True)}
+
+    def bank(self, params, lam, lam_max):
+        return (lam + params.get("shift", 1e-2) * lam_max)[None, :]
+
+
+class Jacobi(Family):
+    """h_s(x) = sum_l w_sl J_l^{a,b}(x), x = 2 lam / lam_max - 1, orthonormal Jacobi basis;
+    w given directly (``coefficients``) or by the polynomial coefficient decomposition (``pcd``)."""
+
+    name = "jacobi"
+    keys = frozenset({"a", "b", "order", "filters", "coefficients", "pcd"})
+    required = frozenset({"order"})
+
+    def parse(self, d, path):
+        order = _integer(d["order"], f"{path}.order", 0)
+        a = _number(d.get("a", 0.0), f"{path}.a")
+        b = _number(d.get("b", 0.0), f"{path}.b")
+        if a <= -1 or b <= -1:
+            raise _err(path, f"Jacobi parameters need a > -1 and b > -1, got a={a}, b={b}")
+        if ("coefficients" in d) == ("pcd" in d):
+            raise _err(path, "give exactly one of 'coefficients' or 'pcd'")
+        rows = _integer(d["filters"], f"{path}.filters", 1) if "filters" in d else None
+        if "coefficients" in d:
+            w = _matrix(d["coefficients"], f"{path}.coefficients", rows=rows, cols=order + 1)
+        else:
+            pcd = d["pcd"]
+            _keys(pcd, f"{path}.pcd", {"alpha", "beta_prime", "gamma"}, {"alpha", "beta_prime", "gamma"})
+            alpha = _matrix(pcd["alpha"], f"{path}.pcd.alpha", rows=rows, cols=order + 1)
+            bp = _number(pcd["beta_prime"], f"{path}.pcd.beta_prime")
+            gamma = _vector(pcd["gamma"], f"{path}.pcd.gamma", length=order) if order else []
+            w = pcd_coefficients(alpha, bp, gamma).tolist()
+        return {"a": a, "b": b, "order": order, "coefficients": w}
+
+    def bank(self, params, lam, lam_max):
+        x = np.clip(2.0 * lam / lam_max - 1.0, -1.0, 1.0)
+        basis = jacobi_basis(x, params["a"], params["b"], params["order"])
+        return np.asarray(params["coefficients"]) @ basis
+
+
+FAMILIES = {f.name: f for f in (Heat(), Meyer(), ZoomOut(), Jacobi(), Laplacian())}
+STAGE_KEYS = frozenset({"family", "sizes", "k", "iterations", "lambda_max", "bidirectional", "comment"})
 
 
 def parse_stage(d, path):
     """Validate one stage object; returns a :class:`Stage`."""
     if not isinstance(d, dict):
         raise _err(path, f"expected an object, got {type(d).__name__}")
+    names = ", ".join(FAMILIES)
     if "family" not in d:
-        raise _err(f"{path}.family", f"missing (one of {', '.join(FAMILIES)})")
+        raise _err(f"{path}.family", f"missing (one of {names})")
     fam = d["family"]
-    if fam not in FAMILIES:
-        raise _err(f"{path}.family", f"unknown family {json.dumps(fam)[:30]} "
-                                     f"(expected one of {', '.join(FAMILIES)})")
-    extra, req = _FAMILY_KEYS[fam]
-    _keys(d, path, _COMMON | extra, req)
+    if not isinstance(fam, str) or fam not in FAMILIES:
+        raise _err(f"{path}.family", f"unknown family {json.dumps(fam)[:30]} (expected one of {names})")
+    family = FAMILIES[fam]
+    _keys(d, path, STAGE_KEYS | family.keys, family.required)
     if "sizes" in d and "k" in d:
         raise _err(path, "give either 'sizes' or 'k', not both")
     if "sizes" not in d and "k" not in d:
@@ -341,38 +438,7 @@ def parse_stage(d, path):
     if not isinstance(bidir, bool):
         raise _err(f"{path}.bidirectional", "expected true or false")
     params["bidirectional"] = bidir
-    if fam == "heat":
-        params["times"] = _vector(d["times"], f"{path}.times")
-        for i, t in enumerate(params["times"]):
-            _number(t, f"{path}.times[{i}]", nonneg=True)
-        rel = d.get("relative", False)
-        if not isinstance(rel, bool):
-            raise _err(f"{path}.relative", "expected true or false")
-        params["relative"] = rel
-    elif fam == "meyer":
-        params["filters"] = _integer(d["filters"], f"{path}.filters", 2)
-    elif fam == "laplacian":
-        params["shift"] = _number(d.get("shift", 1e-2), f"{path}.shift", positive=True)
-    elif fam == "jacobi":
-        order = _integer(d["order"], f"{path}.order", 0)
-        a = _number(d.get("a", 0.0), f"{path}.a")
-        b = _number(d.get("b", 0.0), f"{path}.b")
-        if a <= -1 or b <= -1:
-            raise _err(path, f"Jacobi parameters need a > -1 and b > -1, got a={a}, b={b}")
-        if ("coefficients" in d) == ("pcd" in d):
-            raise _err(path, "give exactly one of 'coefficients' or 'pcd'")
-        rows = _integer(d["filters"], f"{path}.filters", 1) if "filters" in d else None
-        if "coefficients" in d:
-            w = _matrix(d["coefficients"], f"{path}.coefficients", rows=rows, cols=order + 1)
-        else:
-            pcd = d["pcd"]
-            _keys(pcd, f"{path}.pcd", {"alpha", "beta_prime", "gamma"},
-                  {"alpha", "beta_prime", "gamma"})
-            alpha = _matrix(pcd["alpha"], f"{path}.pcd.alpha", rows=rows, cols=order + 1)
-            bp = _number(pcd["beta_prime"], f"{path}.pcd.beta_prime")
-            gamma = _vector(pcd["gamma"], f"{path}.pcd.gamma", length=order) if order else []
-            w = pcd_coefficients(alpha, bp, gamma).tolist()
-        params.update(a=a, b=b, order=order, coefficients=w)
+    params.update(family.parse(d, path))
     return Stage(family=fam, params=params, sizes=sizes, iterations=iters)
 
 

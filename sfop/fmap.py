@@ -18,10 +18,9 @@ Matrices are vectorised row-major: ``vec(A X B) = kron(A, B^T) vec(X)``.
 import numpy as np
 import scipy.linalg
 
-from .spectrum import face_normals_areas, gradient_operator
+from .constants import DEFAULT_WEIGHTS
+from .geometry import face_normals_areas, gradient_operator
 
-DEFAULT_WEIGHTS = {"descriptor": 1.0, "laplacian": 1e-2, "commutativity": 1e-1,
-                   "orientation": 1.0}
 
 
 def face_gradients(V, F, U):
@@ -82,7 +81,7 @@ def _cross(Oa, Ob):
     return cross
 
 
-def _commutator_hessian(Ob, Oa, sign=1.0, cross=None):
+def commutator_hessian(Ob, Oa, sign=1.0, cross=None):
     """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C).
 
     ``cross``: ``_cross(Oa, Ob)`` when already known (it is the leading block of
@@ -125,7 +124,7 @@ def fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
     terms["laplacian"] = (lap / lap.mean(), None)
     for name, Oa, Ob, sign in (("commutativity", Xa, Xb, 1.0), ("orientation", Qa, Qb, orientation_sign)):
         if Oa is not None:
-            H = _commutator_hessian(Ob, Oa, sign=sign, cross=crosses.get(name))
+            H = commutator_hessian(Ob, Oa, sign=sign, cross=crosses.get(name))
             H /= np.trace(H) / n
             terms[name] = (H, None)
     return terms

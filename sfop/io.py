@@ -15,6 +15,7 @@ import tempfile
 import numpy as np
 
 from .errors import InputError, MeshError
+from .geometry import face_areas, prescale
 
 log = logging.getLogger("sfop")
 
@@ -220,17 +221,6 @@ def _triangulate(faces, path):
     return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
 
 
-def prescale(V):
-    """``(V', c, s)`` with V' = (V - c) / s, c the bounding-box centre and s a power of
-    two near the largest coordinate: areas of V' neither overflow nor underflow
-    whatever the units of V, and a mesh scaled by a power of two gives the same V'."""
-    V = np.asarray(V, dtype=np.float64)
-    if len(V) == 0:
-        return V, np.zeros(3), 1.0
-    c = 0.5 * (V.min(axis=0) + V.max(axis=0))
-    r = float(np.abs(V - c).max())
-    s = 2.0 ** np.round(np.log2(r)) if r > 0 and np.isfinite(r) else 1.0
-    return (V - c) / s, c, s
 
 
 def validate_mesh(V, F, name="mesh"):
@@ -266,22 +256,10 @@ def validate_mesh(V, F, name="mesh"):
         j = int(np.flatnonzero(out.any(axis=1))[0])
         raise MeshError(f"{name}: face {j} has vertex index {int(F[j][out[j]][0])} out of range "
                         f"[0, {len(V) - 1}]")
-    P = prescale(V)[0]
-    e1 = P[F[:, 1]] - P[F[:, 0]]
-    e2 = P[F[:, 2]] - P[F[:, 0]]
-    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
-    if not area.sum() > 1e-300:
+    if not face_areas(prescale(V)[0], F).sum() > 1e-300:
         raise MeshError(f"{name}: total surface area is zero")
 
 
-def n_components(F, n):
-    """Number of connected components of the vertex graph of faces ``F`` over ``n`` vertices."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    i = F[:, [0, 1, 2]].ravel()
-    j = F[:, [1, 2, 0]].ravel()
-    adj = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    return connected_components(adj, directed=False)[0]
 
 
 def check_writable(path):
@@ -362,6 +340,38 @@ def read_index_table(path, what="index file", max_columns=2):
     return np.array(rows, dtype=np.int64), np.array(where)
 
 
+def read_ground_truth(path, base="auto"):
+    """Ground-truth vertex indices from a text file, 0-based: an (r, c) int64 table, c = 1 or 2.
+
+    One column: a list of vertices (a FAUST/TOSCA ``.vts`` file: row j of two
+    such files are corresponding points), or a map (line i: the target vertex of
+    source vertex i). Two columns: (source vertex, target vertex) pairs.
+    base : "auto" (1 for ``.vts`` files, else 0), 0 or 1. A 1-based file that
+    holds a 0 is refused. Errors name the file and line (``InputError``).
+    """
+    path = os.fspath(path)
+    if base == "auto":
+        base = 1 if path.lower().endswith(".vts") else 0
+    if int(base) not in (0, 1):
+        raise InputError(f"ground-truth index base must be 'auto', 0 or 1, got {base!r}")
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no ground-truth file")
+    table, lines = read_index_table(path, "ground truth")
+    if int(base) == 1 and table.min() < 1:
+        row = int(np.flatnonzero((table < 1).any(axis=1))[0])
+        raise InputError(f"{path}, line {lines[row]}: expected 1-based vertex indices, found {table.min()}")
+    return table - int(base)
+
+
+def ground_truth_pairs(table):
+    """``(idx_a, idx_b)`` of a :func:`read_ground_truth` table: two columns are pairs;
+    one column is a map, line i holding the target vertex of source vertex i."""
+    table = np.asarray(table)
+    if table.shape[1] == 1:
+        return np.arange(len(table)), table[:, 0]
+    return table[:, 0], table[:, 1]
+
+
 def read_map(path, n_source=None, n_target=None, one_based=False):
     """Read a point map written by :func:`write_map` (one index per line); checks
     its length against ``n_source`` and its range against ``n_target``."""
@@ -377,6 +387,21 @@ def read_map(path, n_source=None, n_target=None, one_based=False):
         raise InputError(f"{path}, line {lines[i]}: index out of range for a target with {n_target} vertices"
                          + (" (is the map 1-based?)" if not one_based and p2p.max() == n_target else ""))
     return p2p
+
+
+def write_off(path, V, F):
+    """Write a triangle mesh as ASCII OFF, atomically, vertices in the given order
+    (coordinates with 17 significant digits: read back exactly)."""
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+
+    def write(fh):
+        fh.write(f"OFF\n{len(V)} {len(F)} 0\n")
+        np.savetxt(fh, V, fmt="%.17g")
+        np.savetxt(fh, np.c_[np.full(len(F), F.shape[1] if F.ndim == 2 else 3), F], fmt="%d")
+
+    write_atomic(path, write)
+    return os.fspath(path)
 
 
 def write_matrix(path, C):

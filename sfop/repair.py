@@ -14,7 +14,7 @@ import logging
 import numpy as np
 
 from .errors import MeshError
-from .io import n_components
+from .geometry import edge_table, n_components, pair_components
 
 log = logging.getLogger("sfop")
 
@@ -57,22 +57,8 @@ def repeats_vertex(F):
     return (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
 
 
-def edge_table(F):
-    """Undirected edges (e, 2) sorted per row, the edge id of each corner-edge
-    (3m,: all (0,1) edges, then (1,2), then (2,0)), and each edge's face count."""
-    und = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
-    edges, inv, counts = np.unique(und, axis=0, return_inverse=True, return_counts=True)
-    return edges, inv.reshape(-1), counts
 
 
-def pair_components(n, pairs):
-    """Connected-component label (n,) of the graph on n nodes with edges ``pairs`` (p, 2)."""
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components
-    if len(pairs) == 0:
-        return np.arange(n)
-    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    return connected_components(g, directed=False)[1]
 
 
 def identity_repair(n):

@@ -13,6 +13,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh, ArpackError, ArpackNoConvergence
 
 from .errors import InputError, SpectrumError
+from .geometry import unit_area
 
 log = logging.getLogger("sfop")
 
@@ -87,45 +88,10 @@ def _valid(W, A):
                 and (W.diagonal() >= 0).all())
 
 
-def face_normals_areas(V, F):
-    """Unit face normals (m, 3) and face areas (m,)."""
-    cross = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    dbl = np.linalg.norm(cross, axis=1)
-    return cross / dbl[:, None], 0.5 * dbl
 
 
-def gradient_operator(V, F):
-    """Sparse (3m, n) per-face gradient: rows c*m + t hold component c on face t.
-
-    The gradient of the hat function of corner i is (n x e_i) / (2 area), e_i the
-    edge opposite the corner, counter-clockwise.
-    """
-    m, n = len(F), len(V)
-    normals, areas = face_normals_areas(V, F)
-    v = [V[F[:, i]] for i in range(3)]
-    rows, cols, vals = [], [], []
-    for corner in range(3):
-        e = v[(corner + 2) % 3] - v[(corner + 1) % 3]
-        g = np.cross(normals, e) / (2 * areas)[:, None]
-        for c in range(3):
-            rows.append(c * m + np.arange(m))
-            cols.append(F[:, corner])
-            vals.append(g[:, c])
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(3 * m, n))
 
 
-def unit_area(V, F):
-    """Return ``(V', s)``: V centred at its area-weighted centroid and scaled by s so area is 1."""
-    from .io import prescale
-    P, _, s0 = prescale(V)          # first to O(1) units: no overflow at any input scale
-    tri = P[F]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    areas = 0.5 * np.linalg.norm(cross, axis=1)
-    total = areas.sum()
-    centre = (areas[:, None] * tri.mean(axis=1)).sum(axis=0) / total
-    s = 1.0 / np.sqrt(total)
-    return (P - centre) * s, s / s0
 
 
 def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):

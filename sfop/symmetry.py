@@ -1,4 +1,4 @@
-"""Step 5: partial symmetric flips, found and undone.
+"""Step 5: partial symmetric flips, found and undone; the stretch of a map.
 
 A map between two near-symmetric shapes (people, animals) can be right on one
 part and mirrored on another: the legs matched correctly, the upper body
@@ -9,25 +9,29 @@ its winding reversed.
 
 :func:`orientation_field` measures that per vertex; :func:`flip_region` gives
 the mirrored part; composing the map there with an intrinsic self-symmetry of
-one of the two shapes (``pipeline.symmetry_map``) gives the unflipped
-candidate, which ``pipeline.correct_flips`` refines and keeps only if its own
-field says it is less mirrored.
+one of the two shapes (:func:`symmetry_map`) gives the unflipped candidate,
+which :func:`correct_flips` refines and keeps only if its own field says it is
+less mirrored and its :func:`map_stretch` is lower.
 """
+import dataclasses
+import logging
+
 import numpy as np
 
-from .repair import edge_table
+from .constants import (
+    FIELD_K,
+    FLIP_CLEAN,
+    FLIP_KEEP,
+    FLIP_ROUNDS,
+    FLIP_SHARE,
+    FLIP_STRETCH,
+    SYMMETRY_CANDIDATES,
+)
+from .geometry import edge_table, vertex_normals
+from .init import point_map, rank_initial_maps
+from .refine import refine
 
-FIELD_K = 30   # eigenfunctions of a for the low-pass of the orientation field
-
-
-def vertex_normals(V, F):
-    """Area-weighted unit vertex normals (n, 3) of a triangle mesh."""
-    n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    N = np.zeros_like(V, dtype=np.float64)
-    for j in range(3):
-        np.add.at(N, F[:, j], n)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return N / np.where(norm > 0, norm, 1.0)
+log = logging.getLogger("sfop")
 
 
 def face_orientation(Va, Fa, Vb, Fb, p2p):
@@ -82,3 +86,104 @@ def map_stretch(spec_a, spec_b, p2p):
     image = np.linalg.norm(Vb[p2p[E[:, 0]]] - Vb[p2p[E[:, 1]]], axis=1).mean()
     edge = np.linalg.norm(Va[E[:, 0]] - Va[E[:, 1]], axis=1).mean()
     return float(image / edge)
+
+
+def symmetry_map(shape, nn_method="auto"):
+    """Intrinsic self-symmetry of a shape (n,) (left/right for a body), memoised on it.
+
+    The best orientation-reversing self map of :func:`sfop.init.rank_initial_maps`
+    among :data:`sfop.constants.SYMMETRY_CANDIDATES`. On a shape with no such
+    symmetry it is just the least bad reversing map; callers must check what
+    they gain from it.
+    """
+    if shape.symmetry is None:
+        best = rank_initial_maps(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method,
+                                 reversing=True)[0]  # fmt: skip
+        shape.symmetry = point_map(best.C, shape, shape, nn_method=nn_method)
+    return shape.symmetry
+
+
+@dataclasses.dataclass
+class FlipTrial:
+    """One tried correction: the side whose symmetry was used, and what it gave."""
+
+    side: str
+    mirrored_share: float
+    stretch_ratio: float
+
+
+@dataclasses.dataclass
+class FlipCorrection:
+    """What :func:`correct_flips` measured and did.
+
+    mirrored_share : share of a's area the input map mirrors.
+    corrected_with : "a", "b" (whose self-symmetry undid the flip) or "none".
+    trials : the corrections tried, in order.
+    p2p : (n_a,) the map kept. C : its functional map, or None when it is the input.
+    """
+
+    mirrored_share: float
+    corrected_with: str = "none"
+    trials: list = dataclasses.field(default_factory=list)
+    p2p: np.ndarray = None
+    C: np.ndarray = None
+
+
+def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None,
+                  share=FLIP_SHARE, stretch=FLIP_STRETCH):  # fmt: skip
+    """Undo a partial left/right flip of a refined map (working-mesh indices).
+
+    Where the :func:`orientation_field` of ``p2p`` is negative on more than
+    ``share`` of a's area, two candidates replace the map there: composed with
+    b's self-symmetry after it, or with a's before it. Each is refined with
+    ``schedule`` and measured again. The least mirrored candidate replaces the
+    map if it is mirrored on at most :data:`sfop.constants.FLIP_KEEP` of the
+    area the input was, and if its :func:`map_stretch` is at most ``stretch``
+    times the input's. The last test tells a real flip from a part that is only
+    mirrored within itself (a foot or a hand reversed in place, a small error):
+    undoing a flip removes the seam where the map jumped from one side to the
+    other, so the image edges get shorter; "correcting" a part mirrored in place
+    sends it to the other side and opens such a seam.
+
+    Returns a :class:`FlipCorrection`.
+    """
+    sa, sb = shape_a.spectrum, shape_b.spectrum
+    R, base = flip_region(orientation_field(sa, sb, p2p), sa.mass)
+    out = FlipCorrection(mirrored_share=base, p2p=p2p)
+    if base <= share:
+        return out
+    best_share = FLIP_KEEP * base
+    base_stretch = map_stretch(sa, sb, p2p)
+    for side in ("b", "a"):
+        q = p2p.copy()
+        if side == "b":
+            q[R] = symmetry_map(shape_b, nn_method)[p2p[R]]
+        else:
+            q[R] = p2p[symmetry_map(shape_a, nn_method)[R]]
+        q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples)
+        _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
+        trial = FlipTrial(side, s, map_stretch(sa, sb, q) / base_stretch)
+        out.trials.append(trial)
+        if s <= best_share and trial.stretch_ratio <= stretch:
+            best_share, out.p2p, out.C, out.corrected_with = s, q, C, side
+        if out.corrected_with == side and s <= FLIP_CLEAN * share:
+            break  # clean enough: the other side's symmetry is not needed
+    if out.corrected_with == "none":
+        log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
+                 "helps (mirrored %s, stretch ratio %s)", 100 * base,
+                 "/".join(f"{100 * t.mirrored_share:.1f}%" for t in out.trials),
+                 "/".join(f"{t.stretch_ratio:.2f}" for t in out.trials))  # fmt: skip
+    else:
+        log.info("mirrored part on %.1f%% of the source's area; corrected with the symmetry "
+                 "of %s: %.1f%% left", 100 * base, out.corrected_with, 100 * best_share)  # fmt: skip
+    return out
+
+
+def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None):
+    """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
+    for _ in range(FLIP_ROUNDS):
+        fix = correct_flips(shape_a, shape_b, p2p, schedule, nn_method=nn_method, samples=samples)
+        if fix.C is None:
+            break
+        p2p, C = fix.p2p, fix.C
+    return p2p, C

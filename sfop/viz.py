@@ -7,6 +7,7 @@ shows the same colour pattern on both, and a flip shows mirrored colours.
 import numpy as np
 
 from .errors import InputError
+from .geometry import face_cross
 
 
 def _pyplot():
@@ -48,39 +49,65 @@ def error_colors(n, points, errors, vmax=0.1):
     return out
 
 
-def _axes_mesh(ax, V, F, colors, elev, azim):
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
-    tri = V[F]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+def camera(elev, azim):
+    """(3, 3) rows: the screen's right and up directions and the direction towards the
+    camera, for a camera at elevation ``elev`` and azimuth ``azim`` (degrees; matplotlib's
+    convention), orthographic."""
     e, a = np.radians(elev), np.radians(azim)
+    right = np.array([-np.sin(a), np.cos(a), 0.0])
+    up = np.array([-np.sin(e) * np.cos(a), -np.sin(e) * np.sin(a), np.cos(e)])
     view = np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
-    shade = 0.35 + 0.65 * np.abs(n @ view)
-    fc = colors[F].mean(axis=1) * shade[:, None]
-    ax.add_collection3d(Poly3DCollection(tri, facecolors=np.clip(fc, 0, 1), edgecolors="none"))
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    c, r = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(c[2] - r, c[2] + r)
-    ax.view_init(elev=elev, azim=azim)
-    ax.set_axis_off()
+    return np.vstack([right, up, view])
+
+
+def _draw_mesh(ax, V, F, colors, R):
+    """Painter's-algorithm drawing of (V, F) seen through camera ``R`` on 2D axes ``ax``."""
+    from matplotlib.collections import PolyCollection
+
+    P = V @ R.T  # (n, 3): screen x, screen y, depth towards the camera
+    n = face_cross(V, F)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    shade = 0.35 + 0.65 * np.abs(n @ R[2])
+    fc = np.clip(colors[F].mean(axis=1) * shade[:, None], 0, 1)
+    order = np.argsort(P[F, 2].mean(axis=1))  # far faces first
+    tri = P[F[order], :2]
+    ax.add_collection(PolyCollection(tri, facecolors=fc[order], edgecolors=fc[order], linewidths=0.3))
 
 
 def render_panels(panels, path, elev=10.0, azim=0.0, size=4.0, dpi=100):
-    """Write a PNG with one 3D panel per (title, V, F, colors), side by side, same viewpoint."""
+    """Write a PNG with one panel per (title, V, F, colors), side by side.
+
+    One camera and one scale for every panel (orthographic, ``elev``/``azim`` as
+    in matplotlib); each panel is cropped to its shape, so the shapes fill the
+    picture. ``size``: the picture's height in inches; widths follow the shapes.
+    """
     plt = _pyplot()
-    fig = plt.figure(figsize=(size * len(panels), size), dpi=dpi)
     # stand the shapes up: the longest extent of the first one becomes the vertical axis
     # (a cyclic permutation of the coordinates, i.e. a rotation: no mirroring)
     ext = np.ptp(np.asarray(panels[0][1], float), axis=0)
     shift = 2 - int(np.argmax(ext))
-    for i, (title, V, F, colors) in enumerate(panels):
-        ax = fig.add_subplot(1, len(panels), i + 1, projection="3d")
+    R = camera(elev, azim)
+    views = []
+    for title, V, F, colors in panels:
         V = np.roll(np.asarray(V, float), shift, axis=1)
-        _axes_mesh(ax, V, np.asarray(F), np.asarray(colors, float), elev, azim)
-        ax.set_title(title)
-    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.92, wspace=0)
+        xy = V @ R[:2].T
+        views.append((title, V, np.asarray(F), np.asarray(colors, float), xy.min(axis=0), xy.max(axis=0)))
+    height = max(hi[1] - lo[1] for *_, lo, hi in views)
+    pad, title_h = 0.03 * height, 0.08 * height  # margins, in shape units
+    widths = [max(hi[0] - lo[0], 0.35 * height) + 2 * pad for *_, lo, hi in views]
+    total_h = height + 2 * pad + title_h
+    fig = plt.figure(figsize=(size * sum(widths) / total_h, size), dpi=dpi)
+    left = 0.0
+    for (title, V, F, colors, lo, hi), w in zip(views, widths):
+        ax = fig.add_axes((left / sum(widths), 0.0, w / sum(widths), 1.0))
+        cx = 0.5 * (lo[0] + hi[0])
+        ax.set_xlim(cx - w / 2, cx + w / 2)
+        ax.set_ylim(lo[1] - pad, lo[1] - pad + total_h)
+        ax.set_aspect("equal")
+        _draw_mesh(ax, V, F, colors, R)
+        ax.text(cx, lo[1] + height + pad + 0.5 * title_h, title, ha="center", va="center", fontsize=10)
+        ax.set_axis_off()
+        left += w
     _save(fig, path)
 
 
@@ -99,13 +126,28 @@ def write_colored_ply(path, V, F, colors):
     write_atomic(path, write)
 
 
+def penalty_mask(H):
+    """The paper's filter-analysis mask, (k, k): sum_s (h_s(l_i) - h_s(l_j))^2 for
+    filter values H (S, k) on one eigenvalue grid (zero on the diagonal)."""
+    return ((H[:, :, None] - H[:, None, :]) ** 2).sum(axis=0)
+
+
+def refinement_mask(H):
+    """The mask the refinement applies to C_pi, (k, k): sum_s h_s(l_i) h_s(l_j) / G(l_j),
+    G = sum_s h_s^2, for one bank H (S, k) on one grid (NaN where G vanishes)."""
+    G = (H**2).sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(G[None, :] > 0, (H.T @ H) / G[None, :], np.nan)
+
+
 def plot_bank(schedule, path, lam_max=1.0, samples=400):
-    """PNG of each stage's filters h_s(lambda) over [0, 1.2 lam_max] and its mask
-    M_ij = sum_s (h_s(l_i) - h_s(l_j))^2 on that grid; returns the plotted values."""
+    """PNG of each stage's filters h_s(lambda) over [0, 1.2 lam_max], its
+    :func:`penalty_mask` and its :func:`refinement_mask` on that grid; returns
+    ``(lam, values)``, the grid and each stage's (S, samples) filter values."""
     plt = _pyplot()
     lam = np.linspace(0.0, 1.2 * lam_max, samples)
     stages = schedule.stages
-    fig, axes = plt.subplots(2, len(stages), figsize=(4 * len(stages), 7), squeeze=False)
+    fig, axes = plt.subplots(3, len(stages), figsize=(4 * len(stages), 10.5), squeeze=False)
     values = []
     for i, st in enumerate(stages):
         H = st.bank(lam, lam_max)
@@ -118,10 +160,13 @@ def plot_bank(schedule, path, lam_max=1.0, samples=400):
         ax.set_title(f"stages[{i}]: {st.family}")
         if len(H) <= 10:
             ax.legend(fontsize=7)
-        M = ((H[:, :, None] - H[:, None, :]) ** 2).sum(axis=0)
-        im = axes[1, i].imshow(M, origin="lower", extent=[0, 1.2, 0, 1.2], cmap="viridis")
-        axes[1, i].set_title("mask sum_s (h_s(l_i) - h_s(l_j))^2")
-        fig.colorbar(im, ax=axes[1, i], fraction=0.046)
+        for row, M, title in ((1, penalty_mask(H), "penalty sum_s (h_s(l_i) - h_s(l_j))^2"),
+                              (2, refinement_mask(H), "refinement mask sum_s h_s(l_i) h_s(l_j) / G(l_j)")):
+            im = axes[row, i].imshow(M, origin="lower", extent=[0, 1.2, 0, 1.2], cmap="viridis")
+            axes[row, i].set_title(title, fontsize=8)
+            axes[row, i].set_xlabel("lambda_j / lambda_max (target)")
+            axes[row, i].set_ylabel("lambda_i / lambda_max (source)")
+            fig.colorbar(im, ax=axes[row, i], fraction=0.046)
     fig.tight_layout()
     _save(fig, path)
     return lam, values

@@ -32,19 +32,13 @@ def faust_dir():
     return d
 
 
-def load_faust(faust_dir, name):
-    """(V, F, 0-based ground-truth indices) of one FAUST_r shape."""
+@pytest.fixture(scope="session")
+def faust_shape(faust_dir):
+    """name -> (V, F, 0-based ground-truth indices) of one FAUST_r shape."""
     import sfop
-    V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))[:2]
-    gt = np.loadtxt(os.path.join(faust_dir, "corres", name + ".vts"), dtype=np.int64) - 1
-    return V, F, gt
 
+    def load(name):
+        V, F = sfop.read_mesh(os.path.join(faust_dir, "off", name + ".off"))
+        return V, F, sfop.read_ground_truth(os.path.join(faust_dir, "corres", name + ".vts"))[:, 0]
 
-def write_off(path, V, F, header="OFF"):
-    with open(path, "w") as fh:
-        fh.write(f"{header}\n{len(V)} {len(F)} 0\n")
-        for v in V:
-            fh.write(" ".join(repr(float(x)) for x in v) + "\n")
-        for f in F:
-            fh.write(f"{len(f)} " + " ".join(str(int(i)) for i in f) + "\n")
-    return str(path)
+    return load

@@ -1,18 +1,16 @@
 import json
 import os
-import sys
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from sfop import batch
+from sfop.geometry import icosphere
 from sfop.errors import InputError
 from sfop_cli.main import main
-from conftest import write_off
+from sfop.io import write_off
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-from make_pair import icosphere  # noqa: E402
 
 FAST = '{"init": {"candidates": []}, "stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 30, "step": 10}}]}'
 

@@ -54,19 +54,21 @@ def test_cli_prepare_then_match_uses_cache(tmp_path, example_paths):
 
 def test_initial_map_operators_cached_and_checked(tmp_path, example_paths, caplog, monkeypatch):
     import logging
-    from sfop.pipeline import fmap_operators
+    from sfop.init import fmap_operators
     monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
     caplog.set_level(logging.WARNING, logger="sfop")
     d = str(tmp_path / "c")
     s1 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
     s2 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
     assert s2.operators is not None and s2 is not s1
-    for a, b in zip(fmap_operators(s1, 50), fmap_operators(s2, 50)):
-        np.testing.assert_array_equal(a, b)
+    o1, o2 = fmap_operators(s1, 50), fmap_operators(s2, 50)
+    for name in ("P", "X", "Q"):
+        np.testing.assert_array_equal(getattr(o1, name), getattr(o2, name))
     # the memoised operators sliced to a smaller size equal a fresh computation there
     fresh = sfop.Shape(spectrum=s1.spectrum, descriptors=s1.descriptors)
-    for a, b in zip(fmap_operators(s2, 20), fmap_operators(fresh, 20)):
-        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
+    o2, of = fmap_operators(s2, 20), fmap_operators(fresh, 20)
+    for name in ("P", "X", "Q"):
+        np.testing.assert_allclose(getattr(o2, name), getattr(of, name), rtol=1e-10, atol=1e-12)
     # an entry whose operators do not fit its spectrum is recomputed, with a warning
     path = os.path.join(d, os.listdir(d)[0])
     with np.load(path) as z:
@@ -75,4 +77,4 @@ def test_initial_map_operators_cached_and_checked(tmp_path, example_paths, caplo
     np.savez(path, **arrays)
     s3 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
     assert "unreadable (inconsistent operators)" in caplog.text
-    assert s3.operators[5][2].shape == s1.operators[5][2].shape
+    assert s3.operators[5].Q.shape == s1.operators[5].Q.shape

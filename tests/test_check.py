@@ -6,7 +6,7 @@ from click.testing import CliRunner
 
 from sfop.check import mesh_report
 from sfop_cli.main import main
-from conftest import write_off
+from sfop.io import write_off
 
 TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
 TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])

@@ -5,6 +5,7 @@ import pytest
 from click.testing import CliRunner
 
 import sfop
+import sfop.symmetry
 from sfop_cli.main import main
 
 
@@ -141,9 +142,7 @@ def test_unknown_preset_is_input_error(runner, tmp_path, example_paths):
 
 
 def test_two_components_and_quads_are_reported_and_matched(runner, tmp_path):
-    import sys
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-    from make_pair import icosphere
+    from sfop.geometry import icosphere
     V, F = icosphere(3)
     V2 = np.vstack([V * [1.0, 0.8, 1.3], V * 0.6 + [3.0, 0, 0]])
     F2 = np.vstack([F, F + len(V)])
@@ -205,12 +204,12 @@ def test_failed_run_keeps_existing_output(runner, tmp_path, example_paths):
 
 def test_no_unflip_skips_the_flip_check(runner, tmp_path, example_paths, monkeypatch):
     calls = []
-    real = sfop.pipeline.correct_flips
+    real = sfop.symmetry.correct_flips
 
     def spy(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
-    monkeypatch.setattr(sfop.pipeline, "correct_flips", spy)
+    monkeypatch.setattr(sfop.symmetry, "correct_flips", spy)
     r = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "--preset", "fast")
     assert r.exit_code == 0 and len(calls) == 1          # one hypothesis, one check
     r = run(runner, "match", *example_paths, "-o", tmp_path / "m2.txt", "--preset", "fast",

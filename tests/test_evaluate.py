@@ -1,6 +1,5 @@
 import json
 import os
-import sys
 
 import numpy as np
 import pytest
@@ -10,8 +9,7 @@ from scipy.spatial import cKDTree
 from sfop.evaluate import HeatGeodesics, geodesic_error
 from sfop_cli.main import main
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-from make_pair import icosphere  # noqa: E402
+from sfop.geometry import icosphere
 
 
 @pytest.fixture(scope="module")

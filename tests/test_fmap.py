@@ -2,7 +2,9 @@ import numpy as np
 import pytest
 
 import sfop
-from sfop.fmap import _commutator_hessian, descriptor_fmap, orientation_operators
+from sfop.descriptors import wks
+from sfop.spectrum import spectrum
+from sfop.fmap import commutator_hessian, descriptor_fmap, orientation_operators
 from sfop.pointmap import nearest_neighbors
 
 
@@ -11,7 +13,7 @@ def test_commutator_hessian_matches_energy(sign):
     rng = np.random.default_rng(3)
     Oa, Ob = rng.normal(size=(3, 5, 5)), rng.normal(size=(3, 4, 4))
     C = rng.normal(size=(5, 4))
-    H = _commutator_hessian(Ob, Oa, sign)
+    H = commutator_hessian(Ob, Oa, sign)
     direct = sum(np.sum((C @ Ob[f] - sign * Oa[f] @ C) ** 2) for f in range(3))
     assert C.ravel() @ H @ C.ravel() == pytest.approx(direct)
 
@@ -32,8 +34,8 @@ def test_descriptor_laplacian_solve_matches_row_formula():
 
 def test_orientation_operator_flips_under_mirror(mesh_a):
     V, F = mesh_a
-    spec = sfop.spectrum(V, F, k=20)
-    D = sfop.wks(spec.evals, spec.evecs, spec.mass, 10)
+    spec = spectrum(V, F, k=20)
+    D = wks(spec.evals, spec.evecs, spec.mass, 10)
     Q = orientation_operators(spec.vertices, spec.faces, spec.evecs, D)
     Vm = spec.vertices * np.array([-1.0, 1.0, 1.0])
     Qm = orientation_operators(Vm, spec.faces[:, ::-1], spec.evecs, D)

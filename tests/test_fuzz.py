@@ -252,11 +252,10 @@ def test_fuzz_pair_list(data):
 
 # ----------------------------------------------------------------------------- whole pipeline
 def _icosphere1():
-    import sys
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples"))
-    from make_pair import blob, icosphere
+    """A small closed surface with no symmetry: a bumped ellipsoid."""
+    from sfop.geometry import icosphere
     V, F = icosphere(1)
-    return blob(V), F
+    return V * [1.0, 0.8, 1.3] + 0.3 * V[:, [0]] ** 2 + 0.2 * V[:, [1]] * V[:, [2]], F
 
 
 ICO_V, ICO_F = _icosphere1()

@@ -5,7 +5,7 @@ import pytest
 
 import sfop
 from sfop.errors import MeshError, InputError
-from conftest import write_off
+from sfop.io import write_off
 
 TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
 TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])

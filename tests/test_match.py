@@ -2,6 +2,9 @@ import numpy as np
 import pytest
 
 import sfop
+from sfop.refine import refine
+from sfop.pointmap import fmap_from_pointmap, invert_map, pointmap_from_fmap
+from sfop.spectrum import Spectrum, spectrum
 from sfop.evaluate import geodesic_error
 
 
@@ -39,7 +42,13 @@ def test_example_pair_accuracy(example_paths, example_gt):
     res = sfop.match(*example_paths)
     err = geodesic_error(res.p2p, Vb, Fb, np.arange(len(example_gt)), example_gt)
     assert err.mean < 0.05
-    assert set(res.timings) >= {"spectrum_a", "spectrum_b", "init", "refine", "total"}
+    t = res.timings
+    assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
+    assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
+    # the contest: the two best candidates refined a -> b, the winner has the best score
+    assert [h.direction for h in res.hypotheses] == ["a->b", "a->b"]
+    best = min(res.hypotheses, key=lambda h: h.score)
+    assert np.array_equal(best.p2p, res.p2p) and best.C0 is res.fmap_init
 
 
 def test_p2p_init_restarts_the_winning_refinement(example_paths):
@@ -66,29 +75,29 @@ def test_sampled_refinement_close_to_dense(example_paths, example_gt):
     assert sampled < 1.2 * dense and sampled < 0.05
     # the dense map at the end is searched near the samples' matches: the same as a
     # search over all of b for (almost) every vertex
-    full = sfop.pointmap_from_fmap(res.fmap, A.spectrum.evecs, B.spectrum.evecs)
+    full = pointmap_from_fmap(res.fmap, A.spectrum.evecs, B.spectrum.evecs)
     assert (full == res.p2p).mean() > 0.99
 
 
 def test_guided_pointmap_is_exact_for_an_isometric_copy(mesh_a):
     from sfop.pointmap import guided_pointmap
     from sfop.sampling import farthest_point_sampling
-    spec = sfop.spectrum(*mesh_a, k=40)
+    spec = spectrum(*mesh_a, k=40)
     perm = np.random.default_rng(3).permutation(spec.n_vertices)
     inv = np.argsort(perm)
-    shuffled = sfop.Spectrum(vertices=spec.vertices[perm], faces=inv[spec.faces], evals=spec.evals,
+    shuffled = Spectrum(vertices=spec.vertices[perm], faces=inv[spec.faces], evals=spec.evals,
                              evecs=spec.evecs[perm], mass=spec.mass[perm], scale=spec.scale)
     ia = farthest_point_sampling(spec.vertices, 300)
     ib = farthest_point_sampling(shuffled.vertices, 300)
-    p2p_s = ib[sfop.pointmap_from_fmap(np.eye(40), spec.evecs[ia], shuffled.evecs[ib])]
+    p2p_s = ib[pointmap_from_fmap(np.eye(40), spec.evecs[ia], shuffled.evecs[ib])]
     got = guided_pointmap(np.eye(40), spec, shuffled, (ia, ib), p2p_s)
     np.testing.assert_array_equal(got, inv)
 
 
 def test_bidirectional_stage_keeps_identity(mesh_a):
-    spec = sfop.spectrum(*mesh_a, k=30)
+    spec = spectrum(*mesh_a, k=30)
     sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": [20, 30], "bidirectional": True}]})
-    p2p, C = sfop.refine(np.arange(spec.n_vertices), spec, spec, sched)
+    p2p, C = refine(np.arange(spec.n_vertices), spec, spec, sched)
     np.testing.assert_array_equal(p2p, np.arange(spec.n_vertices))
     np.testing.assert_allclose(C, np.eye(30), atol=1e-8)
 
@@ -108,12 +117,12 @@ def test_invert_map_recovers_the_inverse_of_an_isometry(mesh_a):
     inv = np.argsort(perm)
     A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
     # q: b -> a, the true map (new vertex j is old vertex perm[j]); its inverse is inv
-    p = sfop.invert_map(perm, A.spectrum, B.spectrum)
+    p = invert_map(perm, A.spectrum, B.spectrum)
     assert p.shape == (len(V),) and (p == inv).mean() > 0.95
     # on samples: only the sampled vertices of a, among the samples of b
     ia = np.arange(0, len(V), 3)
     ib = inv[ia]                                # the images of a's samples are b's samples
-    ps = sfop.invert_map(perm, A.spectrum, B.spectrum, samples=(ia, ib))
+    ps = invert_map(perm, A.spectrum, B.spectrum, samples=(ia, ib))
     assert ps.shape == ia.shape and (ps == inv[ia]).mean() > 0.95
 
 
@@ -140,13 +149,13 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
     assert map_stretch(A.spectrum, B.spectrum, truth) < pipeline.BIDIR_STRETCH
     calls = []
 
-    def fake_refine(X, Y, p2p, subset, **kw):
+    def fake_refine(X, Y, p2p, run):
         # the refinement of the a -> b hypothesis "lands" on the torn map; the b -> a
         # hypothesis (turned into a start a -> b) is returned as it starts
         assert X is A and Y is B
         calls.append(len(calls))
         q = bad if len(calls) == 1 else p2p
-        return q, sfop.fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
+        return q, fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
     monkeypatch.setattr(pipeline, "_refine_map", fake_refine)
     ranks = []
     real_rank = pipeline.rank_initial_maps
@@ -161,14 +170,13 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         assert (res.p2p_init == truth).mean() > 0.95    # the start of the b -> a hypothesis
 
 
-def test_faust_reverse_direction_rescues_a_torn_map(faust_dir):
+def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part;
     the b -> a search finds the right map, and its stretch tells which to keep
     (geodesic error 15.5 against 1.5; the Euclidean proxy here reads about 7.8 and 1.4)."""
-    from conftest import load_faust
 
-    Va, Fa, ga = load_faust(faust_dir, "tr_reg_085")
-    Vb, Fb, gb = load_faust(faust_dir, "tr_reg_094")
+    Va, Fa, ga = faust_shape("tr_reg_085")
+    Vb, Fb, gb = faust_shape("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
     err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
     assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.06   # torn (Euclidean x100 > 6)

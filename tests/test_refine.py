@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 
 import sfop
+from sfop.spectrum import spectrum
 from sfop.errors import FilterBankError
 from sfop.filters import parse_schedule
-from sfop.refine import sfop_mask, stage_mask
+from sfop.refine import refine, sfop_mask, stage_mask
 
 
 def lstsq_refinement(C_pi, Ha, Hb):
@@ -56,10 +57,10 @@ def test_vanishing_G_is_refused(stage):
 
 
 def test_refine_fixed_point_of_identity(mesh_a):
-    spec = sfop.spectrum(*mesh_a, k=40)
+    spec = spectrum(*mesh_a, k=40)
     n = spec.n_vertices
     sched = parse_schedule({"stages": [{"family": "meyer", "filters": 4, "sizes": 40, "iterations": 3}]})
-    p2p, C = sfop.refine(np.arange(n), spec, spec, sched)
+    p2p, C = refine(np.arange(n), spec, spec, sched)
     np.testing.assert_array_equal(p2p, np.arange(n))
     np.testing.assert_allclose(C, np.eye(40) * stage_mask(sched.stages[0], spec.evals, spec.evals, 40),
                                atol=1e-8)

@@ -2,12 +2,14 @@ import numpy as np
 import pytest
 
 import sfop
+from sfop.descriptors import wks
+from sfop.spectrum import laplacian, spectrum
 from sfop.errors import InputError
 
 
 @pytest.fixture(scope="module")
 def spec(mesh_a):
-    return sfop.spectrum(*mesh_a, k=60)
+    return spectrum(*mesh_a, k=60)
 
 
 def test_mass_orthonormal_and_sorted(spec):
@@ -19,25 +21,25 @@ def test_mass_orthonormal_and_sorted(spec):
 
 
 def test_generalized_eigen_equation(spec):
-    W, A = sfop.laplacian(spec.vertices, spec.faces)
+    W, A = laplacian(spec.vertices, spec.faces)
     R = W @ spec.evecs - (A[:, None] * spec.evecs) * spec.evals[None, :]
     assert np.abs(R).max() < 1e-6 * spec.evals[-1] * A.max()
 
 
 def test_scale_and_translation_invariance(mesh_a, spec):
     V, F = mesh_a
-    s2 = sfop.spectrum(V * 1e3 + 5.0, F, k=60)
+    s2 = spectrum(V * 1e3 + 5.0, F, k=60)
     np.testing.assert_allclose(s2.evals, spec.evals, rtol=1e-6, atol=1e-8)
 
 
 def test_k_too_large(mesh_a):
     V, F = mesh_a
     with pytest.raises(InputError, match="mesh too small for k=3000: it has 2562 vertices"):
-        sfop.spectrum(V, F, k=3000, name="a.off")
+        spectrum(V, F, k=3000, name="a.off")
 
 
 def test_wks_shape_and_norm(spec):
-    D = sfop.wks(spec.evals, spec.evecs, spec.mass, n_energies=50)
+    D = wks(spec.evals, spec.evecs, spec.mass, n_energies=50)
     assert D.shape == (spec.n_vertices, 50)
     np.testing.assert_allclose(spec.mass @ D ** 2, 1.0)
     assert (D >= 0).all()
@@ -48,14 +50,14 @@ def test_collapsed_faces_switch_to_robust_laplacian(mesh_a, caplog, monkeypatch)
     monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
     caplog.set_level(logging.WARNING, logger="sfop")  # a CLI test may have left it at ERROR
     V, F = mesh_a
-    ref = sfop.spectrum(V, F, k=20)
+    ref = spectrum(V, F, k=20)
     V2 = V.copy()
     for f in np.random.default_rng(0).choice(len(F), 10, replace=False):
         V2[F[f, 1]] = V2[F[f, 0]]            # collapse the face to zero area, indices unchanged
     from sfop.spectrum import unit_area
-    W, A = sfop.laplacian(unit_area(V2, F)[0], F)
+    W, A = laplacian(unit_area(V2, F)[0], F)
     assert not (np.isfinite(W.data).all() and (A > 0).all())
-    s = sfop.spectrum(V2, F, k=20, name="c.off")
+    s = spectrum(V2, F, k=20, name="c.off")
     assert "c.off: cotangent Laplacian is not valid" in caplog.text
     assert s.n_vertices == len(V) and np.isfinite(s.evecs).all()
     np.testing.assert_allclose(s.evals[1:], ref.evals[1:], rtol=0.05)
@@ -63,18 +65,16 @@ def test_collapsed_faces_switch_to_robust_laplacian(mesh_a, caplog, monkeypatch)
 
 def test_robust_equals_cotan_on_a_clean_mesh(mesh_a):
     V, F = mesh_a
-    a = sfop.spectrum(V, F, k=15, laplacian_kind="cotan").evals
-    b = sfop.spectrum(V, F, k=15, laplacian_kind="robust").evals
+    a = spectrum(V, F, k=15, laplacian_kind="cotan").evals
+    b = spectrum(V, F, k=15, laplacian_kind="robust").evals
     np.testing.assert_allclose(b[1:], a[1:], rtol=1e-2)
 
 
 def test_spectrum_is_the_same_on_every_run():
     # an ellipsoid has near-repeated eigenvalues: with ARPACK's random start vector the
     # basis of such an eigenspace (and so a map) changed from run to run
-    import sys, os
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-    from make_pair import icosphere
+    from sfop.geometry import icosphere
     V, F = icosphere(3)
     V = V * np.array([1.0, 0.8, 1.3])
-    s1, s2 = sfop.spectrum(V, F, k=30), sfop.spectrum(V, F, k=30)
+    s1, s2 = spectrum(V, F, k=30), spectrum(V, F, k=30)
     np.testing.assert_array_equal(s1.evecs, s2.evecs)

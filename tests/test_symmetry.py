@@ -1,17 +1,13 @@
 """Partial left/right flips: the orientation field finds them, correct_flips undoes them."""
 import os
-import sys
 
 import numpy as np
 import pytest
 
 import sfop
-from sfop.pipeline import correct_flips, symmetry_map
-from sfop.symmetry import face_orientation, flip_region, map_stretch, orientation_field
+from sfop.symmetry import correct_flips, face_orientation, flip_region, map_stretch, orientation_field, symmetry_map
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples"))
-from make_pair import icosphere  # noqa: E402
-from conftest import load_faust  # noqa: E402
+from sfop.geometry import icosphere
 
 # a blob symmetric under x -> -x (the icosphere's vertex set is), and nothing else
 LOBES = [((0.0, 0.0, 1.0), 0.8, 0.35), ((0.8, 0.3, -0.5), 0.6, 0.3), ((-0.8, 0.3, -0.5), 0.6, 0.3),
@@ -93,20 +89,20 @@ def test_correct_flips_undoes_a_partial_flip(pair):
     sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 60, "step": 10}}]})
     Vb = B.spectrum.vertices
     err = (lambda p: np.linalg.norm(Vb[p] - Vb[truth], axis=1).mean())
-    fixed, C, info = correct_flips(A, B, bad, sched)
-    assert info["corrected_with"] in ("a", "b") and C is not None
-    assert info["mirrored_share"] > 0.1
-    assert err(fixed) < 0.1 * err(bad)
+    fix = correct_flips(A, B, bad, sched)
+    assert fix.corrected_with in ("a", "b") and fix.C is not None
+    assert fix.mirrored_share > 0.1 and fix.trials[-1].side == fix.corrected_with
+    assert err(fix.p2p) < 0.1 * err(bad)
     # a consistent map is returned as it is, with no work
-    same, C2, info2 = correct_flips(A, B, truth, sched)
-    assert same is truth and C2 is None and info2["corrected_with"] == "none"
+    same = correct_flips(A, B, truth, sched)
+    assert same.p2p is truth and same.C is None and same.corrected_with == "none" and not same.trials
 
 
-def test_faust_partial_flip_is_undone(faust_dir):
+def test_faust_partial_flip_is_undone(faust_shape):
     """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
     left/right swapped; correct_flips finds the part and the corrected map is right."""
-    Va, Fa, ga = load_faust(faust_dir, "tr_reg_089")
-    Vb, Fb, gb = load_faust(faust_dir, "tr_reg_094")
+    Va, Fa, ga = faust_shape("tr_reg_089")
+    Vb, Fb, gb = faust_shape("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
     err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
     one = {"directions": "forward", "refined": 1}     # the flip check alone, no other hypotheses

@@ -1,0 +1,48 @@
+"""Every tuned constant of sfop, each with the reason it has its value.
+
+"FAUST_r" below is the 190-pair benchmark of ``benchmarks/accuracy.py`` (see
+docs/benchmarks.md). These values were chosen on FAUST_r and checked on TOSCA_r;
+on other meshings they are a starting point, not a law. The settings of the
+initial map that a schedule may override (its ``init`` block) are in
+:class:`sfop.init.InitSettings`; ``presets/default.json`` states them in full.
+"""
+
+# --- spectrum and descriptors -------------------------------------------------------
+DEFAULT_K = 200  # eigenpairs per shape: the default schedule refines up to size 200
+N_ENERGIES = 100  # WKS energies (the usual choice of the WKS and pyFM codes)
+
+# --- sampled refinement -------------------------------------------------------------
+SAMPLE_THRESHOLD = 10000  # above this many vertices refine on samples: a 20K pair took 25 s dense
+#                           (error 1.07) and 2.8 s on 5,000 samples (1.05), scale benchmark
+DEFAULT_SAMPLES = 5000  # samples per shape then (10,000 samples: 1.07 in 7.6 s, no better)
+PROBE_SAMPLES = 1000  # samples for the brief refinement that ranks each candidate initial map
+
+# --- initial map: the quadratic energy's default weights (see sfop.fmap) ------------
+DEFAULT_WEIGHTS = {
+    # relative to the descriptor term; each term is normalised by its mean Hessian diagonal
+    "descriptor": 1.0,
+    "laplacian": 1e-2,  # a light Laplacian-commutativity prior (pyFM's default order)
+    "commutativity": 1e-1,  # descriptor commutativity, as in pyFM's default
+    "orientation": 1.0,  # the orientation term of Ren et al. 2018 (its sign is chosen per candidate)
+}
+# the brief ZoomOut that ranks the candidate initial maps (on PROBE_SAMPLES samples)
+PROBE_SCHEDULE = {
+    "name": "probe",
+    "stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 100, "step": 10}}],
+}
+
+# --- self-symmetry and partial flips (sfop.symmetry) ---------------------------------
+# orientation-reversing candidates for a shape's own symmetry: smaller sizes than for a
+# pair find the mirror of 18 of the 20 FAUST_r shapes (the pair candidates: 15)
+SYMMETRY_CANDIDATES = tuple((k, -o) for k in (6, 10, 15, 20, 30) for o in (1.0, 3.0))
+FIELD_K = 30  # eigenfunctions of a that low-pass the orientation field (a part, not a triangle)
+FLIP_SHARE = 0.03  # a mirrored part above this share of a's area is looked at (FAUST_r)
+FLIP_KEEP = 0.5  # a correction must leave at most this fraction of the mirrored share
+FLIP_CLEAN = 0.2  # a correction leaving under FLIP_CLEAN * FLIP_SHARE needs no second side
+FLIP_STRETCH = 0.97  # and must shorten the image edges to this ratio at least: it removes a
+#                      seam; "correcting" a part mirrored in place opens one (FAUST_r, no pair worse)
+FLIP_ROUNDS = 2  # corrections in a row at most (a second mirrored part may be left)
+
+# --- hypothesis contest (sfop.pipeline) ---------------------------------------------
+BIDIR_STRETCH = 1.13  # directions "auto": also match b -> a when a -> b's stretch is above
+#                       this (FAUST_r: correct maps 1.0-1.1, torn ones above)

@@ -1,0 +1,263 @@
+"""Step 3: the initial map. Candidate functional maps, briefly refined and ranked.
+
+One descriptor-preserving functional map (:func:`initial_fmap`, the energy of
+:mod:`sfop.fmap`) depends on its size k0 and on the weight of the orientation
+term, and no single choice suits every pair. :func:`rank_initial_maps` solves
+several candidates exactly, refines each briefly on farthest-point samples
+(ZoomOut 20 -> 100, :data:`sfop.constants.PROBE_SCHEDULE`) and ranks them
+without ground truth: orientation-preserving first, then the most isometric
+(lowest :func:`orthogonality_defect`).
+
+The settings of this step (the ``init`` block of a schedule) are an
+:class:`InitSettings`.
+"""
+import dataclasses
+
+import numpy as np
+
+from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE
+from .errors import InputError
+from .filters import DIRECTIONS, get_schedule, parse_init
+from .fmap import (
+    fmap_terms,
+    multiplication_operators,
+    nested_fmap_terms,
+    orientation_operators,
+    solve_fmap,
+)
+from .pointmap import pointmap_from_fmap
+from .refine import refine
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateSpec:
+    """One candidate initial map: its size k0 and the orientation term's signed weight."""
+
+    k: int
+    orientation: float
+
+
+@dataclasses.dataclass(frozen=True)
+class InitSettings:
+    """Settings of the initial map and of the hypothesis contest (a schedule's ``init``).
+
+    k, orientation : size and orientation weight of the single initial map used
+        when ``candidates`` is empty (no search).
+    descriptor_step : every how many WKS descriptors enter the energy.
+    weights : energy weights overriding :data:`sfop.constants.DEFAULT_WEIGHTS`.
+    candidates : the candidate initial maps ranked by :func:`rank_initial_maps`.
+    refined : how many of the best-ranked candidates are refined fully and compete.
+    directions : "auto" (also b -> a when a -> b looks torn or flipped), "both", "forward".
+    """
+
+    k: int = 30
+    descriptor_step: int = 5
+    orientation: float = 1.0
+    weights: dict = dataclasses.field(default_factory=dict)
+    directions: str = "auto"
+    refined: int = 2
+    candidates: tuple = tuple(CandidateSpec(k, o) for k in (20, 30, 40, 50) for o in (0.3, 3.0))
+
+    @classmethod
+    def from_blocks(cls, *blocks):
+        """Defaults updated by each ``init`` block in turn (dicts in the schedule format).
+
+        Each block is validated (``FilterBankError`` naming the key); a candidate
+        without an orientation takes the settings' ``orientation``.
+        """
+        values = {}
+        for block in blocks:
+            values.update(parse_init(block or {}))
+        cands = values.pop("candidates", None)
+        out = cls(**values)
+        if cands is not None:
+            specs = tuple(CandidateSpec(c["k"], out.orientation if c["orientation"] is None
+                                        else c["orientation"]) for c in cands)  # fmt: skip
+            out = dataclasses.replace(out, candidates=specs)
+        return out
+
+    def to_dict(self):
+        """The settings as an ``init`` block (JSON-ready)."""
+        d = dataclasses.asdict(self)
+        d["candidates"] = [{"k": c.k, "orientation": c.orientation} for c in self.candidates]
+        return d
+
+    def __post_init__(self):
+        if self.directions not in DIRECTIONS:
+            raise InputError(f"init directions must be one of {', '.join(DIRECTIONS)}, "
+                             f"got {self.directions!r}")  # fmt: skip
+
+
+@dataclasses.dataclass
+class Operators:
+    """Reduced per-shape operators of the initial map's energy, at size k0.
+
+    P : (k0, d) descriptor coefficients Phi^+ D. X : (d, k0, k0) multiplication
+    operators (None when commutativity is off). Q : (d, k0, k0) orientation
+    operators (None when the orientation term is off).
+    """
+
+    P: np.ndarray
+    X: np.ndarray
+    Q: np.ndarray
+
+
+def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True):
+    """The :class:`Operators` of a shape for initial maps of size k0.
+
+    Sub-blocks ``[:k, :k]`` are the operators for any smaller size k. They are a
+    property of the shape alone, so they are memoised on it (and stored in its
+    cache entry): the largest size asked for is kept and smaller requests are
+    sliced from it. ``orientation`` / ``commutativity`` False give None for Q / X.
+    """
+    sp_ = shape.spectrum
+    k0 = min(int(k0), sp_.k)
+    memo = shape.operators if shape.operators is not None else {}
+    hit = memo.get(descriptor_step)
+    if hit is None or hit.P.shape[0] < k0:
+        E = sp_.evecs[:, :k0]
+        D = shape.descriptors[:, ::descriptor_step]
+        P = (E * sp_.mass[:, None]).T @ D
+        X = multiplication_operators(E, sp_.mass, D)
+        Q = orientation_operators(sp_.vertices, sp_.faces, E, D)
+        memo[descriptor_step] = hit = Operators(P, X, Q)
+        shape.operators = memo
+    return Operators(
+        hit.P[:k0],
+        hit.X[:, :k0, :k0] if commutativity else None,
+        hit.Q[:, :k0, :k0] if orientation else None,
+    )
+
+
+def _uses_commutativity(weights):
+    return bool(weights.get("commutativity", DEFAULT_WEIGHTS["commutativity"]))
+
+
+def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orientation=1.0,
+                 operators=None, terms_cache=None):  # fmt: skip
+    """Descriptor-preserving functional map (k0, k0) between two prepared shapes.
+
+    Uses every ``descriptor_step``-th WKS descriptor; ``orientation`` is the weight
+    of the orientation term, its sign the orientation wanted (+ preserving,
+    - reversing, 0 drops the term). ``operators``: precomputed
+    ``(fmap_operators(a), fmap_operators(b))`` of size >= k0; ``terms_cache``:
+    a dict memoising the energy's terms per (k0, sign, orientation used).
+    """
+    sa, sb = shape_a.spectrum, shape_b.spectrum
+    k0 = min(k0, sa.k, sb.k)
+    w = dict(weights or {})
+    w["orientation"] = abs(orientation)
+    if operators is None:
+        use_comm = _uses_commutativity(w)
+        operators = (fmap_operators(shape_a, k0, descriptor_step, bool(orientation), use_comm),
+                     fmap_operators(shape_b, k0, descriptor_step, bool(orientation), use_comm))  # fmt: skip
+    oa, ob = operators
+
+    def cut(O):
+        return None if O is None else O[:, :k0, :k0]
+
+    sign = float(np.sign(orientation) or 1.0)
+    key = (k0, sign, bool(orientation))
+    terms = None if terms_cache is None else terms_cache.get(key)
+    if terms is None:
+        terms = fmap_terms(sa.evals[:k0], sb.evals[:k0], oa.P[:k0], ob.P[:k0], cut(oa.X), cut(ob.X),
+                           cut(oa.Q) if orientation else None, cut(ob.Q) if orientation else None,
+                           orientation_sign=sign)  # fmt: skip
+        if terms_cache is not None:
+            terms_cache[key] = terms
+    return solve_fmap(terms, w, shape=(k0, k0))
+
+
+def orthogonality_defect(C):
+    """||C^T C - I||_F / sqrt(k): 0 for an area-preserving (isometric) map."""
+    return float(np.linalg.norm(C.T @ C - np.eye(C.shape[1])) / np.sqrt(C.shape[1]))
+
+
+def orientation_ratio(C, Qa, Qb):
+    """E+ / (E+ + E-), E+- = sum_f ||C Qb_f -+ Qa_f C||^2: below 1/2 when C preserves orientation."""
+    k = min(C.shape[0], Qa.shape[1])
+    C = C[:k, :k]
+    CQ = np.einsum("ij,fjk->fik", C, Qb[:, :k, :k])
+    QC = np.einsum("fij,jk->fik", Qa[:, :k, :k], C)
+    plus, minus = np.sum((CQ - QC) ** 2), np.sum((CQ + QC) ** 2)
+    return float(plus / (plus + minus))
+
+
+def point_map(C, shape_a, shape_b, targets=None, nn_method="auto"):
+    """Point map of a functional map C (coefficients on b -> on a): dense (n_a,),
+    or with ``targets=(idx_a, idx_b)`` for the vertices idx_a only, searched among idx_b."""
+    sa, sb = shape_a.spectrum, shape_b.spectrum
+    if targets is None:
+        return pointmap_from_fmap(C, sa.evecs, sb.evecs, method=nn_method)
+    ta, tb = targets
+    return tb[pointmap_from_fmap(C, sa.evecs[ta], sb.evecs[tb], method=nn_method)]
+
+
+@dataclasses.dataclass
+class Candidate:
+    """A solved and briefly refined candidate initial map, with its scores.
+
+    k0, orientation : the candidate's size and signed orientation weight.
+    flipped : its refined map has the wrong orientation (see :func:`rank_initial_maps`).
+    defect : :func:`orthogonality_defect` of the refined map (lower is more isometric).
+    C0 : (k0, k0) the initial functional map. C : (100, 100) the briefly refined one.
+    """
+
+    k0: int
+    orientation: float
+    flipped: bool
+    defect: float
+    C0: np.ndarray
+    C: np.ndarray
+
+
+def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
+                      n_samples=None, nn_method="auto", reversing=False):  # fmt: skip
+    """Solve and briefly refine several initial functional maps; rank them without ground truth.
+
+    candidates : :class:`CandidateSpec` (or (k0, orientation) pairs). Each is
+    solved exactly, refined briefly on ``n_samples`` (default
+    :data:`sfop.constants.PROBE_SAMPLES`) farthest-point samples and scored:
+    maps that preserve orientation (:func:`orientation_ratio` below 1/2) rank
+    first, then the lowest orthogonality defect. With ``reversing``,
+    orientation-reversing maps rank first instead (for self-symmetries: the
+    candidates' orientation weights should then be negative).
+
+    Returns a list of :class:`Candidate`, best first (ties keep the given order).
+    """
+    candidates = [CandidateSpec(*c) if not isinstance(c, CandidateSpec) else c for c in candidates]
+    sa, sb = shape_a.spectrum, shape_b.spectrum
+    kmax = min(max(c.k for c in candidates), sa.k, sb.k)
+    w = dict(weights or {})
+    use_comm = _uses_commutativity(w)
+    ops = (fmap_operators(shape_a, kmax, descriptor_step, True, use_comm),
+           fmap_operators(shape_b, kmax, descriptor_step, True, use_comm))  # fmt: skip
+    n_samples = n_samples or PROBE_SAMPLES
+    samples = (shape_a.fps(n_samples), shape_b.fps(n_samples))
+    probe = get_schedule(PROBE_SCHEDULE)
+    ea, eb = (sa.evecs[samples[0]].astype(np.float32), sb.evecs[samples[1]].astype(np.float32))
+
+    def sign_of(c):
+        return float(np.sign(c.orientation) or 1.0), bool(c.orientation)
+
+    # the energy's terms for every candidate size at once (nested blocks), per orientation sign
+    cache = {}
+    for sign, use_o in {sign_of(c) for c in candidates}:
+        sizes = sorted({min(c.k, kmax) for c in candidates if sign_of(c) == (sign, use_o)})
+        nested = nested_fmap_terms(sa.evals, sb.evals, ops[0].P, ops[1].P, ops[0].X, ops[1].X,
+                                   ops[0].Q if use_o else None, ops[1].Q if use_o else None,
+                                   sizes=sizes, orientation_sign=sign)  # fmt: skip
+        cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
+    ranked = []
+    for c in candidates:
+        C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
+                          operators=ops, terms_cache=cache)  # fmt: skip
+        ia, ib = samples
+        p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
+        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False)
+        # a mirror-flipped map is as isometric as the right one: rank the candidates
+        # that preserve orientation first, then by how isometric they are
+        flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
+        ranked.append(Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C))
+    ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
+    return ranked

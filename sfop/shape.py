@@ -1,0 +1,189 @@
+"""Steps 0-2: a mesh made ready for matching (a :class:`Shape`), once per mesh.
+
+:func:`prepare` reads and validates a mesh, repairs a working copy
+(:mod:`sfop.repair`), computes its spectrum (:mod:`sfop.spectrum`), its WKS
+descriptors, farthest-point samples and the per-shape operators of the initial
+map (:func:`sfop.init.fmap_operators`), and keeps them in an optional on-disk
+cache (:mod:`sfop.cache`), so that a shape matched many times is prepared once.
+"""
+import dataclasses
+import logging
+import os
+
+import numpy as np
+
+from . import cache, io
+from .constants import DEFAULT_K, DEFAULT_SAMPLES, N_ENERGIES, PROBE_SAMPLES, SAMPLE_THRESHOLD
+from .descriptors import wks
+from .errors import InputError
+from .init import InitSettings, Operators, fmap_operators
+from .repair import Repair, identity_repair, repair_mesh
+from .sampling import farthest_point_sampling
+from .spectrum import LAPLACIANS, Spectrum, spectrum
+
+log = logging.getLogger("sfop")
+
+
+@dataclasses.dataclass
+class Shape:
+    """A shape ready for matching: its spectrum and WKS descriptors (n, E).
+
+    The spectrum lives on the working (repaired) mesh; ``repair`` maps its
+    vertices to and from the input mesh's (see :mod:`sfop.repair`).
+
+    samples : (s,) farthest-point samples of the working mesh, in sampling order.
+    symmetry : (n,) the shape's self-symmetry map, computed when first needed
+        (:func:`sfop.symmetry.symmetry_map`).
+    operators : descriptor step -> :class:`sfop.init.Operators` at the largest
+        size asked for so far (see :func:`sfop.init.fmap_operators`).
+    """
+
+    spectrum: Spectrum
+    descriptors: np.ndarray
+    name: str = "mesh"
+    repair: Repair = None
+    samples: np.ndarray = None
+    symmetry: np.ndarray = None
+    operators: dict = None
+
+    def __post_init__(self):
+        if self.repair is None:
+            self.repair = identity_repair(self.spectrum.n_vertices)
+
+    def fps(self, n):
+        """The first ``n`` farthest-point samples of the (working) mesh.
+
+        Farthest-point sampling is greedy and deterministic, so the first n of a
+        longer run are the n-sample result: ``samples``, stored at prepare time,
+        serves every smaller request.
+        """
+        n = min(int(n), self.spectrum.n_vertices)
+        if self.samples is not None and len(self.samples) >= n:
+            return self.samples[:n]
+        return farthest_point_sampling(self.spectrum.vertices, n)
+
+    @property
+    def n_input(self):
+        """Vertex count of the input mesh (maps have one entry per input vertex)."""
+        return self.repair.n_input
+
+    def to_arrays(self):
+        """The shape as a flat dict of arrays and strings (what the cache stores).
+
+        The self-symmetry is not stored; of the operators, the first descriptor
+        step's.
+        """
+        s = self.spectrum
+        out = dict(
+            name=self.name, vertices=s.vertices, faces=s.faces, evals=s.evals, evecs=s.evecs,
+            mass=s.mass, scale=s.scale, descriptors=self.descriptors,
+            repair_nearest=self.repair.nearest, repair_original=self.repair.original,
+            repair_notes="\n".join(self.repair.notes),
+            samples=np.zeros(0, np.int64) if self.samples is None else self.samples,
+        )  # fmt: skip
+        if self.operators:
+            step, ops = next(iter(self.operators.items()))
+            out.update(op_step=step, op_P=ops.P, op_X=ops.X, op_Q=ops.Q)
+        return out
+
+    @classmethod
+    def from_arrays(cls, z):
+        """The inverse of :meth:`to_arrays`; ``ValueError`` when the arrays do not fit together."""
+        spec = Spectrum(vertices=z["vertices"], faces=z["faces"], evals=z["evals"],
+                        evecs=z["evecs"], mass=z["mass"], scale=float(z["scale"]))  # fmt: skip
+        notes = str(z["repair_notes"])
+        rep = Repair(nearest=z["repair_nearest"], original=z["repair_original"],
+                     notes=notes.split("\n") if notes else [])  # fmt: skip
+        ops = None
+        if "op_step" in z:
+            ops = {int(z["op_step"]): Operators(z["op_P"], z["op_X"], z["op_Q"])}
+        shape = cls(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]), repair=rep,
+                    samples=z["samples"], operators=ops)  # fmt: skip
+        n = len(spec.vertices)
+        if (
+            spec.evecs.shape != (n, len(spec.evals))
+            or len(rep.original) != n
+            or (len(shape.samples) and not 0 <= shape.samples.min() <= shape.samples.max() < n)
+            or (len(rep.nearest) and not 0 <= rep.nearest.min() <= rep.nearest.max() < n)
+        ):
+            raise ValueError("inconsistent arrays")
+        for o in (shape.operators or {}).values():
+            k0 = o.P.shape[0]
+            if (k0 > len(spec.evals) or o.X.shape[1:] != (k0, k0) or o.Q.shape != o.X.shape
+                    or o.P.shape[1] != len(o.X)):  # fmt: skip
+                raise ValueError("inconsistent operators")
+        return shape
+
+
+def load_mesh(mesh, name=None):
+    """``(V, F, name)`` of a mesh given as a path or a ``(V, F)`` pair, read and validated.
+
+    V : (n, 3) float64, F : (m, 3) int64, as :func:`sfop.io.read_mesh` returns them.
+    Raises :class:`sfop.InputError` (one line) for anything else.
+    """
+    if isinstance(mesh, (str, os.PathLike)):
+        V, F = io.read_mesh(mesh)
+        return V, F, name or os.fspath(mesh)
+    name = name or "mesh"
+    if not isinstance(mesh, (tuple, list)) or len(mesh) != 2:
+        what = f"an array of shape {mesh.shape}" if hasattr(mesh, "shape") else type(mesh).__name__
+        raise InputError(f"{name}: expected a mesh file path, a (V, F) pair of arrays or a "
+                         f"prepared Shape, got {what}")  # fmt: skip
+    try:
+        V = np.asarray(mesh[0], dtype=np.float64)
+        F = np.asarray(mesh[1])
+    except (TypeError, ValueError):
+        raise InputError(f"{name}: (V, F) must be numeric arrays") from None
+    if F.size and not np.issubdtype(F.dtype, np.integer):
+        if not (np.issubdtype(F.dtype, np.number) and np.isfinite(F).all() and (F % 1 == 0).all()):
+            raise InputError(f"{name}: faces must hold integer vertex indices, got {F.dtype}")
+    io.validate_mesh(V, F, name=name)
+    return V, F.astype(np.int64), name
+
+
+def prepare(mesh, k=None, n_energies=N_ENERGIES, name=None, k_default=DEFAULT_K, k_min=2,
+            cache_dir=None, laplacian="auto"):  # fmt: skip
+    """Spectrum and descriptors of a mesh: a :class:`Shape`.
+
+    mesh : a path, a (V, F) pair of arrays, or an existing :class:`Shape`
+        (returned as is).
+    k : eigenpairs (must be below the vertex count); None takes ``k_default``
+        capped below the vertex count, but never below ``k_min``.
+    cache_dir : optional folder of cached shapes (see :mod:`sfop.cache`).
+    laplacian : "auto", "cotan" or "robust" (see :func:`sfop.spectrum.spectrum`).
+    """
+    if isinstance(mesh, Shape):
+        return mesh
+    if laplacian not in LAPLACIANS:
+        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian!r}")
+    V, F, name = load_mesh(mesh, name)
+    return prepare_arrays(V, F, name, k, n_energies, k_default, k_min, cache_dir, laplacian)
+
+
+def prepare_arrays(V, F, name, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
+                   cache_dir=None, laplacian="auto"):  # fmt: skip
+    """:func:`prepare` for a mesh already read and validated (:func:`load_mesh`)."""
+    Vw, Fw, rep = repair_mesh(V, F, name=name)
+    if k is None:
+        k = max(min(k_default, len(Vw) - 1), k_min)
+    key = None
+    if cache_dir is not None:
+        key = cache.shape_key(V, F, k, n_energies, laplacian)
+        hit = cache.load(cache_dir, key, Shape.from_arrays)
+        if hit is not None:
+            log.info("%s: spectrum from cache %s", name, key)
+            hit.name = name
+            return hit
+    spec = spectrum(Vw, Fw, k=k, name=name, laplacian_kind=laplacian)
+    n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else PROBE_SAMPLES
+    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies),
+                  name=name, repair=rep, samples=farthest_point_sampling(spec.vertices, n_fps))  # fmt: skip
+    # the initial map's per-shape operators, at the largest default candidate size
+    init = InitSettings()
+    fmap_operators(shape, max(c.k for c in init.candidates), init.descriptor_step)
+    if key is not None:
+        try:
+            cache.store(cache_dir, key, shape.to_arrays())
+        except OSError as exc:
+            log.warning("%s: cannot write cache entry in %s (%s)", name, cache_dir, exc.strerror)
+    return shape
