@@ -23,6 +23,7 @@ FAUST_r: the 190 unordered pairs of tr_reg_080..099, matched in one direction
 Geodesic distances are computed once per target shape from its ground-truth
 points and shared by all presets.
 """
+
 import argparse
 import itertools
 import json
@@ -79,10 +80,10 @@ def _match(job):
 def _distances(job):
     off, corres, b = job
     V, F = sfop.read_mesh(os.path.join(off, b + ".off"))
-    gt = np.loadtxt(os.path.join(corres, b + ".vts"), dtype=np.int64) - 1
+    gt = sfop.read_ground_truth(os.path.join(corres, b + ".vts"))[:, 0]
     geo = HeatGeodesics(V, F)
     uniq = np.unique(gt)
-    D = np.vstack([geo.distances(uniq[i:i + 128]) for i in range(0, len(uniq), 128)]).astype(np.float32)
+    D = np.vstack([geo.distances(uniq[i : i + 128]) for i in range(0, len(uniq), 128)]).astype(np.float32)
     return b, uniq, D / np.sqrt(geo.area)
 
 
@@ -94,13 +95,17 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--limit", type=int, default=None, help="first N pairs only (quick look)")
     ap.add_argument("--every", type=int, default=1, help="every N-th pair only (a spread-out subset)")
-    ap.add_argument("--same-init", action="store_true",
-                    help="presets after the first refine the first one's start map")
+    ap.add_argument(
+        "--same-init", action="store_true", help="presets after the first refine the first one's start map"
+    )
     ap.add_argument("--per-pair", default=None, help="also write one JSON line per pair to this file")
     args = ap.parse_args()
     from multiprocessing import Pool
-    print(f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}"
-          + (f", same init: presets after {args.presets[0]} refine its start map" if args.same_init else ""))
+
+    print(
+        f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}"
+        + (f", same init: presets after {args.presets[0]} refine its start map" if args.same_init else "")
+    )
     print("| dataset | preset | pairs | mean | median | pairs > 10 | s / pair |")
     print("|---|---|---|---|---|---|---|")
     for ds in args.datasets:
@@ -108,13 +113,19 @@ def main():
         if not os.path.isdir(off):
             print(f"# {ds}: no data at {off}, skipped", file=sys.stderr)
             continue
-        pairs = pairs[::args.every]
-        pairs = pairs[:args.limit] if args.limit else pairs
-        gt = {n: np.loadtxt(os.path.join(corres, n + ".vts"), dtype=np.int64) - 1
-              for n in {x for p in pairs for x in p}}
+        pairs = pairs[:: args.every]
+        pairs = pairs[: args.limit] if args.limit else pairs
+        gt = {
+            n: sfop.read_ground_truth(os.path.join(corres, n + ".vts"))[:, 0]
+            for n in {x for p in pairs for x in p}
+        }
         with Pool(args.jobs) as pool:
-            dist = {b: (u, D) for b, u, D in pool.imap_unordered(
-                _distances, [(off, corres, b) for b in sorted({p[1] for p in pairs})])}
+            dist = {
+                b: (u, D)
+                for b, u, D in pool.imap_unordered(
+                    _distances, [(off, corres, b) for b in sorted({p[1] for p in pairs})]
+                )
+            }
             jobs = [(off, a, b, args.presets, args.same_init) for a, b in pairs]
             results = [r for rs in pool.map(_match, jobs, chunksize=2) for r in rs]
         for pr in args.presets:
@@ -128,12 +139,25 @@ def main():
                 secs.append(sec)
                 if args.per_pair:
                     with open(args.per_pair, "a") as fh:
-                        fh.write(json.dumps({"dataset": ds, "preset": pr, "source": a, "target": b,
-                                             "error": round(float(errs[-1]), 3),
-                                             "seconds": round(sec, 2)}) + "\n")
+                        fh.write(
+                            json.dumps(
+                                {
+                                    "dataset": ds,
+                                    "preset": pr,
+                                    "source": a,
+                                    "target": b,
+                                    "error": round(float(errs[-1]), 3),
+                                    "seconds": round(sec, 2),
+                                }
+                            )
+                            + "\n"
+                        )
             e = np.array(errs)
-            print(f"| {ds} | {pr} | {len(e)} | {e.mean():.2f} | {np.median(e):.2f} | "
-                  f"{100 * (e > 10).mean():.1f}% | {np.mean(secs):.2f} |", flush=True)
+            print(
+                f"| {ds} | {pr} | {len(e)} | {e.mean():.2f} | {np.median(e):.2f} | "
+                f"{100 * (e > 10).mean():.1f}% | {np.mean(secs):.2f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ the batch summary.
 With --gt-dir each pair also pays for its geodesic evaluation (heat method from
 the 5,000 ground-truth points); --no-gt times the matching alone.
 """
+
 import argparse
 import itertools
 import json
@@ -28,9 +29,26 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 def run(pairs_file, out, cache, corres, jobs, preset="default"):
     t = time.perf_counter()
     gt = ["--gt-dir", corres] if corres else []
-    proc = subprocess.run(["sfop", "batch", pairs_file, "--out", out, "--cache", cache, "--jobs", str(jobs),
-                           "--preset", preset, "-q"] + gt, capture_output=True, text=True,
-                          env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
+    proc = subprocess.run(
+        [
+            "sfop",
+            "batch",
+            pairs_file,
+            "--out",
+            out,
+            "--cache",
+            cache,
+            "--jobs",
+            str(jobs),
+            "--preset",
+            preset,
+            "-q",
+        ]
+        + gt,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"),
+    )
     wall = time.perf_counter() - t
     with open(os.path.join(out, "summary.jsonl")) as fh:
         recs = [json.loads(ln) for ln in fh]
@@ -45,8 +63,11 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=None, help="cache folder (default: a new temporary one)")
     ap.add_argument("--warm-only", action="store_true", help="skip the cold run (cache already filled)")
-    ap.add_argument("--no-gt", action="store_true",
-                    help="time the matching only (no --gt-dir: no geodesic error per pair)")
+    ap.add_argument(
+        "--no-gt",
+        action="store_true",
+        help="time the matching only (no --gt-dir: no geodesic error per pair)",
+    )
     ap.add_argument("--preset", default="default", help="filter preset for every pair")
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
@@ -59,15 +80,27 @@ def main():
     with open(pairs, "w") as fh:
         for a, b in itertools.combinations(names, 2):
             fh.write(f"{os.path.join(root, 'off', a + '.off')} {os.path.join(root, 'off', b + '.off')}\n")
-    print(f"# {time.strftime('%Y-%m-%d')}, 190 pairs, --jobs {args.jobs}, --preset {args.preset}, OMP_NUM_THREADS=1")
+    print(
+        f"# {time.strftime('%Y-%m-%d')}, 190 pairs, --jobs {args.jobs}, --preset {args.preset}, "
+        "OMP_NUM_THREADS=1"
+    )
     print("| run | wall s | s / pair | matched | failed | mean error x100 |")
     print("|---|---|---|---|---|---|")
-    for label in (["warm"] if args.warm_only else ["cold", "warm"]):
-        wall, ok, bad, err, rc = run(pairs, os.path.join(tmp, "out_" + label), cache,
-                                     None if args.no_gt else os.path.join(root, "corres"), args.jobs, args.preset)
+    for label in ["warm"] if args.warm_only else ["cold", "warm"]:
+        wall, ok, bad, err, rc = run(
+            pairs,
+            os.path.join(tmp, "out_" + label),
+            cache,
+            None if args.no_gt else os.path.join(root, "corres"),
+            args.jobs,
+            args.preset,
+        )
         err = "-" if err is None else f"{err:.2f}"
-        print(f"| {label} cache{'' if args.no_gt else ', with --gt-dir'} | {wall:.0f} | {wall / 190:.2f} | "
-              f"{ok} | {bad} | {err} |", flush=True)
+        print(
+            f"| {label} cache{'' if args.no_gt else ', with --gt-dir'} | {wall:.0f} | {wall / 190:.2f} | "
+            f"{ok} | {bad} | {err} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ vertices whose match differs from the clean map is printed.
 
     python benchmarks/perturbed.py [--data ../shared/data] [--pairs 080-081 082-083 ...]
 """
+
 import argparse
 import os
 import sys
@@ -21,10 +22,9 @@ import numpy as np
 
 import sfop
 from sfop.evaluate import HeatGeodesics
+from sfop.geometry import icosphere
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "examples"))
-from make_pair import icosphere  # noqa: E402
 
 
 def damage(V, F, rng):
@@ -60,15 +60,17 @@ def main():
     if not os.path.isdir(root):
         sys.exit(f"no FAUST_r under {args.data}")
     rng = np.random.default_rng(0)
-    print("| pair | clean error | damaged error | ratio | entries on the floating part | "
-          "map differs, x1e-3 | map differs, x1e3 |")
+    print(
+        "| pair | clean error | damaged error | ratio | entries on the floating part | "
+        "map differs, x1e-3 | map differs, x1e3 |"
+    )
     print("|---|---|---|---|---|---|---|")
     ratios = []
     for spec in args.pairs:
         a, b = (f"tr_reg_{x}" for x in spec.split("-"))
         (Va, Fa), (Vb, Fb) = (sfop.read_mesh(os.path.join(root, "off", n + ".off")) for n in (a, b))
-        ga = np.loadtxt(os.path.join(root, "corres", a + ".vts"), dtype=int) - 1
-        gb = np.loadtxt(os.path.join(root, "corres", b + ".vts"), dtype=int) - 1
+        ga = sfop.read_ground_truth(os.path.join(root, "corres", a + ".vts"))[:, 0]
+        gb = sfop.read_ground_truth(os.path.join(root, "corres", b + ".vts"))[:, 0]
         geo = HeatGeodesics(Vb, Fb)
         diam = geo.diameter()
         t = time.perf_counter()
@@ -78,14 +80,17 @@ def main():
         t = time.perf_counter()
         dmg = sfop.match(damage(Va, Fa, rng), damage(Vb, Fb, rng)).p2p
         td = time.perf_counter() - t
-        e_dmg, n_off = error(dmg[:len(Va)], geo, ga, gb, len(Vb), diam)
+        e_dmg, n_off = error(dmg[: len(Va)], geo, ga, gb, len(Vb), diam)
         differ = []
         for s in (1e-3, 1e3):
             m = sfop.match((Va * s + [5.0, -2.0, 1.0], Fa), (Vb, Fb)).p2p
             differ.append(100 * np.mean(m != clean))
         ratios.append(e_dmg / e_clean)
-        print(f"| {a} -> {b} | {e_clean:.3f} ({tc:.1f} s) | {e_dmg:.3f} ({td:.1f} s) | {e_dmg / e_clean:.3f} | "
-              f"{n_off} of {len(ga)} | {differ[0]:.3f}% | {differ[1]:.3f}% |", flush=True)
+        print(
+            f"| {a} -> {b} | {e_clean:.3f} ({tc:.1f} s) | {e_dmg:.3f} ({td:.1f} s) | {e_dmg / e_clean:.3f} | "
+            f"{n_off} of {len(ga)} | {differ[0]:.3f}% | {differ[1]:.3f}% |",
+            flush=True,
+        )
     print(f"worst damaged/clean ratio {max(ratios):.3f}")
 
 

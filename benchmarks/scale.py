@@ -12,6 +12,7 @@ difference between the two error columns.
 
     python benchmarks/scale.py [--data ../shared/data] [--levels 0 1 2] [--gt-every 5]
 """
+
 import argparse
 import os
 import subprocess
@@ -34,8 +35,12 @@ def write_off(path, V, F):
 
 def error(a, b, m, gts):
     """Mean geodesic error x100 of map file m (a -> b) on ground-truth files gts, by `sfop eval`."""
-    ev = subprocess.run(["sfop", "eval", a, b, m, "--gt-a", gts[0], "--gt-b", gts[1]],
-                        check=True, capture_output=True, text=True).stdout
+    ev = subprocess.run(
+        ["sfop", "eval", a, b, m, "--gt-a", gts[0], "--gt-b", gts[1]],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
     return float(ev.split()[3])
 
 
@@ -43,14 +48,18 @@ def main():
     ap = argparse.ArgumentParser(description="sfop scale curve")
     ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
     ap.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2])
-    ap.add_argument("--gt-every", type=int, default=1,
-                    help="evaluate on every N-th ground-truth point (the same points at every level)")
+    ap.add_argument(
+        "--gt-every",
+        type=int,
+        default=1,
+        help="evaluate on every N-th ground-truth point (the same points at every level)",
+    )
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     tmp = tempfile.mkdtemp()
     print("| vertices (a / b) | wall s | peak MB | error x100 | 5K map here x100 |")
     print("|---|---|---|---|---|")
-    base = None   # (level-0 a path, its map), when level 0 is run
+    base = None  # (level-0 a path, its map), when level 0 is run
     for level in sorted(args.levels):
         paths = []
         for name in ("tr_reg_080", "tr_reg_081"):
@@ -62,19 +71,38 @@ def main():
             paths.append((p, len(V)))
         out = os.path.join(tmp, f"map_{level}.txt")
         tfile = os.path.join(tmp, "time.txt")
-        subprocess.run(["/usr/bin/time", "-o", tfile, "-f", "%e %M", "sfop", "match",
-                        paths[0][0], paths[1][0], "-o", out, "--force", "-v"], check=True)
+        subprocess.run(
+            [
+                "/usr/bin/time",
+                "-o",
+                tfile,
+                "-f",
+                "%e %M",
+                "sfop",
+                "match",
+                paths[0][0],
+                paths[1][0],
+                "-o",
+                out,
+                "--force",
+                "-v",
+            ],
+            check=True,
+        )
         wall, kb = open(tfile).read().split()[-2:]
         gts = []
         for name in ("tr_reg_080", "tr_reg_081"):
-            g = np.loadtxt(os.path.join(root, "corres", name + ".vts"), dtype=np.int64)[::args.gt_every]
+            g = sfop.read_ground_truth(os.path.join(root, "corres", name + ".vts"))[:: args.gt_every, 0] + 1
             gts.append(os.path.join(tmp, f"{name}_every{args.gt_every}.vts"))
             np.savetxt(gts[-1], g, fmt="%d")
         if level == 0:
             base = (paths[0][0], out)
         here = f"{error(base[0], paths[1][0], base[1], gts):.2f}" if base else "-"
-        print(f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {float(kb) / 1024:.0f} | "
-              f"{error(paths[0][0], paths[1][0], out, gts):.2f} | {here} |", flush=True)
+        print(
+            f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {float(kb) / 1024:.0f} | "
+            f"{error(paths[0][0], paths[1][0], out, gts):.2f} | {here} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ All maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)).
 
     python benchmarks/speed_pyfm.py [--data ../shared/data] [--pairs 3] [--presets default fast]
 """
+
 import argparse
 import os
 import subprocess
@@ -39,15 +40,20 @@ np.savetxt(out, fm.get_p2p(), fmt="%d")
 def timed(cmd):
     """Run cmd under /usr/bin/time; returns (wall seconds, peak RSS in MB)."""
     with tempfile.NamedTemporaryFile("r", suffix=".time") as fh:
-        subprocess.run(["/usr/bin/time", "-o", fh.name, "-f", "%e %M"] + cmd, check=True,
-                       stdout=subprocess.DEVNULL)
+        subprocess.run(
+            ["/usr/bin/time", "-o", fh.name, "-f", "%e %M"] + cmd, check=True, stdout=subprocess.DEVNULL
+        )
         wall, kb = fh.read().split()[-2:]
     return float(wall), float(kb) / 1024.0
 
 
 def evaluate(a, b, m, corres):
-    out = subprocess.run(["sfop", "eval", a, b, m, "--gt-a", corres(a), "--gt-b", corres(b)],
-                         check=True, capture_output=True, text=True).stdout
+    out = subprocess.run(
+        ["sfop", "eval", a, b, m, "--gt-a", corres(a), "--gt-b", corres(b)],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
     return float(out.split()[3])
 
 
@@ -60,7 +66,10 @@ def main():
     off = os.path.join(args.data, "FAUST_r", "off")
     corres = lambda p: os.path.join(args.data, "FAUST_r", "corres", os.path.basename(p)[:-4] + ".vts")  # noqa: E731
     pairs = [(f"tr_reg_{80 + i:03d}", f"tr_reg_{90 + i:03d}") for i in range(args.pairs)]
-    print("| pair | pyFM s | pyFM MB | pyFM err | preset | sfop cold s | sfop MB | sfop err | speed-up | sfop warm s |")
+    print(
+        "| pair | pyFM s | pyFM MB | pyFM err | preset | sfop cold s | sfop MB | sfop err | speed-up "
+        "| sfop warm s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     tmp = tempfile.mkdtemp()
     for a, b in pairs:
@@ -73,11 +82,15 @@ def main():
         for preset in args.presets:
             m2 = os.path.join(tmp, f"sfop_{preset}.txt")
             ts, ms = timed(["sfop", "match", pa, pb, "-o", m2, "--force", "--preset", preset])
-            tw, _ = timed(["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache, "--force",
-                           "--preset", preset])
+            tw, _ = timed(
+                ["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache, "--force", "--preset", preset]
+            )
             es = evaluate(pa, pb, m2, corres)
-            print(f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {preset} | {ts:.1f} | {ms:.0f} | "
-                  f"{es:.2f} | {tp / ts:.1f}x | {tw:.1f} |", flush=True)
+            print(
+                f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {preset} | {ts:.1f} | {ms:.0f} | "
+                f"{es:.2f} | {tp / ts:.1f}x | {tw:.1f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

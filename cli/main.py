@@ -3,6 +3,7 @@
 User errors (``sfop.InputError``) print one line ``sfop: error: ...`` on stderr
 and exit with status 1; usage errors exit with status 2 (click's convention).
 """
+
 import functools
 import json
 import logging
@@ -49,10 +50,14 @@ def _verbosity(fn):
         return fn(*args, verbose=verbose, quiet=quiet, **kwargs)
 
     wrapper = click.option("-q", "--quiet", is_flag=True, help="Print errors only.")(wrapper)
-    return click.option("-v", "--verbose", is_flag=True, help="Print progress and per-stage timings.")(wrapper)
+    return click.option("-v", "--verbose", is_flag=True, help="Print progress and per-stage timings.")(
+        wrapper
+    )
 
 
-_force_option = click.option("--force", is_flag=True, help="Overwrite output files that exist (default: refuse).")
+_force_option = click.option(
+    "--force", is_flag=True, help="Overwrite output files that exist (default: refuse)."
+)
 
 
 def _check_output(path, force):
@@ -150,21 +155,37 @@ def main():
 @main.command("match")
 @click.argument("source", type=click.Path(dir_okay=False))
 @click.argument("target", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Map file: line i holds the vertex of TARGET matched to vertex i of SOURCE.")
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Map file: line i holds the vertex of TARGET matched to vertex i of SOURCE.",
+)
 @_one_based_option
 @_cache_option
-@click.option("--colored", "colored_dir", type=click.Path(file_okay=False), default=None,
-              help="Also write SOURCE and TARGET as PLY with vertex colours (target by position, "
-                   "source through the map) into this folder, for MeshLab or Blender.")
-@click.option("--fmap", "fmap_out", type=click.Path(dir_okay=False), default=None,
-              help="Also write the final functional map (k x k, text).")
+@click.option(
+    "--colored",
+    "colored_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Also write SOURCE and TARGET as PLY with vertex colours (target by position, "
+    "source through the map) into this folder, for MeshLab or Blender.",
+)
+@click.option(
+    "--fmap",
+    "fmap_out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also write the final functional map (k x k, text).",
+)
 @_force_option
 @_user_errors
 @_verbosity
 @_match_options
-def match_cmd(source, target, output, one_based, cache_dir, colored_dir, fmap_out, force, options,
-              verbose, quiet):
+def match_cmd(
+    source, target, output, one_based, cache_dir, colored_dir, fmap_out, force, options, verbose, quiet
+):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     \b
@@ -223,26 +244,67 @@ def _vertex_list(path, base, n, side):
 @click.argument("source", type=click.Path(dir_okay=False))
 @click.argument("target", type=click.Path(dir_okay=False))
 @click.argument("map_files", metavar="MAP...", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--gt-a", type=click.Path(dir_okay=False), help="Ground-truth points on SOURCE (e.g. FAUST_r .vts).")
+@click.option(
+    "--gt-a", type=click.Path(dir_okay=False), help="Ground-truth points on SOURCE (e.g. FAUST_r .vts)."
+)
 @click.option("--gt-b", type=click.Path(dir_okay=False), help="Corresponding points on TARGET, row by row.")
-@click.option("--gt", "gt_pairs", type=click.Path(dir_okay=False),
-              help="Ground truth in one file: two columns (source vertex, target vertex), or one "
-                   "column whose line i is the target vertex of source vertex i.")
-@click.option("--gt-b-sym", type=click.Path(dir_okay=False),
-              help="Mirrored ground truth on TARGET (e.g. *.sym.vts), to detect symmetric flips.")
-@click.option("--gt-base", type=click.Choice(["auto", "0", "1"]), default="auto", show_default=True,
-              help="Index base of ground-truth files; auto: 1 for .vts, else 0.")
+@click.option(
+    "--gt",
+    "gt_pairs",
+    type=click.Path(dir_okay=False),
+    help="Ground truth in one file: two columns (source vertex, target vertex), or one "
+    "column whose line i is the target vertex of source vertex i.",
+)
+@click.option(
+    "--gt-b-sym",
+    type=click.Path(dir_okay=False),
+    help="Mirrored ground truth on TARGET (e.g. *.sym.vts), to detect symmetric flips.",
+)
+@click.option(
+    "--gt-base",
+    type=click.Choice(["auto", "0", "1"]),
+    default="auto",
+    show_default=True,
+    help="Index base of ground-truth files; auto: 1 for .vts, else 0.",
+)
 @click.option("--one-based", is_flag=True, help="MAP holds 1-based indices.")
-@click.option("--normalize", type=click.Choice(["area", "diameter"]), default="area", show_default=True,
-              help="Divide geodesic distances by sqrt(area of TARGET) or by its geodesic diameter.")
-@click.option("--json", "as_json", is_flag=True, help="Print per-point statistics and the cumulative curve as JSON.")
-@click.option("--plot", "plot_out", type=click.Path(dir_okay=False), default=None,
-              help="Write the cumulative error curve(s) as a PNG (needs matplotlib).")
+@click.option(
+    "--normalize",
+    type=click.Choice(["area", "diameter"]),
+    default="area",
+    show_default=True,
+    help="Divide geodesic distances by sqrt(area of TARGET) or by its geodesic diameter.",
+)
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print per-point statistics and the cumulative curve as JSON."
+)
+@click.option(
+    "--plot",
+    "plot_out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Write the cumulative error curve(s) as a PNG (needs matplotlib).",
+)
 @_force_option
 @_user_errors
 @_verbosity
-def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base, one_based, normalize,
-             as_json, plot_out, force, verbose, quiet):
+def eval_cmd(
+    source,
+    target,
+    map_files,
+    gt_a,
+    gt_b,
+    gt_pairs,
+    gt_b_sym,
+    gt_base,
+    one_based,
+    normalize,
+    as_json,
+    plot_out,
+    force,
+    verbose,
+    quiet,
+):
     """Mean geodesic error of each MAP (SOURCE -> TARGET) against ground truth.
 
     Geodesics are heat-method distances on TARGET, from the ground-truth points only.
@@ -284,6 +346,7 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
     evs = [geodesic_error(p2p, Vb, Fb, ia, ib, gt_b_sym=isym, normalize=normalize, geo=geo) for p2p in maps]
     if plot_out:
         from sfop import viz
+
         curves = []
         for f, ev in zip(map_files, evs):
             c = ev.summary()["curve"]
@@ -295,18 +358,28 @@ def eval_cmd(source, target, map_files, gt_a, gt_b, gt_pairs, gt_b_sym, gt_base,
         return
     for f, ev in zip(map_files, evs):
         prefix = f"{f}: " if len(maps) > 1 else ""
-        click.echo(f"{prefix}mean geodesic error {100 * ev.mean:.3f} (x100, normalised by "
-                   f"{'sqrt(area)' if normalize == 'area' else 'geodesic diameter'}; "
-                   f"{len(ia)} points, heat-method geodesics)")
+        click.echo(
+            f"{prefix}mean geodesic error {100 * ev.mean:.3f} (x100, normalised by "
+            f"{'sqrt(area)' if normalize == 'area' else 'geodesic diameter'}; "
+            f"{len(ia)} points, heat-method geodesics)"
+        )
         if isym is not None:
             verdict = "a symmetric flip" if ev.is_flip else "not a symmetric flip"
-            click.echo(f"{prefix}mirrored ground truth: mean error {100 * ev.errors_sym.mean():.3f}; {verdict}")
+            click.echo(
+                f"{prefix}mirrored ground truth: mean error {100 * ev.errors_sym.mean():.3f}; {verdict}"
+            )
 
 
 @main.command("prepare")
 @click.argument("meshes", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--cache", "cache_dir", required=True, type=click.Path(file_okay=False), envvar="SFOP_CACHE",
-              help="Folder to store the spectra in (created if missing); also $SFOP_CACHE.")
+@click.option(
+    "--cache",
+    "cache_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    envvar="SFOP_CACHE",
+    help="Folder to store the spectra in (created if missing); also $SFOP_CACHE.",
+)
 @_k_option
 @_laplacian_option
 @_user_errors
@@ -329,27 +402,58 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
 
 @main.command("batch")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(dir_okay=False))
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False),
-              help="Folder for the maps (NAME.txt) and summary.jsonl.")
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False),
+    help="Folder for the maps (NAME.txt) and summary.jsonl.",
+)
 @click.option("--all-pairs", is_flag=True, help="INPUTS are meshes: match every unordered pair.")
-@click.option("--template", type=click.Path(dir_okay=False), default=None,
-              help="INPUTS are meshes: match each one to this template.")
+@click.option(
+    "--template",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="INPUTS are meshes: match each one to this template.",
+)
 @click.option("-j", "--jobs", type=click.IntRange(min=1), default=1, show_default=True, help="Processes.")
 @click.option("--shard", default=None, help="Run only part I of N (1-based), e.g. --shard 3/8.")
 @_one_based_option
 @_cache_option
-@click.option("--gt-dir", type=click.Path(file_okay=False, exists=True), default=None,
-              help="Folder of STEM.vts ground truth (1-based, FAUST_r/TOSCA_r layout): the summary "
-                   "then holds each pair's mean geodesic error (x100, sqrt-area).")
+@click.option(
+    "--gt-dir",
+    type=click.Path(file_okay=False, exists=True),
+    default=None,
+    help="Folder of STEM.vts ground truth (1-based, FAUST_r/TOSCA_r layout): the summary "
+    "then holds each pair's mean geodesic error (x100, sqrt-area).",
+)
 @click.option("--force", is_flag=True, help="Recompute and overwrite pairs whose map exists.")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Run the pairs on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786; "
-                   "needs pip install 'sfop[dask]'); --out and --cache must be visible to its workers.")
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run the pairs on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786; "
+    "needs pip install 'sfop[dask]'); --out and --cache must be visible to its workers.",
+)
 @_user_errors
 @_verbosity
 @_match_options
-def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, one_based, cache_dir, gt_dir, force,
-              scheduler, options, verbose, quiet):
+def batch_cmd(
+    inputs,
+    out_dir,
+    all_pairs,
+    template,
+    jobs,
+    shard,
+    one_based,
+    cache_dir,
+    gt_dir,
+    force,
+    scheduler,
+    options,
+    verbose,
+    quiet,
+):
     """Match many pairs: from a pair list, all pairs, or against a template.
 
     A pair list has one 'source target [name]' per line (spaces or commas; paths
@@ -398,8 +502,10 @@ def batch_cmd(inputs, out_dir, all_pairs, template, jobs, shard, one_based, cach
     if not quiet:
         errs = [r["geodesic_error"] for r in records if r.get("geodesic_error") is not None]
         mean = f"; mean geodesic error {sum(errs) / len(errs):.3f} over {len(errs)} pairs" if errs else ""
-        click.echo(f"{len(records) - len(failed)} matched, {len(failed)} failed, {skipped} already done; "
-                   f"summary in {os.path.join(out_dir, batch.SUMMARY)}{mean}")
+        click.echo(
+            f"{len(records) - len(failed)} matched, {len(failed)} failed, {skipped} already done; "
+            f"summary in {os.path.join(out_dir, batch.SUMMARY)}{mean}"
+        )
     sys.exit(1 if failed else 0)
 
 
@@ -417,21 +523,27 @@ def check_cmd(mesh, as_json):
     """
     import sfop
     from sfop.check import mesh_report
+
     V, F = sfop.read_mesh(mesh, validate=False)
     r = mesh_report(V, F)
     if as_json:
         click.echo(json.dumps(r, indent=1))
     else:
-        click.echo(f"{mesh}: {r['vertices']} vertices, {r['faces']} faces, {r['edges']} edges, "
-                   f"{r['components']} component(s), Euler characteristic {r['euler_characteristic']}, "
-                   f"area {r['area']:.6g}")
-        click.echo(f"  boundary loops {r['boundary_loops']}, non-manifold edges {r['non_manifold_edges']}, "
-                   f"non-manifold vertices {r['non_manifold_vertices']}, duplicated faces "
-                   f"{r['duplicated_faces']}, duplicated vertices {r['duplicated_vertices']}, degenerate "
-                   f"faces {r['degenerate_faces']}, unreferenced vertices {r['unreferenced_vertices']}")
+        click.echo(
+            f"{mesh}: {r['vertices']} vertices, {r['faces']} faces, {r['edges']} edges, "
+            f"{r['components']} component(s), Euler characteristic {r['euler_characteristic']}, "
+            f"area {r['area']:.6g}"
+        )
+        click.echo(
+            f"  boundary loops {r['boundary_loops']}, non-manifold edges {r['non_manifold_edges']}, "
+            f"non-manifold vertices {r['non_manifold_vertices']}, duplicated faces "
+            f"{r['duplicated_faces']}, duplicated vertices {r['duplicated_vertices']}, degenerate "
+            f"faces {r['degenerate_faces']}, unreferenced vertices {r['unreferenced_vertices']}"
+        )
         if r["repairs"]:
-            click.echo(f"  repaired on a working copy (the map keeps every input vertex): "
-                       f"{'; '.join(r['repairs'])}")
+            click.echo(
+                f"  repaired on a working copy (the map keeps every input vertex): {'; '.join(r['repairs'])}"
+            )
         verdict = "fit for matching" if r["fit"] else "NOT fit for matching: " + "; ".join(r["problems"])
         click.echo(f"  {verdict}" + (f" (note: {'; '.join(r['warnings'])})" if r["warnings"] else ""))
     sys.exit(0 if r["fit"] else 1)
@@ -443,10 +555,21 @@ def check_cmd(mesh, as_json):
 @click.argument("map_file", metavar="MAP", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
 @click.option("--one-based", is_flag=True, help="MAP holds 1-based indices.")
-@click.option("--gt", "gt_pairs", type=click.Path(dir_okay=False), default=None,
-              help="Ground truth (as for `sfop eval --gt`): adds a panel of per-point geodesic error.")
-@click.option("--view", nargs=2, type=float, default=(10.0, 0.0), show_default=True,
-              help="Camera elevation and azimuth in degrees.")
+@click.option(
+    "--gt",
+    "gt_pairs",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Ground truth (as for `sfop eval --gt`): adds a panel of per-point geodesic error.",
+)
+@click.option(
+    "--view",
+    nargs=2,
+    type=float,
+    default=(10.0, 0.0),
+    show_default=True,
+    help="Camera elevation and azimuth in degrees.",
+)
 @_force_option
 @_user_errors
 def show_cmd(source, target, map_file, output, one_based, gt_pairs, view, force):
@@ -460,10 +583,10 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view, force)
       sfop show examples/a.off examples/b.off map.txt -o pair.png
       sfop show a.off b.off map.txt -o pair.png --gt gt.txt --view 20 -60
     """
-    import numpy as np
     import sfop
     from sfop import viz
     from sfop.geometry import unit_area
+
     Va, Fa = sfop.read_mesh(source)
     Vb, Fb = sfop.read_mesh(target)
     p2p = sfop.read_map(map_file, len(Va), len(Vb), one_based=one_based)
@@ -473,6 +596,7 @@ def show_cmd(source, target, map_file, output, one_based, gt_pairs, view, force)
     panels = [("source (through the map)", Na, Fa, viz.transfer_colors(p2p, cb)), ("target", Nb, Fb, cb)]
     if gt_pairs:
         from sfop.evaluate import geodesic_error
+
         ia, ib = _ground_truth(gt_pairs, "auto", len(Va), len(Vb))
         ev = geodesic_error(p2p, Vb, Fb, ia, ib)
         panels.append((f"error (mean {100 * ev.mean:.2f})", Na, Fa, viz.error_colors(len(Va), ia, ev.errors)))
@@ -483,6 +607,7 @@ def _write_colored(folder, source, target, p2p, force=False):
     import sfop
     from sfop import viz
     from sfop.errors import InputError
+
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError as exc:
@@ -517,7 +642,9 @@ def filters_show(bank):
       sfop filters show examples/custom_bank.json
     """
     import numpy as np
+
     import sfop
+
     sched = sfop.get_schedule(bank)
     click.echo(f"{sched.name}: {sched.description}")
     if sched.init:
@@ -526,7 +653,9 @@ def filters_show(bank):
     for i, st in enumerate(sched.stages):
         params = {k: v for k, v in st.params.items() if k != "coefficients"}
         sizes = st.sizes if len(st.sizes) <= 6 else f"{st.sizes[0]}..{st.sizes[-1]} ({len(st.sizes)} sizes)"
-        click.echo(f"stages[{i}]: {st.family}, sizes {sizes}, {st.iterations} iteration(s), {json.dumps(params)}")
+        click.echo(
+            f"stages[{i}]: {st.family}, sizes {sizes}, {st.iterations} iteration(s), {json.dumps(params)}"
+        )
         H = st.bank(grid, 1.0)
         click.echo("  lambda/lambda_max " + " ".join(f"{x:6.2f}" for x in grid))
         for s, h in enumerate(H):
@@ -547,6 +676,7 @@ def filters_plot(bank, output, force):
     """
     import sfop
     from sfop import viz
+
     sched = sfop.get_schedule(bank)
     _check_output(output, force)
     viz.plot_bank(sched, output)
@@ -556,6 +686,7 @@ def filters_plot(bank, output, force):
 def presets_cmd():
     """List the shipped refinement presets, one line each."""
     import sfop
+
     for name in sfop.preset_names():
         click.echo(f"{name:<10} {sfop.load_preset(name).description}")
 

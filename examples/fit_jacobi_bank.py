@@ -6,6 +6,7 @@ bank on x = 2 lambda / lambda_max - 1 in [-1, 1].
 
 Run: python examples/fit_jacobi_bank.py OUT.json [--order 8 --filters 6 --a -0.5 --b -0.5]
 """
+
 import argparse
 import json
 
@@ -17,10 +18,10 @@ from sfop.filters import jacobi_basis, meyer
 def fit(order, n_filters, a, b, samples=2000):
     x = np.linspace(-1, 1, samples)
     lam = (x + 1) / 2  # lambda / lambda_max
-    target = meyer(lam, n_filters, 1.0)            # (S, samples)
-    basis = jacobi_basis(x, a, b, order)           # (L+1, samples)
+    target = meyer(lam, n_filters, 1.0)  # (S, samples)
+    basis = jacobi_basis(x, a, b, order)  # (L+1, samples)
     w, *_ = np.linalg.lstsq(basis.T, target.T, rcond=None)
-    return w.T                                      # (S, L+1)
+    return w.T  # (S, L+1)
 
 
 def main():
@@ -37,11 +38,19 @@ def main():
     schedule = {
         "name": "jacobi",
         "description": f"Jacobi (a={args.a:g}, b={args.b:g}) order {args.order}: "
-                       f"{args.filters} polynomial filters fitted to a Meyer bank, k={args.k}",
-        "stages": [{"family": "jacobi", "a": args.a, "b": args.b, "order": args.order,
-                    "filters": args.filters,
-                    "coefficients": np.round(w, 8).tolist(),
-                    "sizes": args.k, "iterations": args.iterations}],
+        f"{args.filters} polynomial filters fitted to a Meyer bank, k={args.k}",
+        "stages": [
+            {
+                "family": "jacobi",
+                "a": args.a,
+                "b": args.b,
+                "order": args.order,
+                "filters": args.filters,
+                "coefficients": np.round(w, 8).tolist(),
+                "sizes": args.k,
+                "iterations": args.iterations,
+            }
+        ],
     }
     text = json.dumps(schedule, indent=2)
     # one line per coefficient row

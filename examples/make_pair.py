@@ -11,6 +11,7 @@ underlying sphere as vertex i of a (nearest direction), 0-based.
 Everything here is generated; the files are free to use (CC0).
 Run: python examples/make_pair.py  (rewrites a.off, b.off, gt.txt beside it)
 """
+
 import os
 
 import numpy as np
@@ -21,16 +22,20 @@ from sfop.geometry import icosphere
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 # lobe directions (unit vectors), heights and widths: generic, so no symmetry
-LOBES = [((0.0, 0.0, 1.0), 0.9, 0.35), ((0.9, 0.1, -0.4), 0.6, 0.30),
-         ((-0.5, 0.8, -0.3), 0.45, 0.28), ((-0.3, -0.9, -0.2), 0.7, 0.25),
-         ((0.2, 0.5, 0.8), 0.25, 0.40)]
+LOBES = [
+    ((0.0, 0.0, 1.0), 0.9, 0.35),
+    ((0.9, 0.1, -0.4), 0.6, 0.30),
+    ((-0.5, 0.8, -0.3), 0.45, 0.28),
+    ((-0.3, -0.9, -0.2), 0.7, 0.25),
+    ((0.2, 0.5, 0.8), 0.25, 0.40),
+]
 
 
 def fibonacci_sphere(n):
     """Unit sphere triangulated as the convex hull of n Fibonacci points."""
     i = np.arange(n) + 0.5
     z = 1 - 2 * i / n
-    phi = np.pi * (1 + 5 ** 0.5) * i
+    phi = np.pi * (1 + 5**0.5) * i
     r = np.sqrt(1 - z * z)
     V = np.c_[r * np.cos(phi), r * np.sin(phi), z]
     F = ConvexHull(V).simplices

@@ -10,6 +10,7 @@ resumes where it stopped. Every finished pair appends one JSON line to
 ``error`` (the message) for a failed pair or ``geodesic_error`` (x100) when
 ground truth is given.
 """
+
 import dataclasses
 import itertools
 import json
@@ -83,15 +84,17 @@ def shard(pairs, spec):
         raise InputError(f"--shard: expected I/N (e.g. 2/8), got {spec!r}") from None
     if n < 1 or not 1 <= i <= n:
         raise InputError(f"--shard: need 1 <= I <= N, got {spec!r}")
-    return pairs[i - 1::n]
+    return pairs[i - 1 :: n]
 
 
 def check_names(pairs):
     seen = {}
     for p in pairs:
         if p.name in seen:
-            raise InputError(f"two pairs write the same output '{p.name}.txt': "
-                             f"{seen[p.name].source} -> {seen[p.name].target} and {p.source} -> {p.target}")
+            raise InputError(
+                f"two pairs write the same output '{p.name}.txt': "
+                f"{seen[p.name].source} -> {seen[p.name].target} and {p.source} -> {p.target}"
+            )
         seen[p.name] = p
 
 
@@ -186,8 +189,10 @@ def _dask_results(address, options, todo):
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError(f"--scheduler {address}: cannot connect ({str(exc)[:100]})") from None
     try:
-        futures = [client.submit(_run_pair_with, options, p, pure=False, key=f"sfop-{options['token']}-{i}")
-                   for i, p in enumerate(todo)]
+        futures = [
+            client.submit(_run_pair_with, options, p, pure=False, key=f"sfop-{options['token']}-{i}")
+            for i, p in enumerate(todo)
+        ]
         for fut in as_completed(futures):
             yield fut.result()
     finally:
@@ -223,8 +228,9 @@ def run_batch(pairs, out_dir, options=None, cache_dir=None, jobs=1, one_based=Fa
     todo = [p for p in pairs if force or not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
     skipped = len(pairs) - len(todo)
     todo.sort(key=lambda p: (p.source, p.target))  # neighbours share prepared shapes
+    token = f"{os.getpid()}-{time.time_ns()}"
     state = {"out": out_dir, "options": options, "sizes": sizes, "cache_dir": cache_dir,
-             "one_based": one_based, "gt_dir": gt_dir, "token": f"{os.getpid()}-{time.time_ns()}"}  # fmt: skip
+             "one_based": one_based, "gt_dir": gt_dir, "token": token}  # fmt: skip
     records, failures, t0 = [], 0, time.perf_counter()
     summary = os.path.join(out_dir, SUMMARY)
     if scheduler:

@@ -6,6 +6,7 @@ format), so a stale entry is never used. Entries are written to a temporary
 file and renamed: racing writers or a killed process never leave a partial
 entry. A corrupt or foreign file is reported as a warning and recomputed.
 """
+
 import hashlib
 import logging
 import os

@@ -1,4 +1,5 @@
 """Mesh check: the facts that decide whether a mesh is fit for matching."""
+
 import numpy as np
 
 from .geometry import edge_table, face_areas, n_components, pair_components, prescale
@@ -24,7 +25,7 @@ def mesh_report(V, F):
     r["unreferenced_vertices"] = int((~used).sum())
     repeat = repeats_vertex(Fv)
     Vs = np.where(finite[:, None], V, 0.0)
-    if finite.any():   # O(1) units so that areas neither overflow nor underflow
+    if finite.any():  # O(1) units so that areas neither overflow nor underflow
         P, _, s0 = prescale(Vs[finite])
         Vs = np.zeros_like(Vs)
         Vs[finite] = P
@@ -75,24 +76,35 @@ def mesh_report(V, F):
         r["components"] = int(n_components(good, n) - (~used).sum())
         r["euler_characteristic"] = int(used.sum() - len(edges) + len(good))
     else:
-        r.update(edges=0, boundary_edges=0, non_manifold_edges=0, boundary_loops=0,
-                 non_manifold_vertices=0, components=0, euler_characteristic=0)
+        r.update(
+            edges=0,
+            boundary_edges=0,
+            non_manifold_edges=0,
+            boundary_loops=0,
+            non_manifold_vertices=0,
+            components=0,
+            euler_characteristic=0,
+        )
     # problems: sfop refuses the mesh; repairs: sfop fixes them on a working copy and
     # maps the result back to every input vertex; warnings: matched as they are
     problems = []
     if n == 0 or m == 0:
         problems.append("empty mesh")
-    for key, what in (("non_finite_vertices", "vertices with non-finite coordinates"),
-                      ("faces_out_of_range", "faces with out-of-range indices")):
+    for key, what in (
+        ("non_finite_vertices", "vertices with non-finite coordinates"),
+        ("faces_out_of_range", "faces with out-of-range indices"),
+    ):
         if r[key]:
             problems.append(f"{r[key]} {what}")
     if n and m and not area.sum() > 1e-300:
         problems.append("zero total area")
     repairs = []
-    for key, what in (("welded_vertices", "duplicated vertices on a seam or collapsed edge (welded)"),
-                      ("faces_repeating_a_vertex", "faces that repeat a vertex (dropped)"),
-                      ("duplicated_faces", "duplicated faces (kept once)"),
-                      ("unreferenced_vertices", "unreferenced vertices (mapped like their nearest vertex)")):
+    for key, what in (
+        ("welded_vertices", "duplicated vertices on a seam or collapsed edge (welded)"),
+        ("faces_repeating_a_vertex", "faces that repeat a vertex (dropped)"),
+        ("duplicated_faces", "duplicated faces (kept once)"),
+        ("unreferenced_vertices", "unreferenced vertices (mapped like their nearest vertex)"),
+    ):
         if r[key]:
             repairs.append(f"{r[key]} {what}")
     warnings = []
@@ -102,8 +114,11 @@ def mesh_report(V, F):
     zero_area = r["degenerate_faces"] - r["faces_repeating_a_vertex"]
     if zero_area:
         warnings.append(f"{zero_area} zero-area faces (robust Laplacian)")
-    for key, what in (("non_manifold_edges", "non-manifold edges"),
-                      ("non_manifold_vertices", "non-manifold vertices"), ("boundary_loops", "boundary loops")):
+    for key, what in (
+        ("non_manifold_edges", "non-manifold edges"),
+        ("non_manifold_vertices", "non-manifold vertices"),
+        ("boundary_loops", "boundary loops"),
+    ):
         if r[key]:
             warnings.append(f"{r[key]} {what}")
     if r["components"] > 1:

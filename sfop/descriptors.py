@@ -1,4 +1,5 @@
 """Step 2: the wave kernel signature (Aubry, Schlichting & Cremers 2011)."""
+
 import numpy as np
 
 from .errors import InputError
@@ -40,9 +41,9 @@ def wks(evals, evecs, mass=None, n_energies=100, variance=7.0):
     """
     energies, sigma, nz = wks_energies(evals, n_energies, variance)
     logs = np.log(evals[nz])
-    coefs = np.exp(-(energies[:, None] - logs[None, :]) ** 2 / (2 * sigma ** 2))  # (E, k')
+    coefs = np.exp(-((energies[:, None] - logs[None, :]) ** 2) / (2 * sigma**2))  # (E, k')
     coefs /= coefs.sum(axis=1, keepdims=True)
     D = (evecs[:, nz] ** 2) @ coefs.T
     if mass is not None:
-        D /= np.sqrt(mass @ D ** 2)[None, :]
+        D /= np.sqrt(mass @ D**2)[None, :]
     return D

@@ -5,6 +5,7 @@ solved for many sources at once with one sparse factorisation, in blocks of
 sources: never a dense n x n matrix. Only the sources that the ground truth
 needs are solved.
 """
+
 import dataclasses
 
 import numpy as np
@@ -65,7 +66,7 @@ class HeatGeodesics:
         uniq, inv = np.unique(src, return_inverse=True)
         out = np.empty(len(src))
         for start in range(0, len(uniq), block):
-            rows = self.distances(uniq[start:start + block])
+            rows = self.distances(uniq[start : start + block])
             sel = (inv >= start) & (inv < start + block)
             out[sel] = rows[inv[sel] - start, dst[sel]]
         return out
@@ -83,6 +84,7 @@ class HeatGeodesics:
 @dataclasses.dataclass
 class Evaluation:
     """Per-point geodesic errors (normalised) of one map, with summary statistics."""
+
     errors: np.ndarray
     normalization: str
     scale: float
@@ -102,8 +104,10 @@ class Evaluation:
             "median": float(np.median(self.errors)),
             "max": float(self.errors.max()),
             "share_under": {f"{t:g}": float((self.errors <= t).mean()) for t in THRESHOLDS},
-            "curve": {"thresholds": th.round(6).tolist(),
-                      "share": [float((self.errors <= t).mean()) for t in th]},
+            "curve": {
+                "thresholds": th.round(6).tolist(),
+                "share": [float((self.errors <= t).mean()) for t in th],
+            },
         }
         if self.errors_sym is not None:
             out["mean_sym"] = float(self.errors_sym.mean())

@@ -17,9 +17,10 @@ array of filter values. Four families (plus Laplacian commutativity):
 (``"lambda_max": "own"``, as in the wavelet-preservation code), the mean of the
 two shapes' (``"mean"``), or a number.
 
-A *schedule* (JSON, see README) is a list of stages; each stage is a bank, the
+A *schedule* (JSON, see docs/schedules.md) is a list of stages; each stage is a bank, the
 spectral sizes it runs at and the iterations per size.
 """
+
 import dataclasses
 import json
 import math
@@ -30,9 +31,10 @@ import numpy as np
 
 from .errors import FilterBankError
 
+
 # ----------------------------------------------------------------------------- kernels
 def _meyer_v(x):
-    return x ** 4 * (35 - 84 * x + 70 * x ** 2 - 20 * x ** 3)
+    return x**4 * (35 - 84 * x + 70 * x**2 - 20 * x**3)
 
 
 def meyer_scaling(x):
@@ -99,8 +101,14 @@ def jacobi_norm(l, a, b):
     if l == 0:
         log_n2 = (a + b + 1) * math.log(2) + lg(a + 1) + lg(b + 1) - lg(a + b + 2)
     else:
-        log_n2 = ((a + b + 1) * math.log(2) + lg(l + a + 1) + lg(l + b + 1)
-                  - math.log(2 * l + a + b + 1) - lg(l + a + b + 1) - lg(l + 1))
+        log_n2 = (
+            (a + b + 1) * math.log(2)
+            + lg(l + a + 1)
+            + lg(l + b + 1)
+            - math.log(2 * l + a + b + 1)
+            - lg(l + a + b + 1)
+            - lg(l + 1)
+        )
     return math.exp(0.5 * log_n2)
 
 
@@ -124,6 +132,7 @@ class Stage:
     family : one of FAMILIES. params : the family's parameters (validated).
     sizes : spectral sizes, run in order. iterations : iterations per size.
     """
+
     family: str
     params: dict
     sizes: list
@@ -147,6 +156,7 @@ class Stage:
 @dataclasses.dataclass
 class Schedule:
     """A refinement schedule: name, description, the eigenpairs it needs, its stages."""
+
     name: str
     description: str
     stages: list
@@ -196,8 +206,13 @@ def _integer(v, path, minimum=None, maximum=None):
 
 
 def _matrix(v, path, rows=None, cols=None):
-    what = (f"{rows} rows of {cols} numbers" if rows is not None
-            else f"rows of {cols} numbers" if cols is not None else "a list of rows of numbers")
+    what = (
+        f"{rows} rows of {cols} numbers"
+        if rows is not None
+        else f"rows of {cols} numbers"
+        if cols is not None
+        else "a list of rows of numbers"
+    )
     if not isinstance(v, list) or not v or not all(isinstance(r, list) for r in v):
         raise _err(path, f"expected {what}")
     if rows is not None and len(v) != rows:
@@ -269,12 +284,13 @@ def parse_init(d, path="init"):
         out["orientation"] = _number(d["orientation"], f"{path}.orientation")
     if "weights" in d:
         _keys(d["weights"], f"{path}.weights", WEIGHT_KEYS)
-        out["weights"] = {k: _number(v, f"{path}.weights.{k}", nonneg=True)
-                          for k, v in d["weights"].items()}
+        out["weights"] = {k: _number(v, f"{path}.weights.{k}", nonneg=True) for k, v in d["weights"].items()}
     if "directions" in d:
         if d["directions"] not in DIRECTIONS:
-            raise _err(f"{path}.directions", f"expected one of {', '.join(DIRECTIONS)}, "
-                                             f"got {json.dumps(d['directions'])[:40]}")
+            raise _err(
+                f"{path}.directions",
+                f"expected one of {', '.join(DIRECTIONS)}, got {json.dumps(d['directions'])[:40]}",
+            )
         out["directions"] = d["directions"]
     if "refined" in d:
         out["refined"] = _integer(d["refined"], f"{path}.refined", 1)
@@ -286,10 +302,16 @@ def parse_init(d, path="init"):
         for i, cand in enumerate(c):
             where = f"{path}.candidates[{i}]"
             _keys(cand, where, {"k", "orientation"}, {"k"})
-            out["candidates"].append({
-                "k": _integer(cand["k"], f"{where}.k", 2),
-                "orientation": (_number(cand["orientation"], f"{where}.orientation")
-                                if "orientation" in cand else None)})
+            out["candidates"].append(
+                {
+                    "k": _integer(cand["k"], f"{where}.k", 2),
+                    "orientation": (
+                        _number(cand["orientation"], f"{where}.orientation")
+                        if "orientation" in cand
+                        else None
+                    ),
+                }
+            )
     return out
 
 
@@ -504,4 +526,6 @@ def get_schedule(filters):
         if s.endswith(".json") or os.sep in s:
             return load_schedule(s)
         return load_preset(s)
-    raise FilterBankError(f"filters must be a preset name, a JSON path or a dict, got {type(filters).__name__}")
+    raise FilterBankError(
+        f"filters must be a preset name, a JSON path or a dict, got {type(filters).__name__}"
+    )

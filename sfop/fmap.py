@@ -15,12 +15,12 @@ so the exact minimiser is one dense SPD solve in the k0^2 entries of C.
 
 Matrices are vectorised row-major: ``vec(A X B) = kron(A, B^T) vec(X)``.
 """
+
 import numpy as np
 import scipy.linalg
 
 from .constants import DEFAULT_WEIGHTS
 from .geometry import face_normals_areas, gradient_operator
-
 
 
 def face_gradients(V, F, U):
@@ -40,9 +40,9 @@ def orientation_operators(V, F, evecs, D):
     V (n, 3), F (m, 3), evecs (n, k0), D (n, d) -> (d, k0, k0). The vertex
     averaging of O_f by face areas cancels the mass matrix of Phi^+.
     """
-    grad_phi, normals, areas = face_gradients(V, F, evecs)      # (m, 3, k0)
-    grad_d, _, _ = face_gradients(V, F, D)                      # (m, 3, d)
-    rot = np.cross(normals[:, :, None], grad_d, axis=1)          # n x grad f, (m, 3, d)
+    grad_phi, normals, areas = face_gradients(V, F, evecs)  # (m, 3, k0)
+    grad_d, _, _ = face_gradients(V, F, D)  # (m, 3, d)
+    rot = np.cross(normals[:, :, None], grad_d, axis=1)  # n x grad f, (m, 3, d)
     B = (areas / 3.0)[:, None] * (evecs[F[:, 0]] + evecs[F[:, 1]] + evecs[F[:, 2]])  # (m, k0)
     Q = np.empty((D.shape[1], evecs.shape[1], evecs.shape[1]))
     for f in range(D.shape[1]):
@@ -61,7 +61,7 @@ def _add_eye_kron(H, M, k):
     """H += kron(I_k, M) in place (block diagonal), without forming the Kronecker product."""
     m = M.shape[0]
     for i in range(k):
-        H[i * m:(i + 1) * m, i * m:(i + 1) * m] += M
+        H[i * m : (i + 1) * m, i * m : (i + 1) * m] += M
 
 
 def _add_kron_eye(H, M, k):
@@ -97,12 +97,14 @@ def commutator_hessian(Ob, Oa, sign=1.0, cross=None):
 
 def _leading_block(cross, k_a, k_b, K_a, K_b):
     """The rows/columns of a (K_a K_b)^2 vec-matrix for the leading (k_a, k_b) block of C."""
-    return np.ascontiguousarray(cross.reshape(K_a, K_b, K_a, K_b)[:k_a, :k_b, :k_a, :k_b]
-                                ).reshape(k_a * k_b, k_a * k_b)
+    return np.ascontiguousarray(cross.reshape(K_a, K_b, K_a, K_b)[:k_a, :k_b, :k_a, :k_b]).reshape(
+        k_a * k_b, k_a * k_b
+    )
 
 
-def fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
-               orientation_sign=1.0, crosses=None):
+def fmap_terms(
+    evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None, orientation_sign=1.0, crosses=None
+):
     """The normalised quadratic terms of the energy, to combine with weights.
 
     Returns a dict name -> (H, g): the term is ``c^T H c - 2 g^T c + const`` in
@@ -130,8 +132,9 @@ def fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
     return terms
 
 
-def nested_fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
-                      sizes=(), orientation_sign=1.0):
+def nested_fmap_terms(
+    evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None, sizes=(), orientation_sign=1.0
+):
     """``fmap_terms`` for the leading (k0, k0) blocks, for every k0 in ``sizes``.
 
     The operators' cross terms for a smaller size are the leading block of those
@@ -145,10 +148,23 @@ def nested_fmap_terms(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=No
             crosses[name] = _cross(Oa[:, :K, :K], Ob[:, :K, :K])
     out = {}
     for k0 in sorted(set(sizes), reverse=True):
-        cut = (lambda O: None if O is None else O[:, :k0, :k0])
+
+        def cut(O, k0=k0):
+            return None if O is None else O[:, :k0, :k0]
+
         sub = {name: (c if k0 == K else _leading_block(c, k0, k0, K, K)) for name, c in crosses.items()}
-        out[k0] = fmap_terms(evals_a[:k0], evals_b[:k0], Pa[:k0], Pb[:k0], cut(Xa), cut(Xb),
-                             cut(Qa), cut(Qb), orientation_sign, crosses=sub)
+        out[k0] = fmap_terms(
+            evals_a[:k0],
+            evals_b[:k0],
+            Pa[:k0],
+            Pb[:k0],
+            cut(Xa),
+            cut(Xb),
+            cut(Qa),
+            cut(Qb),
+            orientation_sign,
+            crosses=sub,
+        )
     return out
 
 
@@ -177,9 +193,14 @@ def solve_fmap(terms, weights=None, shape=None):
     return c.reshape(shape) if shape else c
 
 
-def descriptor_fmap(evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None,
-                    weights=None, orientation_sign=1.0):
-    """Solve the quadratic functional-map energy exactly.
+def descriptor_fmap(
+    evals_a, evals_b, Pa, Pb, Xa=None, Xb=None, Qa=None, Qb=None, weights=None, orientation_sign=1.0
+):
+    """Solve the quadratic functional-map energy exactly, in one call.
+
+    The one-call form of :func:`fmap_terms` and :func:`solve_fmap`, for arrays that
+    are not prepared shapes; :func:`sfop.init.initial_fmap` is the form the
+    pipeline uses (operators memoised per shape, terms shared between candidates).
 
     Parameters
     ----------

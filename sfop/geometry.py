@@ -3,6 +3,7 @@
 Small functions over arrays: ``V`` (n, 3) float vertex positions, ``F`` (m, 3)
 int triangles. Nothing here reorders or merges vertices.
 """
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components

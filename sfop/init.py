@@ -11,6 +11,7 @@ without ground truth: orientation-preserving first, then the most isometric
 The settings of this step (the ``init`` block of a schedule) are an
 :class:`InitSettings`.
 """
+
 import dataclasses
 
 import numpy as np

@@ -8,6 +8,7 @@ PLY and STL go through trimesh. Every reader returns ``V`` (n, 3) float64 and
 Outputs are written atomically: to a temporary file in the target directory,
 then renamed, so a failed run never leaves a partial or clobbered file.
 """
+
 import logging
 import os
 import tempfile
@@ -44,8 +45,10 @@ def read_mesh(path, validate=True):
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_EXTENSIONS:
-        raise MeshError(f"{path}: unknown mesh extension '{ext or '(none)'}'; "
-                        f"expected one of {', '.join(MESH_EXTENSIONS)}")
+        raise MeshError(
+            f"{path}: unknown mesh extension '{ext or '(none)'}'; "
+            f"expected one of {', '.join(MESH_EXTENSIONS)}"
+        )
     if not os.path.exists(path):
         raise MeshError(f"{path}: no such file")
     if os.path.isdir(path):
@@ -113,8 +116,9 @@ def _parse_off(raw, path):
     try:
         nv, nf = int(counts[0]), int(counts[1])
     except (ValueError, IndexError):
-        raise MeshError(f"{path}, line {no}: expected 'vertices faces edges' counts, "
-                        f"got '{' '.join(counts)[:40]}'") from None
+        raise MeshError(
+            f"{path}, line {no}: expected 'vertices faces edges' counts, got '{' '.join(counts)[:40]}'"
+        ) from None
     if nv < 0 or nf < 0:
         raise MeshError(f"{path}, line {no}: negative vertex or face count")
     V = []  # not preallocated from the header: the counts may be absurd
@@ -126,8 +130,9 @@ def _parse_off(raw, path):
         try:
             V.append([float(tokens[0]), float(tokens[1]), float(tokens[2])])
         except (ValueError, IndexError):
-            raise MeshError(f"{path}, line {no}: expected 3 vertex coordinates, "
-                            f"got '{' '.join(tokens)[:40]}'") from None
+            raise MeshError(
+                f"{path}, line {no}: expected 3 vertex coordinates, got '{' '.join(tokens)[:40]}'"
+            ) from None
     faces = []
     for j in range(nf):
         try:
@@ -136,10 +141,11 @@ def _parse_off(raw, path):
             raise MeshError(f"{path}: file ends after {j} of {nf} faces") from None
         try:
             n = int(tokens[0])
-            face = [int(t) for t in tokens[1:1 + n]]
+            face = [int(t) for t in tokens[1 : 1 + n]]
         except ValueError:
-            raise MeshError(f"{path}, line {no}: expected a face 'n i1 ... in', "
-                            f"got '{' '.join(tokens)[:40]}'") from None
+            raise MeshError(
+                f"{path}, line {no}: expected a face 'n i1 ... in', got '{' '.join(tokens)[:40]}'"
+            ) from None
         if len(face) != n:
             raise MeshError(f"{path}, line {no}: face announces {n} vertices but lists {len(face)}")
         faces.append((no, face))
@@ -155,8 +161,9 @@ def _parse_obj(raw, path):
             try:
                 verts.append([float(tokens[1]), float(tokens[2]), float(tokens[3])])
             except (ValueError, IndexError):
-                raise MeshError(f"{path}, line {no}: expected 'v x y z', "
-                                f"got '{' '.join(tokens)[:40]}'") from None
+                raise MeshError(
+                    f"{path}, line {no}: expected 'v x y z', got '{' '.join(tokens)[:40]}'"
+                ) from None
         elif key == "f":
             face = []
             for tok in tokens[1:]:
@@ -205,7 +212,7 @@ def _triangulate(faces, path):
         if len(face) < 3:
             where = f", line {no}" if no else ""
             raise MeshError(f"{path}{where}: face with {len(face)} vertices (need at least 3)")
-        big = [i for i in face if not -2 ** 62 < i < 2 ** 62]
+        big = [i for i in face if not -(2**62) < i < 2**62]
         if big:
             where = f", line {no}" if no else ""
             raise MeshError(f"{path}{where}: vertex index {str(big[0])[:24]} out of range")
@@ -216,11 +223,8 @@ def _triangulate(faces, path):
         else:
             tris.append(tuple(face))
     if n_poly:
-        log.warning("%s: %d polygon faces with more than 3 vertices were fan-triangulated",
-                    path, n_poly)
+        log.warning("%s: %d polygon faces with more than 3 vertices were fan-triangulated", path, n_poly)
     return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
-
-
 
 
 def validate_mesh(V, F, name="mesh"):
@@ -249,17 +253,17 @@ def validate_mesh(V, F, name="mesh"):
         raise MeshError(f"{name}: empty mesh ({len(V)} vertices, {len(F)} faces)")
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():
-        raise MeshError(f"{name}: non-finite coordinates at {bad.sum()} vertices "
-                        f"(first: vertex {np.flatnonzero(bad)[0]})")
+        raise MeshError(
+            f"{name}: non-finite coordinates at {bad.sum()} vertices (first: vertex {np.flatnonzero(bad)[0]})"
+        )
     out = (F < 0) | (F >= len(V))
     if out.any():
         j = int(np.flatnonzero(out.any(axis=1))[0])
-        raise MeshError(f"{name}: face {j} has vertex index {int(F[j][out[j]][0])} out of range "
-                        f"[0, {len(V) - 1}]")
+        raise MeshError(
+            f"{name}: face {j} has vertex index {int(F[j][out[j]][0])} out of range [0, {len(V) - 1}]"
+        )
     if not face_areas(prescale(V)[0], F).sum() > 1e-300:
         raise MeshError(f"{name}: total surface area is zero")
-
-
 
 
 def check_writable(path):
@@ -325,12 +329,16 @@ def read_index_table(path, what="index file", max_columns=2):
         if ncol is None:
             ncol = len(tokens)
         if len(tokens) != ncol or ncol > max_columns:
-            raise InputError(f"{path}, line {no}: expected {min(ncol, max_columns)} integer "
-                             f"column(s), got {len(tokens)}")
-        if not all(t.lstrip("-").isascii() and t.lstrip("-").isdigit() and t.count("-") <= 1
-                   and not t.endswith("-") for t in tokens):
-            raise InputError(f"{path}, line {no}: expected integer vertex indices, "
-                             f"got '{' '.join(tokens)[:30]}'")
+            raise InputError(
+                f"{path}, line {no}: expected {min(ncol, max_columns)} integer column(s), got {len(tokens)}"
+            )
+        if not all(
+            t.lstrip("-").isascii() and t.lstrip("-").isdigit() and t.count("-") <= 1 and not t.endswith("-")
+            for t in tokens
+        ):
+            raise InputError(
+                f"{path}, line {no}: expected integer vertex indices, got '{' '.join(tokens)[:30]}'"
+            )
         if any(len(t) > 18 for t in tokens):
             raise InputError(f"{path}, line {no}: vertex index out of range '{' '.join(tokens)[:30]}'")
         rows.append([int(t) for t in tokens])
@@ -384,8 +392,10 @@ def read_map(path, n_source=None, n_target=None, one_based=False):
         raise InputError(f"{path}: map has {len(p2p)} lines but the source mesh has {n_source} vertices")
     if n_target is not None and (p2p.min() < 0 or p2p.max() >= n_target):
         i = int(np.flatnonzero((p2p < 0) | (p2p >= n_target))[0])
-        raise InputError(f"{path}, line {lines[i]}: index out of range for a target with {n_target} vertices"
-                         + (" (is the map 1-based?)" if not one_based and p2p.max() == n_target else ""))
+        raise InputError(
+            f"{path}, line {lines[i]}: index out of range for a target with {n_target} vertices"
+            + (" (is the map 1-based?)" if not one_based and p2p.max() == n_target else "")
+        )
     return p2p
 
 

@@ -4,6 +4,7 @@ mesh -> spectrum (:mod:`sfop.shape`) -> candidate initial maps (:mod:`sfop.init`
 -> filter-bank refinement (:mod:`sfop.refine`) -> partial-flip correction
 (:mod:`sfop.symmetry`) -> the best hypothesis -> dense point map.
 """
+
 import dataclasses
 import logging
 import time
@@ -242,6 +243,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     settings = InitSettings.from_blocks(schedule.init, init)
     if laplacian not in LAPLACIANS:
         raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian!r}")
+    _samples_count(samples, 0, 0)  # checked now, counted once the working meshes are known
     if k is not None and (not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 2):
         raise InputError(f"k must be an integer >= 2, got {k!r}")
     # read and check both meshes first: a bad second mesh fails before any spectrum

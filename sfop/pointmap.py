@@ -3,6 +3,7 @@
 Convention: ``C`` (k_a, k_b) maps coefficients on the target b to coefficients on
 the source a; a point map ``p2p`` (n_a,) gives for each vertex of a its vertex of b.
 """
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -46,7 +47,7 @@ def nearest_neighbors(X, Y, method="auto"):
     out = np.empty(len(X), dtype=np.int64)
     rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
     for start in range(0, len(X), rows):
-        out[start:start + rows] = np.argmin(Xa[start:start + rows] @ YaT, axis=1)
+        out[start : start + rows] = np.argmin(Xa[start : start + rows] @ YaT, axis=1)
     return out
 
 
@@ -72,6 +73,9 @@ def fmap_from_pointmap(p2p, evecs_a, mass_a, evecs_b, k_a=None, k_b=None):
 def invert_map(q, spec_a, spec_b, samples=None, method="auto"):
     """A point map a -> b (n_a,) from a map ``q`` (n_b,) b -> a, through functional maps.
 
+    A helper for users who hold a map in the other direction; :func:`sfop.match`
+    does not call it (its reverse hypotheses start from transposed functional maps).
+
     ``q``'s functional map ``C_q = Phi_b^+ Pi_q Phi_a`` (coefficients on a to
     coefficients on b) is, for a near-isometry, orthogonal, so its transpose is
     the functional map of the inverse; the point map is read from it as usual.
@@ -88,6 +92,7 @@ def invert_map(q, spec_a, spec_b, samples=None, method="auto"):
 def _cell_adjacency(faces, cell, n_cells):
     """(n_cells, n_cells) sparse boolean: cells that share a mesh edge, and each cell itself."""
     import scipy.sparse as sp
+
     u = cell[faces[:, [0, 1, 2]].ravel()]
     v = cell[faces[:, [1, 2, 0]].ravel()]
     i = np.r_[u, v, np.arange(n_cells)]
@@ -111,6 +116,7 @@ def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
     Returns (n_a,) int64.
     """
     import scipy.sparse as sp
+
     ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
     ka, kb = C.shape
     cell_a = cKDTree(spec_a.vertices[ia]).query(spec_a.vertices, workers=-1)[1]
@@ -120,9 +126,10 @@ def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
     Ab = _cell_adjacency(spec_b.faces, cell_b, Sb)
     target_cell = cell_b[np.asarray(p2p_samples, dtype=np.int64)]
     T = sp.csr_matrix((np.ones(Sa, dtype=np.float32), (np.arange(Sa), target_cell)), shape=(Sa, Sb))
-    member = sp.csr_matrix((np.ones(len(cell_b), dtype=np.float32), (cell_b, np.arange(len(cell_b)))),
-                           shape=(Sb, len(cell_b)))
-    cand = ((Aa @ T) @ Ab) @ member            # (Sa, n_b): candidate vertices of b per cell of a
+    member = sp.csr_matrix(
+        (np.ones(len(cell_b), dtype=np.float32), (cell_b, np.arange(len(cell_b)))), shape=(Sb, len(cell_b))
+    )
+    cand = ((Aa @ T) @ Ab) @ member  # (Sa, n_b): candidate vertices of b per cell of a
     cand = cand.tocsr()
     cand.sort_indices()
     Xa = spec_a.evecs[:, :ka].astype(np.float32)
@@ -131,8 +138,8 @@ def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
     bounds = np.searchsorted(cell_a[order], np.arange(Sa + 1))
     out = np.empty(len(cell_a), dtype=np.int64)
     for c in range(Sa):  # one small search per cell (samples, not vertices)
-        rows = order[bounds[c]:bounds[c + 1]]
+        rows = order[bounds[c] : bounds[c + 1]]
         if len(rows):
-            js = cand.indices[cand.indptr[c]:cand.indptr[c + 1]]
+            js = cand.indices[cand.indptr[c] : cand.indptr[c + 1]]
             out[rows] = js[nearest_neighbors(Xa[rows], Yb[js], method="blas")]
     return out

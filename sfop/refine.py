@@ -8,6 +8,7 @@ least-squares minimiser of ``sum_s ||C h_s(L_b) - h_s(L_a) C_pi||_F^2``:
 i.e. the element-wise mask ``W_ij = sum_s h_s(l^a_i) h_s(l^b_j) / G(l^b_j)`` on
 ``C_pi``. Then the point map is recomputed from C, and so on.
 """
+
 import logging
 
 import numpy as np
@@ -28,14 +29,18 @@ def sfop_mask(Ha, Hb, where="filter bank"):
     """
     Ha = np.atleast_2d(np.asarray(Ha, dtype=np.float64))
     Hb = np.atleast_2d(np.asarray(Hb, dtype=np.float64))
-    G = np.sum(Hb ** 2, axis=0)
+    G = np.sum(Hb**2, axis=0)
     bad = ~np.isfinite(G) | (G <= G_RTOL * np.max(G, initial=0.0))
     if bad.any() or not np.isfinite(Ha).all():
         j = int(np.flatnonzero(bad)[0]) if bad.any() else -1
-        detail = (f"sum of squared filters G vanishes at eigenvalue index {j} of the target"
-                  if j >= 0 else "filter values are not finite")
-        raise FilterBankError(f"{where}: {detail}; every eigenvalue used needs some filter "
-                              f"that is non-zero there")
+        detail = (
+            f"sum of squared filters G vanishes at eigenvalue index {j} of the target"
+            if j >= 0
+            else "filter values are not finite"
+        )
+        raise FilterBankError(
+            f"{where}: {detail}; every eigenvalue used needs some filter that is non-zero there"
+        )
     return (Ha.T @ Hb) / G[None, :]
 
 
@@ -85,6 +90,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         if (pos[cur] < 0).any():
             # dense initial map onto non-sampled vertices: snap to the nearest sample of b
             from .pointmap import nearest_neighbors
+
             snap = nearest_neighbors(spec_b.vertices, spec_b.vertices[ib], "kdtree")
             cur = ib[snap[cur]]
     if ia is not None:
@@ -92,14 +98,14 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         # samples are well spread, so it is well conditioned)
         k_top = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
         Es = Ea[ia, :k_top]
-        Gs = Es.T @ Es   # normal equations: leading blocks serve every smaller size
+        Gs = Es.T @ Es  # normal equations: leading blocks serve every smaller size
     # single-precision copies for the nearest-neighbour searches, made once
     nn_a = (Ea if ia is None else Ea[ia]).astype(np.float32)
     nn_b = (Eb if ib is None else Eb[ib]).astype(np.float32)
     masks = {}
     C = None
     fixed = None  # (stage, size) at which the map stopped changing
-    back = None   # the reverse map b -> a, for bidirectional stages
+    back = None  # the reverse map b -> a, for bidirectional stages
     for stage, size in schedule.steps():
         size = min(size, k_avail)
         key = (id(stage), size)
@@ -107,8 +113,9 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             continue
         if key not in masks:
             idx = schedule.stages.index(stage)
-            masks[key] = stage_mask(stage, spec_a.evals, spec_b.evals, size,
-                                    where=f"{schedule.name}: stages[{idx}]")
+            masks[key] = stage_mask(
+                stage, spec_a.evals, spec_b.evals, size, where=f"{schedule.name}: stages[{idx}]"
+            )
         if ia is None and stage.params.get("bidirectional"):
             # average the map's functional map with the transpose of the reverse map's
             C_ab = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)

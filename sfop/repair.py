@@ -8,6 +8,7 @@ unreferenced vertices) and a :class:`Repair` record that maps every *input*
 vertex to a working vertex and back, so maps are always reported per input
 vertex, in input order: the input mesh itself is never changed.
 """
+
 import dataclasses
 import logging
 
@@ -30,6 +31,7 @@ class Repair:
         vertex (the first of a welded group).
     notes : list of str, what was repaired (empty when nothing was).
     """
+
     nearest: np.ndarray
     original: np.ndarray
     notes: list
@@ -57,10 +59,6 @@ def repeats_vertex(F):
     return (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])
 
 
-
-
-
-
 def identity_repair(n):
     """The record of a mesh that needed no repair."""
     idx = np.arange(n, dtype=np.int64)
@@ -82,11 +80,11 @@ def weld_classes(V, F):
     if (counts == 1).all():
         return np.arange(n, dtype=np.int64)
     e, _, ecount = edge_table(F)
-    links = [e[pos[e[:, 0]] == pos[e[:, 1]]]]            # collapsed edges
+    links = [e[pos[e[:, 0]] == pos[e[:, 1]]]]  # collapsed edges
     boundary = np.zeros(n, dtype=bool)
     boundary[e[ecount == 1].ravel()] = True
     shared = boundary & (counts[pos] > 1)
-    if shared.any():                                     # seams: boundary copies of one point
+    if shared.any():  # seams: boundary copies of one point
         idx = np.flatnonzero(shared)
         order = idx[np.argsort(pos[idx], kind="stable")]
         same = pos[order[1:]] == pos[order[:-1]]
@@ -118,7 +116,7 @@ def repair_mesh(V, F, name="mesh", weld=True):
     F = np.asarray(F, dtype=np.int64)
     n = len(V)
     notes = []
-    rep = np.arange(n, dtype=np.int64)           # input vertex -> representative input vertex
+    rep = np.arange(n, dtype=np.int64)  # input vertex -> representative input vertex
     if weld and n:
         rep = weld_classes(V, F)
         n_welded = int((rep != np.arange(n)).sum())
@@ -146,13 +144,14 @@ def repair_mesh(V, F, name="mesh", weld=True):
         log.warning("%s: mesh has %d connected components; matching them together", name, n_comp)
     if not notes:
         return V, F, identity_repair(n)
-    original = np.flatnonzero(used)                # working vertex -> input vertex
+    original = np.flatnonzero(used)  # working vertex -> input vertex
     work = np.full(n, -1, dtype=np.int64)
     work[original] = np.arange(len(original))
     nearest = work[rep]
     lost = nearest < 0
     if lost.any():
         from scipy.spatial import cKDTree
+
         nearest[lost] = cKDTree(V[original]).query(V[lost])[1]
     for note in notes:
         log.warning("%s: %s", name, note)

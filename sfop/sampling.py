@@ -1,4 +1,5 @@
 """Well-spread vertex samples, for refinement on a subset of vertices."""
+
 import numpy as np
 
 
@@ -23,8 +24,13 @@ def farthest_point_sampling(V, n_samples, start=None):
             idx[i] = int(np.argmax(dist))
         px, py, pz = V[idx[i]]
         # squared distance to the new sample, in place (no (n, 3) temporaries)
-        np.subtract(x, px, out=d); np.multiply(d, d, out=d)
-        np.subtract(y, py, out=t); np.multiply(t, t, out=t); d += t
-        np.subtract(z, pz, out=t); np.multiply(t, t, out=t); d += t
+        np.subtract(x, px, out=d)
+        np.multiply(d, d, out=d)
+        np.subtract(y, py, out=t)
+        np.multiply(t, t, out=t)
+        d += t
+        np.subtract(z, pz, out=t)
+        np.multiply(t, t, out=t)
+        d += t
         np.minimum(dist, d, out=dist)
     return idx

@@ -6,6 +6,7 @@ descriptors, farthest-point samples and the per-shape operators of the initial
 map (:func:`sfop.init.fmap_operators`), and keeps them in an optional on-disk
 cache (:mod:`sfop.cache`), so that a shape matched many times is prepared once.
 """
+
 import dataclasses
 import logging
 import os

@@ -5,12 +5,13 @@ both on the mesh scaled to unit total area, and the first ``k`` eigenpairs of
 ``W phi = lambda A phi`` by shift-invert Lanczos. Eigenvectors are
 A-orthonormal: ``evecs.T @ A @ evecs = I``.
 """
+
 import dataclasses
 import logging
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import eigsh, ArpackError, ArpackNoConvergence
+from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigsh
 
 from .errors import InputError, SpectrumError
 from .geometry import unit_area
@@ -31,6 +32,7 @@ class Spectrum:
     mass : (n,) float64, the lumped mass (diagonal of A); sums to 1.
     scale : float, the factor the input vertices were multiplied by.
     """
+
     vertices: np.ndarray
     faces: np.ndarray
     evals: np.ndarray
@@ -61,14 +63,15 @@ def laplacian(V, F, kind="cotan"):
         and positive areas. Same vertices, same order.
     """
     import igl
+
     V = np.ascontiguousarray(V, dtype=np.float64)
     F = np.ascontiguousarray(F, dtype=np.int64)
     if kind == "cotan":
         W = -igl.cotmatrix(V, F)
         A = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI).diagonal()
     elif kind == "robust":
-        l = igl.edge_lengths(V, F)                                   # (m, 3), opposite each corner
-        margin = l.sum(axis=1, keepdims=True) - 2.0 * l             # l_j + l_k - l_i
+        l = igl.edge_lengths(V, F)  # (m, 3), opposite each corner
+        margin = l.sum(axis=1, keepdims=True) - 2.0 * l  # l_j + l_k - l_i
         delta = max(0.0, 1e-4 * l.mean() - margin.min())
         l = np.ascontiguousarray(l + delta)
         W = -igl.cotmatrix_intrinsic(l, F)
@@ -84,14 +87,9 @@ def _valid(W, A):
     Negative cotangent weights on single edges (obtuse triangles) are common and
     harmless, so they alone do not count as invalid.
     """
-    return bool(np.isfinite(W.data).all() and np.isfinite(A).all() and (A > 0).all()
-                and (W.diagonal() >= 0).all())
-
-
-
-
-
-
+    return bool(
+        np.isfinite(W.data).all() and np.isfinite(A).all() and (A > 0).all() and (W.diagonal() >= 0).all()
+    )
 
 
 def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
@@ -115,20 +113,26 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
     if not isinstance(k, (int, np.integer)) or k < 2:
         raise InputError(f"k must be an integer >= 2, got {k!r}")
     if k >= n:
-        raise InputError(f"{name}: mesh too small for k={k}: it has {n} vertices "
-                         f"(k must be below the vertex count)")
+        raise InputError(
+            f"{name}: mesh too small for k={k}: it has {n} vertices (k must be below the vertex count)"
+        )
     if laplacian_kind not in LAPLACIANS:
         raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian_kind!r}")
     Vn, s = unit_area(V, F)
     kind = "cotan" if laplacian_kind == "auto" else laplacian_kind
     W, A = laplacian(Vn, F, kind)
     if laplacian_kind == "auto" and not _valid(W, A):
-        log.warning("%s: cotangent Laplacian is not valid (non-finite weights or zero-area "
-                    "vertices); using the robust (mollified intrinsic) Laplacian", name)
+        log.warning(
+            "%s: cotangent Laplacian is not valid (non-finite weights or zero-area "
+            "vertices); using the robust (mollified intrinsic) Laplacian",
+            name,
+        )
         W, A = laplacian(Vn, F, "robust")
     if not np.isfinite(W.data).all() or not np.isfinite(A).all() or (A <= 0).any():
-        raise SpectrumError(f"{name}: the {kind if laplacian_kind != 'auto' else 'robust'} "
-                            f"Laplacian is not finite or has zero-area vertices (degenerate faces?)")
+        raise SpectrumError(
+            f"{name}: the {kind if laplacian_kind != 'auto' else 'robust'} "
+            f"Laplacian is not finite or has zero-area vertices (degenerate faces?)"
+        )
     M = sp.diags(A).tocsc()
     try:
         # a fixed start vector: ARPACK's own is random, which makes the basis of a
@@ -147,5 +151,6 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
     norms = np.sqrt(np.einsum("ij,i,ij->j", evecs, A, evecs))
     evecs /= norms
     evals = np.maximum(evals, 0.0)
-    return Spectrum(vertices=Vn, faces=np.asarray(F, dtype=np.int64), evals=evals,
-                    evecs=evecs, mass=A, scale=s)
+    return Spectrum(
+        vertices=Vn, faces=np.asarray(F, dtype=np.int64), evals=evals, evecs=evecs, mass=A, scale=s
+    )

@@ -13,6 +13,7 @@ one of the two shapes (:func:`symmetry_map`) gives the unflipped candidate,
 which :func:`correct_flips` refines and keeps only if its own field says it is
 less mirrored and its :func:`map_stretch` is lower.
 """
+
 import dataclasses
 import logging
 
@@ -41,7 +42,7 @@ def face_orientation(Va, Fa, Vb, Fb, p2p):
     The image triangle ``(Vb[p2p[i]], Vb[p2p[j]], Vb[p2p[k]])`` is compared with
     b's vertex normals at its corners.
     """
-    W = Vb[p2p[Fa]]                                   # (m_a, 3, 3)
+    W = Vb[p2p[Fa]]  # (m_a, 3, 3)
     n = np.cross(W[:, 1] - W[:, 0], W[:, 2] - W[:, 0])
     ref = vertex_normals(Vb, Fb)[p2p[Fa]].sum(axis=1)
     return np.sign(np.einsum("ij,ij->i", n, ref))
@@ -55,15 +56,14 @@ def orientation_field(spec_a, spec_b, p2p, k=FIELD_K):
     preserves orientation, negative on a mirrored part.
     """
     Fa = spec_a.faces
-    s = face_orientation(spec_a.vertices, Fa, spec_b.vertices, spec_b.faces,
-                         np.asarray(p2p, dtype=np.int64))
+    s = face_orientation(spec_a.vertices, Fa, spec_b.vertices, spec_b.faces, np.asarray(p2p, dtype=np.int64))
     total = np.zeros(spec_a.n_vertices)
     count = np.zeros(spec_a.n_vertices)
     for j in range(3):
         np.add.at(total, Fa[:, j], s)
         np.add.at(count, Fa[:, j], np.abs(s))
     v = total / np.maximum(count, 1.0)
-    E = spec_a.evecs[:, :min(k, spec_a.k)]
+    E = spec_a.evecs[:, : min(k, spec_a.k)]
     return E @ (E.T @ (spec_a.mass * v))
 
 

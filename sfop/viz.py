@@ -4,6 +4,7 @@ Colours: the target is coloured by a smooth function of position (its
 normalised coordinates as RGB) and the source through the map, so a correct map
 shows the same colour pattern on both, and a flip shows mirrored colours.
 """
+
 import numpy as np
 
 from .errors import InputError
@@ -14,6 +15,7 @@ def _pyplot():
     """matplotlib.pyplot on the Agg (off-screen) back end, or a clear InputError."""
     try:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
@@ -23,6 +25,7 @@ def _pyplot():
 
 def _save(fig, path):
     from .io import write_atomic
+
     write_atomic(path, lambda fh: fig.savefig(fh, format="png"), binary=True)
     _pyplot().close(fig)
 
@@ -42,9 +45,10 @@ def transfer_colors(p2p, colors_b):
 def error_colors(n, points, errors, vmax=0.1):
     """(n, 3) heat-map colours: vertices at ``points`` coloured by ``errors``/vmax, others grey."""
     import matplotlib
+
     cmap = matplotlib.colormaps["inferno"]
     out = np.full((n, 3), 0.75)
-    order = np.argsort(errors)        # a vertex listed twice keeps its largest error
+    order = np.argsort(errors)  # a vertex listed twice keeps its largest error
     out[np.asarray(points)[order]] = cmap(np.clip(np.asarray(errors)[order] / vmax, 0, 1))[:, :3]
     return out
 
@@ -114,6 +118,7 @@ def render_panels(panels, path, elev=10.0, azim=0.0, size=4.0, dpi=100):
 def write_colored_ply(path, V, F, colors):
     """ASCII PLY with one RGB colour (0-255) per vertex, written atomically."""
     from .io import write_atomic
+
     rgb = np.clip(np.round(np.asarray(colors) * 255), 0, 255).astype(np.int64)
 
     def write(fh):
@@ -123,6 +128,7 @@ def write_colored_ply(path, V, F, colors):
         fh.write(f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n")
         np.savetxt(fh, np.c_[V, rgb], fmt=["%.7g"] * 3 + ["%d"] * 3)
         np.savetxt(fh, np.c_[np.full(len(F), 3), F], fmt="%d")
+
     write_atomic(path, write)
 
 
@@ -155,13 +161,15 @@ def plot_bank(schedule, path, lam_max=1.0, samples=400):
         ax = axes[0, i]
         for s, h in enumerate(H):
             ax.plot(lam / lam_max, h, label=f"h{s + 1}")
-        ax.plot(lam / lam_max, (H ** 2).sum(axis=0), "k--", lw=1, label="G = sum h^2")
+        ax.plot(lam / lam_max, (H**2).sum(axis=0), "k--", lw=1, label="G = sum h^2")
         ax.set_xlabel("lambda / lambda_max")
         ax.set_title(f"stages[{i}]: {st.family}")
         if len(H) <= 10:
             ax.legend(fontsize=7)
-        for row, M, title in ((1, penalty_mask(H), "penalty sum_s (h_s(l_i) - h_s(l_j))^2"),
-                              (2, refinement_mask(H), "refinement mask sum_s h_s(l_i) h_s(l_j) / G(l_j)")):
+        for row, M, title in (
+            (1, penalty_mask(H), "penalty sum_s (h_s(l_i) - h_s(l_j))^2"),
+            (2, refinement_mask(H), "refinement mask sum_s h_s(l_i) h_s(l_j) / G(l_j)"),
+        ):
             im = axes[row, i].imshow(M, origin="lower", extent=[0, 1.2, 0, 1.2], cmap="viridis")
             axes[row, i].set_title(title, fontsize=8)
             axes[row, i].set_xlabel("lambda_j / lambda_max (target)")

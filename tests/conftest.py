@@ -21,6 +21,7 @@ def example_gt():
 @pytest.fixture(scope="session")
 def mesh_a(example_paths):
     import sfop
+
     return sfop.read_mesh(example_paths[0])
 
 

@@ -1,4 +1,5 @@
 """The bad-mesh corpus through the CLI: a valid map or a one-line error, never a traceback."""
+
 import json
 import os
 

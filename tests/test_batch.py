@@ -6,13 +6,17 @@ import pytest
 from click.testing import CliRunner
 
 from sfop import batch
-from sfop.geometry import icosphere
 from sfop.errors import InputError
-from sfop_cli.main import main
+from sfop.geometry import icosphere
 from sfop.io import write_off
+from sfop_cli.main import main
 
-
-FAST = '{"init": {"candidates": []}, "stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 30, "step": 10}}]}'
+FAST = json.dumps(
+    {
+        "init": {"candidates": []},
+        "stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 30, "step": 10}}],
+    }
+)
 
 
 @pytest.fixture
@@ -49,8 +53,10 @@ def test_pair_list_parsing(tmp_path):
     p = tmp_path / "pairs.csv"
     p.write_text("source,target\n# comment\na.off, b.off\nsub/c.off,/abs/d.off,named\n")
     pairs = batch.read_pairs(str(p))
-    assert [(os.path.basename(x.source), x.target.startswith("/"), x.name) for x in pairs] == \
-        [("a.off", True, "a__b"), ("c.off", True, "named")]
+    assert [(os.path.basename(x.source), x.target.startswith("/"), x.name) for x in pairs] == [
+        ("a.off", True, "a__b"),
+        ("c.off", True, "named"),
+    ]
     assert pairs[1].target == "/abs/d.off"
     p.write_text("a.off b.off c d\n")
     with pytest.raises(InputError, match=r"pairs.csv, line 1: expected 'source target \[name\]'"):
@@ -81,7 +87,7 @@ def test_killed_batch_resumes_without_redoing(tmp_path, meshes):
     assert run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30).exit_code == 0
     done = sorted(os.listdir(out))
     stamps = {f: os.stat(out / f).st_mtime_ns for f in done if f != "summary.jsonl"}
-    os.remove(out / "m0__m2.txt")          # as if the run was killed while this pair was in flight
+    os.remove(out / "m0__m2.txt")  # as if the run was killed while this pair was in flight
     r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30, "--jobs", 2)
     assert r.exit_code == 0, r.output
     assert "1 matched, 0 failed, 2 already done" in r.output
@@ -100,12 +106,13 @@ def test_template_mode(tmp_path, meshes):
 
 
 def test_batch_ground_truth_error_in_summary(tmp_path, meshes):
-    from sfop.evaluate import geodesic_error
     import sfop
+    from sfop.evaluate import geodesic_error
+
     paths, bank = meshes
     gt = tmp_path / "corres"
     gt.mkdir()
-    for p in paths:   # same connectivity: vertex i corresponds to vertex i
+    for p in paths:  # same connectivity: vertex i corresponds to vertex i
         np.savetxt(gt / (os.path.basename(p)[:-4] + ".vts"), np.arange(1, 643), fmt="%d")
     out = tmp_path / "out"
     r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30, "--gt-dir", gt)
@@ -122,8 +129,9 @@ def test_batch_ground_truth_error_in_summary(tmp_path, meshes):
     r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30, "--gt-dir", gt, "--force")
     recs = summary(out)[3:]
     assert r.exit_code == 0 and len(recs) == 3
-    assert [x["geodesic_error"] is None for x in recs] == [x["pair"].endswith("m2") or x["pair"].startswith("m2")
-                                                          for x in recs]
+    assert [x["geodesic_error"] is None for x in recs] == [
+        x["pair"].endswith("m2") or x["pair"].startswith("m2") for x in recs
+    ]
     assert any("m2.vts: no ground-truth file" in x.get("geodesic_error_note", "") for x in recs)
 
 
@@ -139,15 +147,33 @@ def test_batch_force_recomputes(tmp_path, meshes):
     assert np.loadtxt(out / "m0__m1.txt", dtype=int).shape == (642,)
 
 
+@pytest.mark.slow
 def test_batch_on_a_dask_cluster(tmp_path, meshes):
     distributed = pytest.importorskip("distributed")
     paths, bank = meshes
     out = tmp_path / "out"
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
-                                  host="127.0.0.1", dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        r = run("batch", "--all-pairs", *paths, "--out", out, "-f", bank, "-k", 30,
-                "--scheduler", cluster.scheduler_address)
+        r = run(
+            "batch",
+            "--all-pairs",
+            *paths,
+            "--out",
+            out,
+            "-f",
+            bank,
+            "-k",
+            30,
+            "--scheduler",
+            cluster.scheduler_address,
+        )
         assert r.exit_code == 0, r.output
         assert "3 matched, 0 failed, 0 already done" in r.output
         # the same maps as a local run
@@ -155,6 +181,52 @@ def test_batch_on_a_dask_cluster(tmp_path, meshes):
         assert run("batch", "--all-pairs", *paths, "--out", local, "-f", bank, "-k", 30).exit_code == 0
         for name in ("m0__m1.txt", "m0__m2.txt", "m1__m2.txt"):
             assert (out / name).read_text() == (local / name).read_text()
-    r = run("batch", "--all-pairs", *paths, "--out", tmp_path / "x", "-f", bank, "--scheduler",
-            "tcp://127.0.0.1:1")
-    assert r.exit_code == 1 and r.output.startswith("sfop: error: --scheduler tcp://127.0.0.1:1: cannot connect")
+    r = run(
+        "batch",
+        "--all-pairs",
+        *paths,
+        "--out",
+        tmp_path / "x",
+        "-f",
+        bank,
+        "--scheduler",
+        "tcp://127.0.0.1:1",
+    )
+    assert r.exit_code == 1 and r.output.startswith(
+        "sfop: error: --scheduler tcp://127.0.0.1:1: cannot connect"
+    )
+
+
+def test_batch_pair_with_a_missing_mesh_fails_before_any_spectrum(tmp_path, meshes, monkeypatch):
+    import sfop.shape
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("an eigensolve ran before the pair's meshes were checked")
+
+    monkeypatch.setattr(sfop.shape, "spectrum", forbidden)
+    paths, bank = meshes
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text(f"{paths[0]} {tmp_path / 'missing.off'} p\n")
+    r = run("batch", pairs, "--out", tmp_path / "out", "-f", bank)
+    assert r.exit_code == 1
+    rec = summary(tmp_path / "out")[0]
+    assert rec["status"] == "failed" and rec["error"] == f"{tmp_path / 'missing.off'}: no such file"
+
+
+@pytest.mark.slow
+def test_batch_takes_the_options_of_match(tmp_path, example_paths):
+    """--samples, --no-unflip, --directions forward reach every pair: same maps as sfop match."""
+    opts = ["--samples", "700", "--no-unflip", "--directions", "forward", "-p", "fast"]
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text(f"{example_paths[0]} {example_paths[1]} ab\n{example_paths[1]} {example_paths[0]} ba\n")
+    r = run("batch", pairs, "--out", tmp_path / "out", *opts)
+    assert r.exit_code == 0, r.output
+    for name, (a, b) in (("ab", example_paths), ("ba", example_paths[::-1])):
+        one = tmp_path / f"{name}.txt"
+        r = run("match", a, b, "-o", one, *opts)
+        assert r.exit_code == 0, r.output
+        assert one.read_text() == (tmp_path / "out" / f"{name}.txt").read_text()
+    # and the options do change the map (the test would pass trivially otherwise)
+    dense = tmp_path / "dense.txt"
+    assert run("match", *example_paths, "-o", dense, "-p", "fast").exit_code == 0
+    assert dense.read_text() != (tmp_path / "out" / "ab.txt").read_text()

@@ -22,6 +22,7 @@ def test_key_changes_with_parameters_and_content(mesh_a):
 
 def test_cache_roundtrip_and_corrupt_entry_recovered(tmp_path, example_paths, caplog, monkeypatch):
     import logging
+
     monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
     caplog.set_level(logging.WARNING, logger="sfop")  # CLI tests may leave it at ERROR
     d = str(tmp_path / "c")
@@ -36,7 +37,7 @@ def test_cache_roundtrip_and_corrupt_entry_recovered(tmp_path, example_paths, ca
     s3 = sfop.prepare(example_paths[0], k=40, cache_dir=d)
     assert "unreadable" in caplog.text
     np.testing.assert_allclose(np.abs(s3.spectrum.evecs), np.abs(s1.spectrum.evecs), atol=1e-8)
-    assert cache.load(d, files[0][:-4]) is not None   # rewritten correctly
+    assert cache.load(d, files[0][:-4]) is not None  # rewritten correctly
 
 
 def test_cli_prepare_then_match_uses_cache(tmp_path, example_paths):
@@ -45,8 +46,9 @@ def test_cli_prepare_then_match_uses_cache(tmp_path, example_paths):
     assert r.exit_code == 0, r.output
     assert len(os.listdir(d)) == 2
     out = tmp_path / "m.txt"
-    r = CliRunner().invoke(main, ["match", *example_paths, "-o", str(out), "-v", "-p", "meyer"],
-                           env={"SFOP_CACHE": str(d)})
+    r = CliRunner().invoke(
+        main, ["match", *example_paths, "-o", str(out), "-v", "-p", "meyer"], env={"SFOP_CACHE": str(d)}
+    )
     assert r.exit_code == 0, r.output
     assert r.output.count("spectrum from cache") == 2
     assert len(os.listdir(d)) == 2
@@ -54,7 +56,9 @@ def test_cli_prepare_then_match_uses_cache(tmp_path, example_paths):
 
 def test_initial_map_operators_cached_and_checked(tmp_path, example_paths, caplog, monkeypatch):
     import logging
+
     from sfop.init import fmap_operators
+
     monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
     caplog.set_level(logging.WARNING, logger="sfop")
     d = str(tmp_path / "c")

@@ -5,8 +5,8 @@ import pytest
 from click.testing import CliRunner
 
 from sfop.check import mesh_report
-from sfop_cli.main import main
 from sfop.io import write_off
+from sfop_cli.main import main
 
 TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
 TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
@@ -14,7 +14,7 @@ TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
 
 def two_tets(shared_vertex=False):
     V2 = TET_V + [3.0, 0, 0]
-    if shared_vertex:   # second tetrahedron moved so its vertex 0 is the first one's vertex 3
+    if shared_vertex:  # second tetrahedron moved so its vertex 0 is the first one's vertex 3
         V2 = TET_V - TET_V[0] + TET_V[3]
         V = np.vstack([TET_V, V2[1:]])
         F2 = np.where(TET_F == 0, 3, TET_F + 3)
@@ -23,27 +23,58 @@ def two_tets(shared_vertex=False):
 
 
 CASES = {
-    "closed tetrahedron": (TET_V, TET_F, dict(fit=True, euler_characteristic=2, boundary_loops=0,
-                                               components=1)),
+    "closed tetrahedron": (
+        TET_V,
+        TET_F,
+        dict(fit=True, euler_characteristic=2, boundary_loops=0, components=1),
+    ),
     "open (one face removed)": (TET_V, TET_F[1:], dict(fit=True, boundary_loops=1, boundary_edges=3)),
     "two components": (*two_tets(), dict(fit=True, components=2, euler_characteristic=4)),
     "bow-tie vertex": (*two_tets(True), dict(fit=True, non_manifold_vertices=1, non_manifold_edges=0)),
-    "fin (three faces on an edge)": (np.vstack([TET_V, [[0.5, -1, 0.5]]]),
-                                     np.vstack([TET_F, [[0, 1, 4]]]), dict(non_manifold_edges=1)),
-    "duplicated face": (TET_V, np.vstack([TET_F, TET_F[:1]]),
-                        dict(duplicated_faces=1, fit=True, repairs=["1 duplicated faces (kept once)"])),
-    "zero-area face": (np.vstack([TET_V, [[0.5, 0, 0]]]), np.vstack([TET_F, [[0, 4, 1]]]),
-                       dict(degenerate_faces=1, fit=True)),
-    "unreferenced vertex": (np.vstack([TET_V, [[5, 5, 5]]]), TET_F,
-                            dict(unreferenced_vertices=1, fit=True, repairs=[
-                                "1 unreferenced vertices (mapped like their nearest vertex)"])),
-    "duplicated vertex": (np.vstack([TET_V, TET_V[:1]]), np.where(TET_F[:1] == 0, 4, TET_F[:1]).tolist()
-                          + TET_F[1:].tolist(), dict(duplicated_vertices=1, fit=True)),
-    "face repeating a vertex": (TET_V, np.vstack([TET_F, [[0, 0, 1]]]),
-                                dict(faces_repeating_a_vertex=1, fit=True)),
-    "non-finite vertex": (np.vstack([TET_V, [[np.nan, 0, 0]]]), np.vstack([TET_F, [[0, 1, 4]]]),
-                          dict(non_finite_vertices=1, fit=False)),
-    "zero total area": (np.zeros((3, 3)), np.array([[0, 1, 2]]), dict(fit=False, problems=["zero total area"])),
+    "fin (three faces on an edge)": (
+        np.vstack([TET_V, [[0.5, -1, 0.5]]]),
+        np.vstack([TET_F, [[0, 1, 4]]]),
+        dict(non_manifold_edges=1),
+    ),
+    "duplicated face": (
+        TET_V,
+        np.vstack([TET_F, TET_F[:1]]),
+        dict(duplicated_faces=1, fit=True, repairs=["1 duplicated faces (kept once)"]),
+    ),
+    "zero-area face": (
+        np.vstack([TET_V, [[0.5, 0, 0]]]),
+        np.vstack([TET_F, [[0, 4, 1]]]),
+        dict(degenerate_faces=1, fit=True),
+    ),
+    "unreferenced vertex": (
+        np.vstack([TET_V, [[5, 5, 5]]]),
+        TET_F,
+        dict(
+            unreferenced_vertices=1,
+            fit=True,
+            repairs=["1 unreferenced vertices (mapped like their nearest vertex)"],
+        ),
+    ),
+    "duplicated vertex": (
+        np.vstack([TET_V, TET_V[:1]]),
+        np.where(TET_F[:1] == 0, 4, TET_F[:1]).tolist() + TET_F[1:].tolist(),
+        dict(duplicated_vertices=1, fit=True),
+    ),
+    "face repeating a vertex": (
+        TET_V,
+        np.vstack([TET_F, [[0, 0, 1]]]),
+        dict(faces_repeating_a_vertex=1, fit=True),
+    ),
+    "non-finite vertex": (
+        np.vstack([TET_V, [[np.nan, 0, 0]]]),
+        np.vstack([TET_F, [[0, 1, 4]]]),
+        dict(non_finite_vertices=1, fit=False),
+    ),
+    "zero total area": (
+        np.zeros((3, 3)),
+        np.array([[0, 1, 2]]),
+        dict(fit=False, problems=["zero total area"]),
+    ),
 }
 
 

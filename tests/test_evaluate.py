@@ -7,9 +7,8 @@ from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
 from sfop.evaluate import HeatGeodesics, geodesic_error
-from sfop_cli.main import main
-
 from sfop.geometry import icosphere
+from sfop_cli.main import main
 
 
 @pytest.fixture(scope="module")
@@ -27,11 +26,13 @@ def test_identity_map_has_zero_error(ellipsoid):
 
 def test_shift_to_known_vertex_gives_that_distance(ellipsoid):
     import igl
+
     V, F = ellipsoid
     i = 17
-    exact = igl.exact_geodesic(V, F, np.array([i]), np.array([], dtype=np.int64),
-                               np.arange(len(V)), np.array([], dtype=np.int64))
-    j = int(np.argmin(np.abs(exact - 0.5)))     # a vertex about 0.5 away along the surface
+    exact = igl.exact_geodesic(
+        V, F, np.array([i]), np.array([], dtype=np.int64), np.arange(len(V)), np.array([], dtype=np.int64)
+    )
+    j = int(np.argmin(np.abs(exact - 0.5)))  # a vertex about 0.5 away along the surface
     p2p = np.arange(len(V))
     p2p[i] = j
     ev = geodesic_error(p2p, V, F, np.array([i, 3]), np.array([i, 3]), normalize="none")
@@ -42,10 +43,12 @@ def test_shift_to_known_vertex_gives_that_distance(ellipsoid):
 
 def test_heat_geodesics_close_to_exact(ellipsoid):
     import igl
+
     V, F = ellipsoid
     d = HeatGeodesics(V, F).distances([0])[0]
-    ex = igl.exact_geodesic(V, F, np.array([0]), np.array([], dtype=np.int64),
-                            np.arange(len(V)), np.array([], dtype=np.int64))
+    ex = igl.exact_geodesic(
+        V, F, np.array([0]), np.array([], dtype=np.int64), np.arange(len(V)), np.array([], dtype=np.int64)
+    )
     assert np.abs(d - ex).mean() / ex.mean() < 0.05
 
 
@@ -63,8 +66,9 @@ def test_cli_eval_output(tmp_path, example_paths):
     gt = os.path.join(os.path.dirname(example_paths[0]), "gt.txt")
     r = CliRunner().invoke(main, ["eval", *example_paths, gt, "--gt", gt])
     assert r.exit_code == 0, r.output
-    assert r.output == ("mean geodesic error 0.000 (x100, normalised by sqrt(area); "
-                        "2562 points, heat-method geodesics)\n")
+    assert r.output == (
+        "mean geodesic error 0.000 (x100, normalised by sqrt(area); 2562 points, heat-method geodesics)\n"
+    )
     pairs = tmp_path / "pairs.txt"
     g = np.loadtxt(gt, dtype=int)
     np.savetxt(pairs, np.c_[np.arange(len(g)), g][:100], fmt="%d")

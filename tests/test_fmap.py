@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
 
-import sfop
 from sfop.descriptors import wks
-from sfop.spectrum import spectrum
 from sfop.fmap import commutator_hessian, descriptor_fmap, orientation_operators
 from sfop.pointmap import nearest_neighbors
+from sfop.spectrum import spectrum
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -26,7 +25,7 @@ def test_descriptor_laplacian_solve_matches_row_formula():
     w = {"descriptor": 1.0, "laplacian": 0.3, "commutativity": 0, "orientation": 0}
     C = descriptor_fmap(la, lb, Pa, Pb, weights=w)
     lap = (lb[None, :] - la[:, None]) ** 2
-    mu = 0.3 / lap.mean() * (np.trace(Pb @ Pb.T) / k)   # normalised weight ratio
+    mu = 0.3 / lap.mean() * (np.trace(Pb @ Pb.T) / k)  # normalised weight ratio
     for i in range(k):
         row = Pa[i] @ Pb.T @ np.linalg.inv(Pb @ Pb.T + mu * np.diag(lap[i]))
         np.testing.assert_allclose(C[i], row, rtol=1e-6, atol=1e-9)
@@ -56,6 +55,7 @@ def test_nearest_neighbors_methods_agree(dim):
 
 def test_nested_terms_equal_terms_of_sliced_operators():
     from sfop.fmap import fmap_terms, nested_fmap_terms, solve_fmap
+
     rng = np.random.default_rng(5)
     K, d = 9, 4
     la, lb = np.sort(rng.uniform(0, 50, K)), np.sort(rng.uniform(0, 50, K))
@@ -64,17 +64,22 @@ def test_nested_terms_equal_terms_of_sliced_operators():
     nested = nested_fmap_terms(la, lb, Pa, Pb, Xa, Xb, Qa, Qb, sizes=[4, 6, 9], orientation_sign=-1.0)
     assert sorted(nested) == [4, 6, 9]
     for k, terms in nested.items():
-        c = (lambda O: O[:, :k, :k])
+
+        def c(O, k=k):
+            return O[:, :k, :k]
+
         direct = fmap_terms(la[:k], lb[:k], Pa[:k], Pb[:k], c(Xa), c(Xb), c(Qa), c(Qb), -1.0)
         for name in direct:
             np.testing.assert_allclose(terms[name][0], direct[name][0], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(solve_fmap(terms, {"orientation": 2.0}),
-                                   solve_fmap(direct, {"orientation": 2.0}), rtol=1e-10)
+        np.testing.assert_allclose(
+            solve_fmap(terms, {"orientation": 2.0}), solve_fmap(direct, {"orientation": 2.0}), rtol=1e-10
+        )
 
 
 def test_solve_fmap_minimises_the_dense_energy():
     # the compact descriptor block must act as kron(I, B): compare with a dense solve
     from sfop.fmap import fmap_terms, solve_fmap
+
     rng = np.random.default_rng(6)
     ka, kb, d = 5, 4, 6
     la, lb = np.sort(rng.uniform(0, 9, ka)), np.sort(rng.uniform(0, 9, kb))

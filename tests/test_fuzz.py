@@ -1,5 +1,6 @@
 """Property and fuzz tests: malformed input ends in a clear one-line error or a valid
 result, never a traceback or a hang. Bounded example counts keep this under a minute."""
+
 import contextlib
 import json
 import os
@@ -10,27 +11,38 @@ import pytest
 from click.testing import CliRunner
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 
 import sfop  # noqa: E402
 from sfop.errors import InputError  # noqa: E402
 from sfop_cli.main import main  # noqa: E402
 
-SETTINGS = settings(max_examples=300, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+SETTINGS = settings(
+    max_examples=300,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 
 TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
 TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
 OFF = ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n").encode()
-OBJ = ("v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvn 0 0 1\n"
-       "f 1/1/1 3/1/1 2/1/1\nf 1 2 4\nf 1//1 4//1 3//1\nf 2 3 4\n").encode()
+OBJ = (
+    "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvt 0 0\nvn 0 0 1\n"
+    "f 1/1/1 3/1/1 2/1/1\nf 1 2 4\nf 1//1 4//1 3//1\nf 2 3 4\n"
+).encode()
 
 
 def _ply_stl(ext, binary):
     import trimesh
+
     m = trimesh.Trimesh(TET_V, TET_F, process=False)
-    return m.export(file_type=ext, encoding="binary" if binary else "ascii") if ext == "ply" else \
-        m.export(file_type="stl" if binary else "stl_ascii")
+    return (
+        m.export(file_type=ext, encoding="binary" if binary else "ascii")
+        if ext == "ply"
+        else m.export(file_type="stl" if binary else "stl_ascii")
+    )
 
 
 SEEDS = {".off": [OFF], ".obj": [OBJ]}
@@ -42,9 +54,37 @@ except Exception:  # pragma: no cover - trimesh missing or unable to export
 for _ext in SEEDS:
     SEEDS[_ext] = [s if isinstance(s, bytes) else s.encode() for s in SEEDS[_ext]]
 
-TOKENS = [b"nan", b"inf", b"-inf", b"-1", b"0", b"1e308", b"99999999999999999999", b"4294967296",
-          b"x", b"", b" ", b"\n", b"\t", b"#", b"3", b"-0", b"1.5", b"\x00", b"\xff\xfe", b"element",
-          b"vertex", b"face", b"end_header", b"f", b"v", b"OFF", b"COFF", b"/", b"//"]
+TOKENS = [
+    b"nan",
+    b"inf",
+    b"-inf",
+    b"-1",
+    b"0",
+    b"1e308",
+    b"99999999999999999999",
+    b"4294967296",
+    b"x",
+    b"",
+    b" ",
+    b"\n",
+    b"\t",
+    b"#",
+    b"3",
+    b"-0",
+    b"1.5",
+    b"\x00",
+    b"\xff\xfe",
+    b"element",
+    b"vertex",
+    b"face",
+    b"end_header",
+    b"f",
+    b"v",
+    b"OFF",
+    b"COFF",
+    b"/",
+    b"//",
+]
 
 
 @st.composite
@@ -56,7 +96,7 @@ def mutated(draw, seeds):
         pos = draw(st.integers(0, max(len(data) - 1, 0)))
         if op == "token":
             end = pos
-            while end < len(data) and data[end:end + 1] not in (b" ", b"\n"):
+            while end < len(data) and data[end : end + 1] not in (b" ", b"\n"):
                 end += 1
             data[pos:end] = draw(st.sampled_from(TOKENS))
         elif op == "truncate":
@@ -111,6 +151,7 @@ def test_fuzz_mesh_readers(ext):
     def run(data):
         with written(data, "m" + ext) as path:
             _check_read(path)
+
     run()
 
 
@@ -141,6 +182,7 @@ def test_fuzz_check_command(data):
 def test_fuzz_repair(data):
     """Whatever the reader accepts, repair gives a clean working mesh and a complete map back."""
     from sfop.repair import repair_mesh
+
     with written(data, "m.off") as path:
         got = _check_read(path)
     if got is None:
@@ -160,20 +202,39 @@ def test_fuzz_repair(data):
 
 
 # ----------------------------------------------------------------------------- filter banks
-JSON_LEAF = st.one_of(st.none(), st.booleans(), st.integers(-10 ** 12, 10 ** 12),
-                      st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8))
-JSON_ANY = st.recursive(JSON_LEAF, lambda c: st.one_of(st.lists(c, max_size=4),
-                                                        st.dictionaries(st.text(max_size=8), c, max_size=4)),
-                        max_leaves=12)
+JSON_LEAF = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8),
+)
+JSON_ANY = st.recursive(
+    JSON_LEAF,
+    lambda c: st.one_of(st.lists(c, max_size=4), st.dictionaries(st.text(max_size=8), c, max_size=4)),
+    max_leaves=12,
+)
 
 
 def _presets():
     out = []
     for name in sfop.preset_names():
         from importlib import resources
+
         out.append(json.loads(resources.files("sfop").joinpath("presets", name + ".json").read_text()))
-    out.append({"stages": [{"family": "jacobi", "order": 3, "filters": 2, "sizes": [10, 20],
-                            "coefficients": [[1, 0, 0, 0], [0, 1, 0, 0]]}]})
+    out.append(
+        {
+            "stages": [
+                {
+                    "family": "jacobi",
+                    "order": 3,
+                    "filters": 2,
+                    "sizes": [10, 20],
+                    "coefficients": [[1, 0, 0, 0], [0, 1, 0, 0]],
+                }
+            ]
+        }
+    )
     out.append({"stages": [{"family": "heat", "times": [0.1, 1.0], "relative": True, "sizes": 30}]})
     return out
 
@@ -184,7 +245,9 @@ def mutated_schedule(draw):
     d = json.loads(json.dumps(draw(st.sampled_from(_presets()))))
     node = d
     for _ in range(draw(st.integers(0, 4))):
-        keys = list(node) if isinstance(node, dict) else list(range(len(node))) if isinstance(node, list) else []
+        keys = (
+            list(node) if isinstance(node, dict) else list(range(len(node))) if isinstance(node, list) else []
+        )
         if not keys:
             break
         key = draw(st.sampled_from(keys))
@@ -200,11 +263,14 @@ def mutated_schedule(draw):
 
 def _check_schedule(obj):
     from sfop.refine import stage_mask
+
     try:
         sched = sfop.get_schedule(obj)
         evals = np.r_[0.0, np.cumsum(np.linspace(1.0, 3.0, max(sched.k_max, 2) - 1))]
         for i, stage in enumerate(sched.stages):
-            for size in stage.sizes:
+            # every mask up to size 400, and the largest: (size, size) masks at thousands of
+            # sizes up to the 10,000 limit would take hours and test nothing new
+            for size in sorted({s for s in stage.sizes if s <= 400} | {max(stage.sizes)}):
                 W = stage_mask(stage, evals, evals * 1.1, size, where=f"stages[{i}]")
                 assert W.shape == (size, size) and np.isfinite(W).all()
     except InputError as exc:
@@ -241,6 +307,7 @@ def test_fuzz_read_map(data):
 @given(mutated([b"a.off b.off\nc.off,d.off,name\n"]))
 def test_fuzz_pair_list(data):
     from sfop.batch import read_pairs
+
     with written(data, "pairs.txt") as path:
         try:
             pairs = read_pairs(path)
@@ -254,23 +321,39 @@ def test_fuzz_pair_list(data):
 def _icosphere1():
     """A small closed surface with no symmetry: a bumped ellipsoid."""
     from sfop.geometry import icosphere
+
     V, F = icosphere(1)
     return V * [1.0, 0.8, 1.3] + 0.3 * V[:, [0]] ** 2 + 0.2 * V[:, [1]] * V[:, [2]], F
 
 
 ICO_V, ICO_F = _icosphere1()
-FAST = {"init": {"candidates": [], "k": 6}, "stages": [{"family": "zoomout", "sizes": {"start": 4, "stop": 10,
-                                                                                     "step": 3}}]}
+FAST = {
+    "init": {"candidates": [], "k": 6},
+    "stages": [{"family": "zoomout", "sizes": {"start": 4, "stop": 10, "step": 3}}],
+}
 
 
 @st.composite
 def damaged_mesh(draw):
     """A small closed mesh with random structural and numeric damage."""
     V, F = ICO_V.copy(), ICO_F.copy()
-    n, m = len(V), len(F)
+    _n, _m = len(V), len(F)
     for _ in range(draw(st.integers(0, 4))):
-        op = draw(st.sampled_from(["dup_vertex", "collapse", "repeat_index", "dup_face", "drop_faces",
-                                   "unreferenced", "scale", "flatten", "point"]))
+        op = draw(
+            st.sampled_from(
+                [
+                    "dup_vertex",
+                    "collapse",
+                    "repeat_index",
+                    "dup_face",
+                    "drop_faces",
+                    "unreferenced",
+                    "scale",
+                    "flatten",
+                    "point",
+                ]
+            )
+        )
         if op == "dup_vertex":
             i = draw(st.integers(0, len(V) - 1))
             V = np.vstack([V, V[i]])
@@ -299,8 +382,8 @@ def damaged_mesh(draw):
     return V, F
 
 
-@settings(max_examples=100, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.slow
+@settings(max_examples=100, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(damaged_mesh())
 def test_fuzz_match_damaged_meshes(mesh):
     """The whole CLI on damaged meshes: a map with one in-range index per input vertex,

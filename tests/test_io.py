@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import sfop
-from sfop.errors import MeshError, InputError
+from sfop.errors import InputError, MeshError
 from sfop.io import write_off
 
 TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
@@ -22,10 +22,12 @@ def test_off_roundtrip_keeps_order(tmp_path, mesh_a):
 
 
 def test_off_comments_colours_header_counts_quads(tmp_path):
-    text = ("COFF 5 2 0  # header with counts\n# comment line\n\n"
-            "0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n1  1   0 0 0 255 255\n0 1 0 1 1 1 1\n"
-            "0.5 0.5 1 9 9 9 9\n"
-            "4 0 1 2 3 200 10 10\n3 0 1 4\n")
+    text = (
+        "COFF 5 2 0  # header with counts\n# comment line\n\n"
+        "0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n1  1   0 0 0 255 255\n0 1 0 1 1 1 1\n"
+        "0.5 0.5 1 9 9 9 9\n"
+        "4 0 1 2 3 200 10 10\n3 0 1 4\n"
+    )
     p = tmp_path / "c.off"
     p.write_text(text)
     V, F = sfop.read_mesh(str(p))
@@ -35,8 +37,19 @@ def test_off_comments_colours_header_counts_quads(tmp_path):
 
 def test_obj_with_texture_and_normal_indices(tmp_path):
     p = tmp_path / "t.obj"
-    lines = ["# obj", "v 0 0 0", "v 1 0 0", "v 0 1 0", "v 0 0 1", "vt 0 0", "vn 0 0 1",
-             "f 1/1/1 3/1/1 2/1/1", "f 1//1 2//1 4//1", "f -4 -1 -2", "f 2 3 4"]
+    lines = [
+        "# obj",
+        "v 0 0 0",
+        "v 1 0 0",
+        "v 0 1 0",
+        "v 0 0 1",
+        "vt 0 0",
+        "vn 0 0 1",
+        "f 1/1/1 3/1/1 2/1/1",
+        "f 1//1 2//1 4//1",
+        "f -4 -1 -2",
+        "f 2 3 4",
+    ]
     p.write_text("\n".join(lines) + "\n")
     V, F = sfop.read_mesh(str(p))
     np.testing.assert_allclose(V, TET_V)
@@ -46,6 +59,7 @@ def test_obj_with_texture_and_normal_indices(tmp_path):
 @pytest.mark.parametrize("ext", ["ply", "stl"])
 def test_trimesh_formats(tmp_path, ext, mesh_a):
     import trimesh
+
     V, F = mesh_a
     p = str(tmp_path / f"m.{ext}")
     trimesh.Trimesh(V, F, process=False).export(p)
@@ -62,13 +76,20 @@ BAD = {
     "missing": (None, "no such file"),
     "ext": ("x.xyz", "unknown mesh extension"),
     "empty": ("OFF\n0 0 0\n", "empty mesh"),
-    "nan": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 nan 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n",
-            "non-finite coordinates at 1 vertices (first: vertex 2)"),
-    "range": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 9\n3 0 3 2\n3 1 2 3\n",
-              "face 1 has vertex index 9 out of range [0, 3]"),
+    "nan": (
+        "OFF\n4 4 0\n0 0 0\n1 0 0\n0 nan 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n",
+        "non-finite coordinates at 1 vertices (first: vertex 2)",
+    ),
+    "range": (
+        "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 9\n3 0 3 2\n3 1 2 3\n",
+        "face 1 has vertex index 9 out of range [0, 3]",
+    ),
     "truncated": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n", "file ends after 1 of 4 faces"),
     "badline": ("OFF\n4 4 0\n0 0 0\n1 0 x\n", "line 4: expected 3 vertex coordinates"),
-    "count": ("OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2\n", "line 7: face announces 3 vertices but lists 2"),
+    "count": (
+        "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2\n",
+        "line 7: face announces 3 vertices but lists 2",
+    ),
     "edge": ("OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n2 0 1\n", "face with 2 vertices"),
     "header": ("PLY\n", "expected an OFF header"),
     "binary": (b"OFF\n\x00\x01\x02", "binary data"),

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 import sfop
-from sfop.refine import refine
-from sfop.pointmap import fmap_from_pointmap, invert_map, pointmap_from_fmap
-from sfop.spectrum import Spectrum, spectrum
 from sfop.evaluate import geodesic_error
+from sfop.pointmap import fmap_from_pointmap, invert_map, pointmap_from_fmap
+from sfop.refine import refine
+from sfop.spectrum import Spectrum, spectrum
 
 
 def rotation(seed):
@@ -16,9 +16,9 @@ def rotation(seed):
 def test_shuffled_copy_is_matched_back(mesh_a):
     V, F = mesh_a
     perm = np.random.default_rng(0).permutation(len(V))
-    inv = np.argsort(perm)                 # new vertex j is old vertex perm[j]
+    inv = np.argsort(perm)  # new vertex j is old vertex perm[j]
     res = sfop.match((V, F), (V[perm], inv[F]))
-    truth = inv                            # old vertex i sits at new index inv[i]
+    truth = inv  # old vertex i sits at new index inv[i]
     assert (res.p2p == truth).mean() > 0.95
     err = geodesic_error(res.p2p, V[perm], inv[F], np.arange(len(V)), truth)
     assert err.mean < 0.005
@@ -27,7 +27,7 @@ def test_shuffled_copy_is_matched_back(mesh_a):
 def test_rigid_motion_and_bend(mesh_a):
     V, F = mesh_a
     z = V[:, 2]
-    a = 0.3 * (z - z.min()) / np.ptp(z)    # a small twist: mildly non-rigid
+    a = 0.3 * (z - z.min()) / np.ptp(z)  # a small twist: mildly non-rigid
     Vb = np.c_[np.cos(a) * V[:, 0] - np.sin(a) * V[:, 1], np.sin(a) * V[:, 0] + np.cos(a) * V[:, 1], z]
     Vb = Vb @ rotation(5).T * 2.0 + [3.0, -1.0, 0.5]
     perm = np.random.default_rng(1).permutation(len(V))
@@ -70,7 +70,7 @@ def test_sampled_refinement_close_to_dense(example_paths, example_gt):
     idx = np.arange(len(example_gt))
     dense = geodesic_error(sfop.match(A, B, "meyer", samples=0).p2p, Vb, Fb, idx, example_gt).mean
     res = sfop.match(A, B, "meyer", samples=800)
-    assert res.p2p.shape == (2562,)                     # always a dense map
+    assert res.p2p.shape == (2562,)  # always a dense map
     sampled = geodesic_error(res.p2p, Vb, Fb, idx, example_gt).mean
     assert sampled < 1.2 * dense and sampled < 0.05
     # the dense map at the end is searched near the samples' matches: the same as a
@@ -82,11 +82,18 @@ def test_sampled_refinement_close_to_dense(example_paths, example_gt):
 def test_guided_pointmap_is_exact_for_an_isometric_copy(mesh_a):
     from sfop.pointmap import guided_pointmap
     from sfop.sampling import farthest_point_sampling
+
     spec = spectrum(*mesh_a, k=40)
     perm = np.random.default_rng(3).permutation(spec.n_vertices)
     inv = np.argsort(perm)
-    shuffled = Spectrum(vertices=spec.vertices[perm], faces=inv[spec.faces], evals=spec.evals,
-                             evecs=spec.evecs[perm], mass=spec.mass[perm], scale=spec.scale)
+    shuffled = Spectrum(
+        vertices=spec.vertices[perm],
+        faces=inv[spec.faces],
+        evals=spec.evals,
+        evecs=spec.evecs[perm],
+        mass=spec.mass[perm],
+        scale=spec.scale,
+    )
     ia = farthest_point_sampling(spec.vertices, 300)
     ib = farthest_point_sampling(shuffled.vertices, 300)
     p2p_s = ib[pointmap_from_fmap(np.eye(40), spec.evecs[ia], shuffled.evecs[ib])]
@@ -121,7 +128,7 @@ def test_invert_map_recovers_the_inverse_of_an_isometry(mesh_a):
     assert p.shape == (len(V),) and (p == inv).mean() > 0.95
     # on samples: only the sampled vertices of a, among the samples of b
     ia = np.arange(0, len(V), 3)
-    ib = inv[ia]                                # the images of a's samples are b's samples
+    ib = inv[ia]  # the images of a's samples are b's samples
     ps = invert_map(perm, A.spectrum, B.spectrum, samples=(ia, ib))
     assert ps.shape == ia.shape and (ps == inv[ia]).mean() > 0.95
 
@@ -144,6 +151,7 @@ def torn(mesh_a):
 def test_the_smoother_direction_wins(torn, monkeypatch, directions):
     from sfop import pipeline
     from sfop.symmetry import map_stretch
+
     A, B, truth, truth_ba, bad = torn
     assert map_stretch(A.spectrum, B.spectrum, bad) > pipeline.BIDIR_STRETCH
     assert map_stretch(A.spectrum, B.spectrum, truth) < pipeline.BIDIR_STRETCH
@@ -156,20 +164,25 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         calls.append(len(calls))
         q = bad if len(calls) == 1 else p2p
         return q, fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
+
     monkeypatch.setattr(pipeline, "_refine_map", fake_refine)
     ranks = []
     real_rank = pipeline.rank_initial_maps
-    monkeypatch.setattr(pipeline, "rank_initial_maps",
-                        lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k))
+    monkeypatch.setattr(
+        pipeline,
+        "rank_initial_maps",
+        lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k),
+    )
     res = sfop.match(A, B, init={"directions": directions, "refined": 1})
     if directions == "forward":
         assert ranks == ["a"] and calls == [0] and np.array_equal(res.p2p, bad)
     else:
         assert ranks == ["a", "b"] and calls == [0, 1]
         assert (res.p2p == truth).mean() > 0.95
-        assert (res.p2p_init == truth).mean() > 0.95    # the start of the b -> a hypothesis
+        assert (res.p2p_init == truth).mean() > 0.95  # the start of the b -> a hypothesis
 
 
+@pytest.mark.slow
 def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part;
     the b -> a search finds the right map, and its stretch tells which to keep
@@ -178,6 +191,9 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     Va, Fa, ga = faust_shape("tr_reg_085")
     Vb, Fb, gb = faust_shape("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
-    err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
-    assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.06   # torn (Euclidean x100 > 6)
+
+    def err(p):
+        return np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6)
+
+    assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.06  # torn (Euclidean x100 > 6)
     assert err(sfop.match(A, B).p2p) < 0.04

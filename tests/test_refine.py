@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
 
-import sfop
-from sfop.spectrum import spectrum
 from sfop.errors import FilterBankError
 from sfop.filters import parse_schedule
 from sfop.refine import refine, sfop_mask, stage_mask
+from sfop.spectrum import spectrum
 
 
 def lstsq_refinement(C_pi, Ha, Hb):
@@ -30,10 +29,11 @@ def test_closed_form_equals_least_squares(seed):
 
 def test_meyer_mask_rows_on_tight_frame():
     lam = np.sort(np.random.default_rng(0).uniform(0, 100, 40))
-    st = parse_schedule({"stages": [{"family": "meyer", "filters": 5, "sizes": 40,
-                                     "lambda_max": 100.0}]}).stages[0]
+    st = parse_schedule(
+        {"stages": [{"family": "meyer", "filters": 5, "sizes": 40, "lambda_max": 100.0}]}
+    ).stages[0]
     Hb = st.bank(lam, 100.0)
-    np.testing.assert_allclose((Hb ** 2).sum(axis=0), 1.0, atol=1e-12)
+    np.testing.assert_allclose((Hb**2).sum(axis=0), 1.0, atol=1e-12)
     W = stage_mask(st, lam, lam, 40)
     np.testing.assert_allclose(W, Hb.T @ Hb)  # G == 1: the mask is the plain Gram matrix
     np.testing.assert_allclose(np.diag(W), 1.0, atol=1e-12)
@@ -45,10 +45,13 @@ def test_zoomout_mask_is_all_ones():
     np.testing.assert_array_equal(stage_mask(st, lam, lam, 12), np.ones((12, 12)))
 
 
-@pytest.mark.parametrize("stage", [
-    {"family": "heat", "times": [1e6], "relative": True, "sizes": 20},
-    {"family": "jacobi", "order": 2, "coefficients": [[0.0, 0.0, 0.0]], "sizes": 20},
-])
+@pytest.mark.parametrize(
+    "stage",
+    [
+        {"family": "heat", "times": [1e6], "relative": True, "sizes": 20},
+        {"family": "jacobi", "order": 2, "coefficients": [[0.0, 0.0, 0.0]], "sizes": 20},
+    ],
+)
 def test_vanishing_G_is_refused(stage):
     lam = np.linspace(0, 50, 20)
     st = parse_schedule({"stages": [stage]}).stages[0]
@@ -62,5 +65,6 @@ def test_refine_fixed_point_of_identity(mesh_a):
     sched = parse_schedule({"stages": [{"family": "meyer", "filters": 4, "sizes": 40, "iterations": 3}]})
     p2p, C = refine(np.arange(n), spec, spec, sched)
     np.testing.assert_array_equal(p2p, np.arange(n))
-    np.testing.assert_allclose(C, np.eye(40) * stage_mask(sched.stages[0], spec.evals, spec.evals, 40),
-                               atol=1e-8)
+    np.testing.assert_allclose(
+        C, np.eye(40) * stage_mask(sched.stages[0], spec.evals, spec.evals, 40), atol=1e-8
+    )

@@ -25,9 +25,12 @@ def test_weld_duplicates_and_unreferenced():
     np.testing.assert_array_equal(Fw, TET_F)
     np.testing.assert_array_equal(rep.nearest, [0, 1, 2, 3, 1, 3])
     np.testing.assert_array_equal(rep.original, [0, 1, 2, 3])
-    assert rep.notes == ["welded 1 duplicated vertices", "dropped 1 faces that repeat a vertex",
-                         "dropped 1 duplicated faces",
-                         "1 unreferenced vertices take the map of their nearest neighbour"]
+    assert rep.notes == [
+        "welded 1 duplicated vertices",
+        "dropped 1 faces that repeat a vertex",
+        "dropped 1 duplicated faces",
+        "1 unreferenced vertices take the map of their nearest neighbour",
+    ]
     # a map between working meshes, pulled back to input vertices
     target = repair_mesh(V, F)[2]
     np.testing.assert_array_equal(rep.pull_map(np.array([3, 2, 1, 0]), target), [3, 2, 1, 0, 2, 0])
@@ -45,11 +48,11 @@ def test_repaired_mesh_gets_the_clean_map(example_paths):
     clean = sfop.match((V, F), (Vb, Fb), filters="zoomout").p2p
     n = len(V)
     Fd = F.copy()
-    Fd[:40] = np.where(Fd[:40] == F[0, 0], n, Fd[:40])            # a seam: copy n of F[0, 0]
-    Vd = np.vstack([V, V[F[0, 0]], V[7] + 1e-4])                   # n+1: unreferenced, at vertex 7
-    Fd = np.vstack([Fd, F[100:130][:, ::-1], [[3, 3, 4]]])          # duplicated and repeat faces
+    Fd[:40] = np.where(Fd[:40] == F[0, 0], n, Fd[:40])  # a seam: copy n of F[0, 0]
+    Vd = np.vstack([V, V[F[0, 0]], V[7] + 1e-4])  # n+1: unreferenced, at vertex 7
+    Fd = np.vstack([Fd, F[100:130][:, ::-1], [[3, 3, 4]]])  # duplicated and repeat faces
     nb = len(Vb)
-    Vbd = np.vstack([Vb, Vb[:2]])                                   # unreferenced copies in the target
+    Vbd = np.vstack([Vb, Vb[:2]])  # unreferenced copies in the target
     res = sfop.match((Vd, Fd), (Vbd, Fb), filters="zoomout")
     assert res.p2p.shape == (n + 2,)
     np.testing.assert_array_equal(res.p2p[:n], clean)
@@ -66,6 +69,7 @@ def test_touching_surfaces_are_not_welded():
     Vw, Fw, rep = repair_mesh(V, F)
     assert not rep.changed and len(Vw) == 8
     from sfop.check import mesh_report
+
     r = mesh_report(V, F)
     assert r["duplicated_vertices"] == 1 and r["welded_vertices"] == 0 and r["repairs"] == []
     assert "1 coincident interior vertices (touching surfaces, kept apart)" in r["warnings"]

@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
 
-import sfop
 from sfop.descriptors import wks
-from sfop.spectrum import laplacian, spectrum
 from sfop.errors import InputError
+from sfop.spectrum import laplacian, spectrum
 
 
 @pytest.fixture(scope="module")
@@ -41,20 +40,22 @@ def test_k_too_large(mesh_a):
 def test_wks_shape_and_norm(spec):
     D = wks(spec.evals, spec.evecs, spec.mass, n_energies=50)
     assert D.shape == (spec.n_vertices, 50)
-    np.testing.assert_allclose(spec.mass @ D ** 2, 1.0)
+    np.testing.assert_allclose(spec.mass @ D**2, 1.0)
     assert (D >= 0).all()
 
 
 def test_collapsed_faces_switch_to_robust_laplacian(mesh_a, caplog, monkeypatch):
     import logging
+
     monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
     caplog.set_level(logging.WARNING, logger="sfop")  # a CLI test may have left it at ERROR
     V, F = mesh_a
     ref = spectrum(V, F, k=20)
     V2 = V.copy()
     for f in np.random.default_rng(0).choice(len(F), 10, replace=False):
-        V2[F[f, 1]] = V2[F[f, 0]]            # collapse the face to zero area, indices unchanged
+        V2[F[f, 1]] = V2[F[f, 0]]  # collapse the face to zero area, indices unchanged
     from sfop.spectrum import unit_area
+
     W, A = laplacian(unit_area(V2, F)[0], F)
     assert not (np.isfinite(W.data).all() and (A > 0).all())
     s = spectrum(V2, F, k=20, name="c.off")
@@ -74,6 +75,7 @@ def test_spectrum_is_the_same_on_every_run():
     # an ellipsoid has near-repeated eigenvalues: with ARPACK's random start vector the
     # basis of such an eigenspace (and so a map) changed from run to run
     from sfop.geometry import icosphere
+
     V, F = icosphere(3)
     V = V * np.array([1.0, 0.8, 1.3])
     s1, s2 = spectrum(V, F, k=30), spectrum(V, F, k=30)

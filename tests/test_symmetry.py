@@ -1,17 +1,28 @@
 """Partial left/right flips: the orientation field finds them, correct_flips undoes them."""
-import os
 
 import numpy as np
 import pytest
 
 import sfop
-from sfop.symmetry import correct_flips, face_orientation, flip_region, map_stretch, orientation_field, symmetry_map
-
 from sfop.geometry import icosphere
+from sfop.symmetry import (
+    correct_flips,
+    face_orientation,
+    flip_region,
+    map_stretch,
+    orientation_field,
+    symmetry_map,
+)
 
 # a blob symmetric under x -> -x (the icosphere's vertex set is), and nothing else
-LOBES = [((0.0, 0.0, 1.0), 0.8, 0.35), ((0.8, 0.3, -0.5), 0.6, 0.3), ((-0.8, 0.3, -0.5), 0.6, 0.3),
-         ((0.0, -1.0, -0.2), 0.4, 0.3), ((0.5, -0.3, 0.8), 0.3, 0.3), ((-0.5, -0.3, 0.8), 0.3, 0.3)]
+LOBES = [
+    ((0.0, 0.0, 1.0), 0.8, 0.35),
+    ((0.8, 0.3, -0.5), 0.6, 0.3),
+    ((-0.8, 0.3, -0.5), 0.6, 0.3),
+    ((0.0, -1.0, -0.2), 0.4, 0.3),
+    ((0.5, -0.3, 0.8), 0.3, 0.3),
+    ((-0.5, -0.3, 0.8), 0.3, 0.3),
+]
 
 
 def symmetric_blob(level=4):
@@ -19,13 +30,14 @@ def symmetric_blob(level=4):
     r = np.ones(len(V))
     for d, h, w in LOBES:
         d = np.asarray(d) / np.linalg.norm(d)
-        r += h * np.exp(-(1 - V @ d) / w ** 2 * 2)
+        r += h * np.exp(-(1 - V @ d) / w**2 * 2)
     return V * r[:, None], F
 
 
 def mirror_index(V):
     """Vertex i -> the vertex at the mirrored position (exact on the icosphere)."""
     from scipy.spatial import cKDTree
+
     W = V * np.array([-1.0, 1.0, 1.0])
     d, j = cKDTree(V).query(W)
     assert d.max() < 1e-9
@@ -36,7 +48,7 @@ def mirror_index(V):
 def pair():
     V, F = symmetric_blob()
     rng = np.random.default_rng(3)
-    perm = rng.permutation(len(V))            # b = a with its vertices shuffled
+    perm = rng.permutation(len(V))  # b = a with its vertices shuffled
     inv = np.argsort(perm)
     Vb, Fb = V[perm], inv[F]
     A, B = sfop.prepare((V, F), k=60), sfop.prepare((Vb, Fb), k=60)
@@ -61,7 +73,7 @@ def test_field_marks_the_mirrored_part(pair):
     A, B, truth, S, V = pair
     good = truth
     assert flip_region(orientation_field(A.spectrum, B.spectrum, good), A.spectrum.mass)[1] == 0.0
-    part = V[:, 2] > 0.3                    # the upper part mapped through the mirror
+    part = V[:, 2] > 0.3  # the upper part mapped through the mirror
     bad = truth.copy()
     bad[part] = truth[S[part]]
     R, share = flip_region(orientation_field(A.spectrum, B.spectrum, bad), A.spectrum.mass)
@@ -78,7 +90,7 @@ def test_symmetry_map_is_the_mirror(pair):
     A, _, _, S, V = pair
     found = symmetry_map(A)
     assert np.linalg.norm(V[found] - V[S], axis=1).mean() < 0.05 * np.ptp(V[:, 0])
-    assert A.symmetry is found               # memoised
+    assert A.symmetry is found  # memoised
 
 
 def test_correct_flips_undoes_a_partial_flip(pair):
@@ -86,9 +98,14 @@ def test_correct_flips_undoes_a_partial_flip(pair):
     part = V[:, 2] > 0.3
     bad = truth.copy()
     bad[part] = truth[S[part]]
-    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 60, "step": 10}}]})
+    sched = sfop.get_schedule(
+        {"stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 60, "step": 10}}]}
+    )
     Vb = B.spectrum.vertices
-    err = (lambda p: np.linalg.norm(Vb[p] - Vb[truth], axis=1).mean())
+
+    def err(p):
+        return np.linalg.norm(Vb[p] - Vb[truth], axis=1).mean()
+
     fix = correct_flips(A, B, bad, sched)
     assert fix.corrected_with in ("a", "b") and fix.C is not None
     assert fix.mirrored_share > 0.1 and fix.trials[-1].side == fix.corrected_with
@@ -98,15 +115,19 @@ def test_correct_flips_undoes_a_partial_flip(pair):
     assert same.p2p is truth and same.C is None and same.corrected_with == "none" and not same.trials
 
 
+@pytest.mark.slow
 def test_faust_partial_flip_is_undone(faust_shape):
     """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
     left/right swapped; correct_flips finds the part and the corrected map is right."""
     Va, Fa, ga = faust_shape("tr_reg_089")
     Vb, Fb, gb = faust_shape("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
-    err = (lambda p: np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6))
-    one = {"directions": "forward", "refined": 1}     # the flip check alone, no other hypotheses
+
+    def err(p):
+        return np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6)
+
+    one = {"directions": "forward", "refined": 1}  # the flip check alone, no other hypotheses
     raw = sfop.match(A, B, unflip=False, init=one).p2p
     fixed = sfop.match(A, B, init=one).p2p
-    assert err(raw) > 0.08          # the flip: Euclidean error above 8 (x100)
-    assert err(fixed) < 0.04        # undone: below 4
+    assert err(raw) > 0.08  # the flip: Euclidean error above 8 (x100)
+    assert err(fixed) < 0.04  # undone: below 4

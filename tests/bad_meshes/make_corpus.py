@@ -6,7 +6,7 @@ in one way; ``expected.json`` states what sfop must do with it when matched to
 a one-line error containing the given text. Generated, CC0.
 Run: python tests/bad_meshes/make_corpus.py  (rewrites the .off files beside it)
 """
-import json
+
 import os
 import sys
 
@@ -110,15 +110,15 @@ def cases():
     flip = rng.choice(m, m // 10, replace=False)
     Ff[flip] = Ff[flip][:, [0, 2, 1]]
     tri("flipped_faces.off", V, Ff)
-    out["colours_comments.off"] = ("# exported by a scanner\nCOFF\n\n" +
-                                   off_text(V, F, header="", colours=True).lstrip("\n")
-                                   .replace("\n", "  \n", 3))
+    out["colours_comments.off"] = "# exported by a scanner\nCOFF\n\n" + off_text(
+        V, F, header="", colours=True
+    ).lstrip("\n").replace("\n", "  \n", 3)
     tri("scaled_tiny.off", V * 1e-6 + 1e3, F, digits=17)
     # refused
     Vn = V.copy()
     Vn[10, 1] = np.nan
     tri("nan_vertex.off", Vn, F)
-    out["truncated.off"] = "\n".join(off_text(V, F).splitlines()[:n + 100]) + "\n"
+    out["truncated.off"] = "\n".join(off_text(V, F).splitlines()[: n + 100]) + "\n"
     tri("out_of_range.off", V, np.vstack([F, [[0, 1, n + 5]]]))
     tri("all_collapsed.off", np.zeros_like(V), F)
     tri("tetrahedron.off", V[:4] * 0 + np.eye(4, 3), [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
