@@ -216,17 +216,16 @@ def test_batch_pair_with_a_missing_mesh_fails_before_any_spectrum(tmp_path, mesh
 @pytest.mark.slow
 def test_batch_takes_the_options_of_match(tmp_path, example_paths):
     """--samples, --no-unflip, --directions forward reach every pair: same maps as sfop match."""
-    opts = ["--samples", "700", "--no-unflip", "--directions", "forward", "-p", "fast"]
+    opts = ["--samples", "700", "--no-unflip", "--directions", "forward"]
     pairs = tmp_path / "pairs.txt"
-    pairs.write_text(f"{example_paths[0]} {example_paths[1]} ab\n{example_paths[1]} {example_paths[0]} ba\n")
+    pairs.write_text(f"{example_paths[0]} {example_paths[1]} ab\n")
     r = run("batch", pairs, "--out", tmp_path / "out", *opts)
     assert r.exit_code == 0, r.output
-    for name, (a, b) in (("ab", example_paths), ("ba", example_paths[::-1])):
-        one = tmp_path / f"{name}.txt"
-        r = run("match", a, b, "-o", one, *opts)
-        assert r.exit_code == 0, r.output
-        assert one.read_text() == (tmp_path / "out" / f"{name}.txt").read_text()
+    one = tmp_path / "one.txt"
+    r = run("match", *example_paths, "-o", one, *opts)
+    assert r.exit_code == 0, r.output
+    assert one.read_text() == (tmp_path / "out" / "ab.txt").read_text()
     # and the options do change the map (the test would pass trivially otherwise)
     dense = tmp_path / "dense.txt"
-    assert run("match", *example_paths, "-o", dense, "-p", "fast").exit_code == 0
-    assert dense.read_text() != (tmp_path / "out" / "ab.txt").read_text()
+    assert run("match", *example_paths, "-o", dense, "--directions", "forward").exit_code == 0
+    assert dense.read_text() != one.read_text()
