@@ -16,7 +16,7 @@ import numpy as np
 
 log = logging.getLogger("sfop")
 
-FORMAT = "sfop-shape-v4"
+FORMAT = "sfop-shape-v5"  # v5: small components left out of the working mesh
 
 
 def shape_key(V, F, k, n_energies, laplacian="auto"):

@@ -2,8 +2,9 @@
 
 import numpy as np
 
+from .constants import COMPONENT_KEEP
 from .geometry import edge_table, face_areas, n_components, pair_components, prescale
-from .repair import repeats_vertex, weld_classes
+from .repair import component_area_shares, repeats_vertex, weld_classes
 
 
 def mesh_report(V, F):
@@ -74,9 +75,12 @@ def mesh_report(V, F):
         fans = np.unique(np.c_[vert_of_corner, comp], axis=0)[:, 0]
         r["non_manifold_vertices"] = int((np.bincount(fans, minlength=n) > 1).sum())
         r["components"] = int(n_components(good, n) - (~used).sum())
+        shares = sorted(component_area_shares(Vs, good, n)[1], reverse=True)
+        r["component_area_shares"] = [round(float(x), 6) for x in shares]
         r["euler_characteristic"] = int(used.sum() - len(edges) + len(good))
     else:
         r.update(
+            component_area_shares=[],
             edges=0,
             boundary_edges=0,
             non_manifold_edges=0,
@@ -107,6 +111,13 @@ def mesh_report(V, F):
     ):
         if r[key]:
             repairs.append(f"{r[key]} {what}")
+    shares = np.asarray(r["component_area_shares"])
+    small = shares < COMPONENT_KEEP * shares.max() if len(shares) else shares.astype(bool)
+    if small.any():
+        repairs.append(
+            f"{int(small.sum())} small connected components ({100 * shares[small].sum():.3f}% of the area) "
+            "left out of the matching (their vertices take the map of their nearest matched vertex)"
+        )
     warnings = []
     touching = r["duplicated_vertices"] - r["welded_vertices"]
     if touching:
@@ -122,7 +133,9 @@ def mesh_report(V, F):
         if r[key]:
             warnings.append(f"{r[key]} {what}")
     if r["components"] > 1:
-        warnings.append(f"{r['components']} connected components")
+        warnings.append(
+            f"{r['components']} connected components (the largest {100 * shares[0]:.2f}% of the area)"
+        )
     r["repairs"] = repairs
     r["problems"], r["warnings"] = problems, warnings
     r["fit"] = not problems

@@ -11,6 +11,10 @@ initial map that a schedule may override (its ``init`` block) are in
 DEFAULT_K = 200  # eigenpairs per shape: the default schedule refines up to size 200
 N_ENERGIES = 100  # WKS energies (the usual choice of the WKS and pyFM codes)
 
+# --- mesh repair ----------------------------------------------------------------------
+COMPONENT_KEEP = 0.1  # match on the components with at least this share of the largest one's
+#                       area; marching-cubes crumbs (FAUST_remeshed/mc) are below 0.03% of it
+
 # --- sampled refinement -------------------------------------------------------------
 SAMPLE_THRESHOLD = 10000  # above this many vertices refine on samples: a 20K pair took 25 s dense
 #                           (error 1.07) and 2.8 s on 5,000 samples (1.05), scale benchmark

@@ -98,6 +98,14 @@ def pair_components(n, pairs):
     return connected_components(g, directed=False)[1]
 
 
+def component_labels(F, n):
+    """(n,) connected-component label of each vertex of the vertex graph of faces ``F``."""
+    i = F[:, [0, 1, 2]].ravel()
+    j = F[:, [1, 2, 0]].ravel()
+    adj = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    return connected_components(adj, directed=False)[1]
+
+
 def n_components(F, n):
     """Number of connected components of the vertex graph of faces ``F`` over ``n`` vertices
     (a vertex no face uses counts as a component of its own)."""

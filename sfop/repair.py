@@ -14,8 +14,9 @@ import logging
 
 import numpy as np
 
+from .constants import COMPONENT_KEEP
 from .errors import MeshError
-from .geometry import edge_table, n_components, pair_components
+from .geometry import component_labels, edge_table, face_areas, n_components, pair_components, prescale
 
 log = logging.getLogger("sfop")
 
@@ -98,6 +99,30 @@ def weld_classes(V, F):
     return first[label]
 
 
+def component_area_shares(V, F, n):
+    """(labels (m,) per face, shares (c,)): each face's connected component and each
+    component's share of the total area (scale-free: on the prescaled mesh)."""
+    label = component_labels(F, n)[F[:, 0]]
+    _, label = np.unique(label, return_inverse=True)
+    areas = np.bincount(label, weights=face_areas(prescale(V)[0], F))
+    total = areas.sum()
+    return label, areas / total if total > 0 else np.full(len(areas), 1.0 / len(areas))
+
+
+def _main_components(V, F, n, notes, keep=COMPONENT_KEEP):
+    """F without the faces of components smaller than ``keep`` times the largest one's area."""
+    label, share = component_area_shares(V, F, n)
+    big = share >= keep * share.max()
+    if big.all():
+        return F
+    lost = np.setdiff1d(F[~big[label]].ravel(), F[big[label]].ravel())
+    notes.append(
+        f"matched on {int(big.sum())} of {len(share)} connected components ({100 * share[big].sum():.2f}% "
+        f"of the area); the {len(lost)} vertices of the others take the map of their nearest matched vertex"
+    )
+    return F[big[label]]
+
+
 def repair_mesh(V, F, name="mesh", weld=True):
     """Working copy of (V, F) fit for a Laplacian, and its :class:`Repair` record.
 
@@ -105,7 +130,10 @@ def repair_mesh(V, F, name="mesh", weld=True):
     share an edge or both lie on a boundary (``weld``, see :func:`weld_classes`),
     faces that repeat a vertex dropped, faces listed twice (either orientation)
     kept once, unreferenced vertices left out of the working mesh (they take the
-    map of the nearest working vertex). Geometric degeneracy (zero-area faces
+    map of the nearest working vertex), and so are the vertices of connected
+    components smaller than :data:`sfop.constants.COMPONENT_KEEP` times the largest
+    one's area (crumbs of marching cubes or scans: each would add a zero eigenvalue
+    and eigenfunctions that live on it). Geometric degeneracy (zero-area faces
     with distinct vertices) is left to the robust Laplacian.
 
     V : (n, 3) float array. F : (m, 3) int array, indices in range.
@@ -139,6 +167,9 @@ def repair_mesh(V, F, name="mesh", weld=True):
     n_unused = int((~used[rep]).sum())
     if n_unused:
         notes.append(f"{n_unused} unreferenced vertices take the map of their nearest neighbour")
+    Fw = _main_components(V, Fw, n, notes)
+    used = np.zeros(n, dtype=bool)
+    used[Fw.ravel()] = True
     n_comp = n_components(Fw, n) - int((~used).sum())  # unused vertices are not components
     if n_comp > 1:
         log.warning("%s: mesh has %d connected components; matching them together", name, n_comp)

@@ -73,3 +73,32 @@ def test_touching_surfaces_are_not_welded():
     r = mesh_report(V, F)
     assert r["duplicated_vertices"] == 1 and r["welded_vertices"] == 0 and r["repairs"] == []
     assert "1 coincident interior vertices (touching surfaces, kept apart)" in r["warnings"]
+
+
+def test_small_components_are_left_out_and_mapped_through_their_nearest_vertex():
+    """A body with two crumbs (as marching cubes leaves them): matched on the body alone,
+    the crumbs' vertices take the map of their nearest body vertex, and no vertex of a
+    is sent onto b's crumbs."""
+    import sfop
+    from sfop.geometry import icosphere
+    from sfop.spectrum import spectrum
+
+    V, F = icosphere(3)
+    V = V * [1.0, 0.8, 1.3] + 0.2 * V[:, [0]] ** 2
+    crumbs = [0.03 * V + [1.2, 0, 0], 0.02 * V + [0, 0, -1.5]]
+    Va = np.vstack([V, *crumbs])
+    Fa = np.vstack([F, F + len(V), F + 2 * len(V)])
+    Vw, Fw, rep = repair_mesh(Va, Fa, "a")
+    assert len(Vw) == len(V) and rep.notes[0].startswith("matched on 1 of 3 connected components")
+    assert np.array_equal(rep.original, np.arange(len(V)))
+    # one zero eigenvalue: the crumbs no longer carry constant eigenfunctions of their own
+    ev = spectrum(Vw, Fw, k=5).evals
+    assert ev[0] < 1e-8 < ev[1]
+    perm = np.random.default_rng(2).permutation(len(Va))
+    inv = np.argsort(perm)
+    res = sfop.match((Va, Fa), (Va[perm], inv[Fa]), "meyer", k=60)
+    body = inv[: len(V)]
+    assert np.isin(res.p2p, body).all()  # never onto b's crumbs
+    assert (res.p2p[: len(V)] == body).mean() > 0.95
+    lost = np.arange(len(V), len(Va))
+    np.testing.assert_array_equal(res.p2p[lost], res.p2p[rep.nearest[lost]])
