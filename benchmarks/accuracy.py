@@ -56,9 +56,16 @@ def dataset(data, name):
     return os.path.join(root, "off"), os.path.join(root, "corres"), pairs
 
 
+_LAPLACIAN = {"kind": "auto"}
+
+
+def _set_laplacian(kind):
+    _LAPLACIAN["kind"] = kind
+
+
 def _shape(off, name):
     if name not in _SHAPES:
-        _SHAPES[name] = sfop.prepare(os.path.join(off, name + ".off"))
+        _SHAPES[name] = sfop.prepare(os.path.join(off, name + ".off"), laplacian=_LAPLACIAN["kind"])
     return _SHAPES[name]
 
 
@@ -99,11 +106,13 @@ def main():
         "--same-init", action="store_true", help="presets after the first refine the first one's start map"
     )
     ap.add_argument("--per-pair", default=None, help="also write one JSON line per pair to this file")
+    ap.add_argument("--laplacian", default="auto", help="every shape's operator (sfop match --laplacian)")
     args = ap.parse_args()
     from multiprocessing import Pool
 
     print(
-        f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}"
+        f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}, "
+        f"laplacian {args.laplacian}"
         + (f", same init: presets after {args.presets[0]} refine its start map" if args.same_init else "")
     )
     print("| dataset | preset | pairs | mean | median | pairs > 10 | s / pair |")
@@ -119,7 +128,7 @@ def main():
             n: sfop.read_ground_truth(os.path.join(corres, n + ".vts"))[:, 0]
             for n in {x for p in pairs for x in p}
         }
-        with Pool(args.jobs) as pool:
+        with Pool(args.jobs, initializer=_set_laplacian, initargs=(args.laplacian,)) as pool:
             dist = {
                 b: (u, D)
                 for b, u, D in pool.imap_unordered(

@@ -56,11 +56,11 @@ def ground_truth(data, policy, p, q):
 
 
 def run_pair(job):
-    data, policy, p, q, preset = job
+    data, policy, p, q, preset, laplacian = job
     src = os.path.join(data, "FAUST_remeshed", policy, f"tr_reg_{policy}_{p}.ply")
     tgt = os.path.join(data, "FAUST_r", "off", f"tr_reg_{q}.off")
     t = time.perf_counter()
-    res = sfop.match(src, tgt, preset)
+    res = sfop.match(src, tgt, preset, laplacian=laplacian)
     sec = time.perf_counter() - t
     ia, ib = ground_truth(data, policy, p, q)
     Vb, Fb = sfop.read_mesh(tgt)
@@ -76,13 +76,19 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--preset", default="default")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument(
+        "--laplacian", default="auto", help="operator of both shapes (see sfop match --laplacian)"
+    )
     args = ap.parse_args()
     jobs = [
-        (args.data, pol, p, q, args.preset)
+        (args.data, pol, p, q, args.preset, args.laplacian)
         for pol in args.policies
         for p, q in pairs_for(pol, args.pairs, args.seed)
     ]
-    print(f"# {time.strftime('%Y-%m-%d')}, preset {args.preset}, seed {args.seed}, {len(jobs)} pairs")
+    print(
+        f"# {time.strftime('%Y-%m-%d')}, preset {args.preset}, laplacian {args.laplacian}, seed {args.seed}, "
+        f"{len(jobs)} pairs"
+    )
     print("| policy | source -> target | vertices | error | s |")
     print("|---|---|---|---|---|")
     if args.jobs > 1:

@@ -80,8 +80,10 @@ _cache_option = click.option(
     help="Folder of cached spectra (see `sfop prepare`); also $SFOP_CACHE.",
 )  # fmt: skip
 _laplacian_option = click.option(
-    "--laplacian", type=click.Choice(["auto", "cotan", "robust"]), default="auto", show_default=True,
-    help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid.",
+    "--laplacian", type=click.Choice(["auto", "cotan", "robust", "delaunay"]), default="auto",
+    show_default=True,
+    help="auto: cotangent, or the robust (mollified intrinsic) Laplacian where it is not valid; "
+         "delaunay: intrinsic Delaunay (needs pip install 'sfop[robust]').",
 )  # fmt: skip
 _one_based_option = click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
 

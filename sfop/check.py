@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from .constants import COMPONENT_KEEP
+from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
 from .geometry import edge_table, face_areas, n_components, pair_components, prescale
 from .repair import component_area_shares, repeats_vertex, weld_classes
 
@@ -132,6 +132,17 @@ def mesh_report(V, F):
     ):
         if r[key]:
             warnings.append(f"{r[key]} {what}")
+    r["negative_cotangent_weights"] = 0.0
+    if not problems and len(good):
+        from .spectrum import laplacian, negative_weight_share
+
+        W, _ = laplacian(Vs, good[~tiny[~repeat]] if (~tiny[~repeat]).any() else good, "cotan")
+        r["negative_cotangent_weights"] = round(negative_weight_share(W), 6)
+        if r["negative_cotangent_weights"] > NEGATIVE_WEIGHTS_NOTE:
+            warnings.append(
+                f"{100 * r['negative_cotangent_weights']:.1f}% of the cotangent weights are negative "
+                "(anisotropic triangles; try --laplacian delaunay)"
+            )
     if r["components"] > 1:
         warnings.append(
             f"{r['components']} connected components (the largest {100 * shares[0]:.2f}% of the area)"

@@ -15,6 +15,10 @@ N_ENERGIES = 100  # WKS energies (the usual choice of the WKS and pyFM codes)
 COMPONENT_KEEP = 0.1  # match on the components with at least this share of the largest one's
 #                       area; marching-cubes crumbs (FAUST_remeshed/mc) are below 0.03% of it
 
+NEGATIVE_WEIGHTS_NOTE = 0.05  # sfop check notes a mesh with more negative cotangent weights than
+#                              this: FAUST_r 0.04-0.17%, FAUST_remeshed iso/mc/dense 1-3.6%,
+#                              qes and TOSCA_r 15-19%
+
 # --- sampled refinement -------------------------------------------------------------
 SAMPLE_THRESHOLD = 10000  # above this many vertices refine on samples: a 20K pair took 25 s dense
 #                           (error 1.07) and 2.8 s on 5,000 samples (1.05), scale benchmark

@@ -49,7 +49,7 @@ class Spectrum:
         return self.evals.shape[0]
 
 
-LAPLACIANS = ("auto", "cotan", "robust")
+LAPLACIANS = ("auto", "cotan", "robust", "delaunay")
 
 
 def laplacian(V, F, kind="cotan"):
@@ -61,6 +61,9 @@ def laplacian(V, F, kind="cotan"):
         delta that makes each triangle strictly satisfy the triangle inequality
         by 1e-4 of the mean edge, so zero-area and needle faces get finite weights
         and positive areas. Same vertices, same order.
+        Or "delaunay": the intrinsic Delaunay Laplacian of the tufted cover (Sharp &
+        Crane 2020, the ``robust-laplacian`` package, ``pip install 'sfop[robust]'``):
+        non-negative edge weights on any triangulation, non-manifold meshes included.
     """
     import igl
 
@@ -76,9 +79,25 @@ def laplacian(V, F, kind="cotan"):
         l = np.ascontiguousarray(l + delta)
         W = -igl.cotmatrix_intrinsic(l, F)
         A = igl.massmatrix_intrinsic(l, F, igl.MASSMATRIX_TYPE_BARYCENTRIC).diagonal()
+    elif kind == "delaunay":
+        try:
+            import robust_laplacian
+        except ImportError:
+            raise InputError(
+                "laplacian 'delaunay' needs robust-laplacian: pip install 'sfop[robust]'"
+            ) from None
+        W, M = robust_laplacian.mesh_laplacian(V, F)
+        A = M.diagonal()
     else:
-        raise InputError(f"laplacian must be 'cotan' or 'robust', got {kind!r}")
+        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS[1:])}, got {kind!r}")
     return sp.csc_matrix(W), np.asarray(A, dtype=np.float64)
+
+
+def negative_weight_share(W):
+    """Share of the edges of stiffness ``W`` whose weight is negative (a positive
+    off-diagonal entry): obtuse, anisotropic triangles; 0 for an intrinsic Delaunay operator."""
+    C = sp.triu(W, k=1).tocoo()
+    return float((C.data > 0).mean()) if C.nnz else 0.0
 
 
 def _valid(W, A):

@@ -80,3 +80,26 @@ def test_spectrum_is_the_same_on_every_run():
     V = V * np.array([1.0, 0.8, 1.3])
     s1, s2 = spectrum(V, F, k=30), spectrum(V, F, k=30)
     np.testing.assert_array_equal(s1.evecs, s2.evecs)
+
+
+def test_intrinsic_delaunay_operator():
+    """On a Delaunay mesh it is the cotangent stiffness; on a stretched mesh, whose
+    cotangent weights go negative, it has none, and it stays a Laplacian (PSD, rows sum to 0)."""
+    pytest.importorskip("robust_laplacian")
+    from sfop.geometry import icosphere, unit_area
+
+    V, F = icosphere(3)
+    Wc, _ = laplacian(unit_area(V, F)[0], F, "cotan")
+    Wd, Ad = laplacian(unit_area(V, F)[0], F, "delaunay")
+    assert abs(Wc - Wd).max() < 1e-12 and Ad.sum() == pytest.approx(1.0)
+    Vs = unit_area(V * [1.0, 1.0, 6.0], F)[0]
+    for kind, n_negative in (("cotan", lambda n: n > 500), ("delaunay", lambda n: n == 0)):
+        W, A = laplacian(Vs, F, kind)
+        C = W.tocoo()
+        off = C.row != C.col
+        assert n_negative(int((C.data[off] > 1e-12).sum())), (
+            kind
+        )  # W = -cot: a positive entry is a negative weight
+        np.testing.assert_allclose(W @ np.ones(len(V)), 0, atol=1e-9)
+        assert (A > 0).all()
+    assert spectrum(Vs, F, k=6, laplacian_kind="delaunay").evals[1] > 0
