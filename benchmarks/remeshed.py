@@ -22,7 +22,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
-from sfop.evaluate import HeatGeodesics, geodesic_error  # noqa: E402
+from sfop.evaluate import geodesic_error  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, "..", "..", "shared", "data")
@@ -64,7 +64,7 @@ def run_pair(job):
     sec = time.perf_counter() - t
     ia, ib = ground_truth(data, policy, p, q)
     Vb, Fb = sfop.read_mesh(tgt)
-    err = 100 * geodesic_error(res.p2p, Vb, Fb, ia, ib, geo=HeatGeodesics(Vb, Fb)).mean
+    err = 100 * geodesic_error(res.p2p, Vb, Fb, ia, ib).mean
     return policy, p, q, len(res.p2p), err, sec
 
 

@@ -3,8 +3,9 @@
 import numpy as np
 
 from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
-from .geometry import edge_table, face_areas, n_components, pair_components, prescale
+from .geometry import component_labels, edge_table, face_areas, pair_components, prescale
 from .repair import component_area_shares, repeats_vertex, weld_classes
+from .spectrum import laplacian, negative_weight_share
 
 
 def mesh_report(V, F):
@@ -74,8 +75,9 @@ def mesh_report(V, F):
         vert_of_corner = np.concatenate([good[:, 0], good[:, 1], good[:, 2]])
         fans = np.unique(np.c_[vert_of_corner, comp], axis=0)[:, 0]
         r["non_manifold_vertices"] = int((np.bincount(fans, minlength=n) > 1).sum())
-        r["components"] = int(n_components(good, n) - (~used).sum())
-        shares = sorted(component_area_shares(Vs, good, n)[1], reverse=True)
+        labels = component_labels(good, n)
+        r["components"] = int(len(np.unique(labels)) - (~used).sum())  # unused vertices are not components
+        shares = sorted(component_area_shares(Vs, good, labels)[1], reverse=True)
         r["component_area_shares"] = [round(float(x), 6) for x in shares]
         r["euler_characteristic"] = int(used.sum() - len(edges) + len(good))
     else:
@@ -133,10 +135,8 @@ def mesh_report(V, F):
         if r[key]:
             warnings.append(f"{r[key]} {what}")
     r["negative_cotangent_weights"] = 0.0
-    if not problems and len(good):
-        from .spectrum import laplacian, negative_weight_share
-
-        W, _ = laplacian(Vs, good[~tiny[~repeat]] if (~tiny[~repeat]).any() else good, "cotan")
+    if not problems and len(good):  # a positive total area: some face is not degenerate
+        W, _ = laplacian(Vs, Fv[~(repeat | tiny)], "cotan")
         r["negative_cotangent_weights"] = round(negative_weight_share(W), 6)
         if r["negative_cotangent_weights"] > NEGATIVE_WEIGHTS_NOTE:
             warnings.append(

@@ -106,15 +106,6 @@ def component_labels(F, n):
     return connected_components(adj, directed=False)[1]
 
 
-def n_components(F, n):
-    """Number of connected components of the vertex graph of faces ``F`` over ``n`` vertices
-    (a vertex no face uses counts as a component of its own)."""
-    i = F[:, [0, 1, 2]].ravel()
-    j = F[:, [1, 2, 0]].ravel()
-    adj = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
-    return connected_components(adj, directed=False)[0]
-
-
 def icosphere(level):
     """Unit icosphere (V, F) with outward-oriented faces: 10 * 4**level + 2 vertices.
 

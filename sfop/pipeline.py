@@ -17,7 +17,7 @@ from .filters import get_schedule
 from .init import InitSettings, fmap_operators, initial_fmap, orientation_ratio, point_map, rank_initial_maps
 from .refine import refine
 from .shape import Shape, load_mesh, prepare_arrays
-from .spectrum import LAPLACIANS
+from .spectrum import check_laplacian
 from .symmetry import map_stretch, unflip
 
 log = logging.getLogger("sfop")
@@ -241,8 +241,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     timings = Timings()
     schedule = get_schedule(filters)
     settings = InitSettings.from_blocks(schedule.init, init)
-    if laplacian not in LAPLACIANS:
-        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian!r}")
+    check_laplacian(laplacian)
     _samples_count(samples, 0, 0)  # checked now, counted once the working meshes are known
     if k is not None and (not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 2):
         raise InputError(f"k must be an integer >= 2, got {k!r}")

@@ -16,7 +16,7 @@ import numpy as np
 
 from .constants import COMPONENT_KEEP
 from .errors import MeshError
-from .geometry import component_labels, edge_table, face_areas, n_components, pair_components, prescale
+from .geometry import component_labels, edge_table, face_areas, pair_components, prescale
 
 log = logging.getLogger("sfop")
 
@@ -99,28 +99,29 @@ def weld_classes(V, F):
     return first[label]
 
 
-def component_area_shares(V, F, n):
+def component_area_shares(V, F, labels):
     """(labels (m,) per face, shares (c,)): each face's connected component and each
-    component's share of the total area (scale-free: on the prescaled mesh)."""
-    label = component_labels(F, n)[F[:, 0]]
-    _, label = np.unique(label, return_inverse=True)
+    component's share of the total area (scale-free: on the prescaled mesh), from the
+    vertex labels of :func:`sfop.geometry.component_labels`."""
+    _, label = np.unique(labels[F[:, 0]], return_inverse=True)
     areas = np.bincount(label, weights=face_areas(prescale(V)[0], F))
     total = areas.sum()
     return label, areas / total if total > 0 else np.full(len(areas), 1.0 / len(areas))
 
 
 def _main_components(V, F, n, notes, keep=COMPONENT_KEEP):
-    """F without the faces of components smaller than ``keep`` times the largest one's area."""
-    label, share = component_area_shares(V, F, n)
+    """``(F', c)``: F without the faces of components smaller than ``keep`` times the
+    largest one's area, and the number of components F' has."""
+    label, share = component_area_shares(V, F, component_labels(F, n))
     big = share >= keep * share.max()
     if big.all():
-        return F
+        return F, len(share)
     lost = np.setdiff1d(F[~big[label]].ravel(), F[big[label]].ravel())
     notes.append(
         f"matched on {int(big.sum())} of {len(share)} connected components ({100 * share[big].sum():.2f}% "
         f"of the area); the {len(lost)} vertices of the others take the map of their nearest matched vertex"
     )
-    return F[big[label]]
+    return F[big[label]], int(big.sum())
 
 
 def repair_mesh(V, F, name="mesh", weld=True):
@@ -167,10 +168,11 @@ def repair_mesh(V, F, name="mesh", weld=True):
     n_unused = int((~used[rep]).sum())
     if n_unused:
         notes.append(f"{n_unused} unreferenced vertices take the map of their nearest neighbour")
-    Fw = _main_components(V, Fw, n, notes)
-    used = np.zeros(n, dtype=bool)
-    used[Fw.ravel()] = True
-    n_comp = n_components(Fw, n) - int((~used).sum())  # unused vertices are not components
+    m_before = len(Fw)
+    Fw, n_comp = _main_components(V, Fw, n, notes)
+    if len(Fw) < m_before:  # the vertices of the components left out are no longer used
+        used = np.zeros(n, dtype=bool)
+        used[Fw.ravel()] = True
     if n_comp > 1:
         log.warning("%s: mesh has %d connected components; matching them together", name, n_comp)
     if not notes:

@@ -20,7 +20,7 @@ from .errors import InputError
 from .init import InitSettings, Operators, fmap_operators
 from .repair import Repair, identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
-from .spectrum import LAPLACIANS, Spectrum, spectrum
+from .spectrum import Spectrum, check_laplacian, spectrum
 
 log = logging.getLogger("sfop")
 
@@ -155,8 +155,7 @@ def prepare(mesh, k=None, n_energies=N_ENERGIES, name=None, k_default=DEFAULT_K,
     """
     if isinstance(mesh, Shape):
         return mesh
-    if laplacian not in LAPLACIANS:
-        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian!r}")
+    check_laplacian(laplacian)
     V, F, name = load_mesh(mesh, name)
     return prepare_arrays(V, F, name, k, n_energies, k_default, k_min, cache_dir, laplacian)
 

@@ -52,6 +52,12 @@ class Spectrum:
 LAPLACIANS = ("auto", "cotan", "robust", "delaunay")
 
 
+def check_laplacian(kind):
+    """Raise ``InputError`` unless ``kind`` is one of :data:`LAPLACIANS`."""
+    if kind not in LAPLACIANS:
+        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {kind!r}")
+
+
 def laplacian(V, F, kind="cotan"):
     """Stiffness ``W`` (n, n, PSD, csc) and lumped mass ``A`` (n,) of (V, F).
 
@@ -135,8 +141,7 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
         raise InputError(
             f"{name}: mesh too small for k={k}: it has {n} vertices (k must be below the vertex count)"
         )
-    if laplacian_kind not in LAPLACIANS:
-        raise InputError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {laplacian_kind!r}")
+    check_laplacian(laplacian_kind)
     Vn, s = unit_area(V, F)
     kind = "cotan" if laplacian_kind == "auto" else laplacian_kind
     W, A = laplacian(Vn, F, kind)
