@@ -190,9 +190,13 @@ def match_cmd(
 ):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
+    Either may be a point cloud (a PLY without faces, or XYZ: "x y z [nx ny nz]" per
+    line), matched with the point-cloud Laplacian (pip install 'sfop[robust]').
+
     \b
     Examples:
       sfop match examples/a.off examples/b.off -o map.txt
+      sfop match scan_points.ply template.off -o map.txt
       sfop match a.ply b.ply -o map.txt --preset meyer -k 128 --fmap C.txt -v
       sfop match a.off b.off -o map.txt --filters my_bank.json --one-based
     """
@@ -327,8 +331,8 @@ def eval_cmd(
         raise click.UsageError("give either --gt or --gt-a/--gt-b, not both")
     if not gt_pairs and not (gt_a and gt_b):
         raise click.UsageError("ground truth needed: --gt PAIRS or both --gt-a and --gt-b")
-    Va, _ = sfop.read_mesh(source)
-    Vb, Fb = sfop.read_mesh(target)
+    Va = sfop.io.read_surface(source)[0]  # the source may be a point cloud
+    Vb, Fb = sfop.read_mesh(target)  # geodesics need the target's triangles
     maps = [sfop.read_map(f, len(Va), len(Vb), one_based=one_based) for f in map_files]
     if plot_out:
         _check_output(plot_out, force)
@@ -516,7 +520,7 @@ def batch_cmd(
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @_user_errors
 def check_cmd(mesh, as_json):
-    """Report a mesh's counts and defects; exit 0 if it is fit for matching, else 1.
+    """Report a mesh's (or point cloud's) counts and defects; exit 0 if it is fit for matching, else 1.
 
     \b
     Examples:
@@ -524,8 +528,19 @@ def check_cmd(mesh, as_json):
       sfop check scan.off --json
     """
     import sfop
-    from sfop.check import mesh_report
+    from sfop.check import cloud_report, mesh_report
 
+    if sfop.io.is_point_cloud(mesh):
+        r = cloud_report(*sfop.io.read_point_cloud(mesh, validate=False))
+        if as_json:
+            click.echo(json.dumps(r, indent=1))
+        else:
+            normals = "normals from the file" if r["normals"] else "no normals (estimated when matched)"
+            click.echo(f"{mesh}: point cloud, {r['points']} points, {normals}, "
+                       f"repeated points {r['repeated_points']}")  # fmt: skip
+            verdict = "fit for matching" if r["fit"] else "NOT fit for matching: " + "; ".join(r["problems"])
+            click.echo(f"  {verdict}")
+        sys.exit(0 if r["fit"] else 1)
     V, F = sfop.read_mesh(mesh, validate=False)
     r = mesh_report(V, F)
     if as_json:

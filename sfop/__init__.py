@@ -13,7 +13,7 @@ its own, for those who compose the steps themselves::
 from .errors import FilterBankError, InputError, MeshError, SpectrumError
 from .evaluate import geodesic_error
 from .filters import Schedule, get_schedule, load_preset, load_schedule, preset_names
-from .io import read_ground_truth, read_map, read_mesh, write_map
+from .io import read_ground_truth, read_map, read_mesh, read_point_cloud, write_map
 from .pipeline import MatchResult, match
 from .shape import Shape, prepare
 
@@ -35,6 +35,7 @@ __all__ = [
     "read_ground_truth",
     "read_map",
     "read_mesh",
+    "read_point_cloud",
     "write_map",
 ]
 

@@ -111,15 +111,15 @@ def _init_worker(options):
 def _prepared(paths):
     """The prepared shapes of ``paths``, memoised per worker; every mesh not yet
     prepared is read and checked before any spectrum is computed."""
-    from .shape import load_mesh, prepare_arrays
+    from .shape import load_surface, prepare_arrays
 
     shapes = _WORKER["shapes"]
-    meshes = {p: load_mesh(p) for p in dict.fromkeys(paths) if p not in shapes}
+    meshes = {p: load_surface(p) for p in dict.fromkeys(paths) if p not in shapes}
     opts, (k_default, k_min) = _WORKER["options"], _WORKER["sizes"]
     for path, mesh in meshes.items():
         if len(shapes) >= 32:
             shapes.pop(next(iter(shapes)))
-        shapes[path] = prepare_arrays(*mesh, k=opts.k, k_default=k_default, k_min=k_min,
+        shapes[path] = prepare_arrays(mesh, k=opts.k, k_default=k_default, k_min=k_min,
                                       cache_dir=_WORKER["cache_dir"], laplacian=opts.laplacian)  # fmt: skip
     return [shapes[p] for p in paths]
 

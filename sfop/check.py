@@ -151,3 +151,28 @@ def mesh_report(V, F):
     r["problems"], r["warnings"] = problems, warnings
     r["fit"] = not problems
     return r
+
+
+def cloud_report(V, N=None):
+    """The :func:`mesh_report` of a point cloud: points, normals, repeats, problems, fit.
+
+    V (n, 3), N (n, 3) or None, as read (not validated).
+    """
+    from .cloud import validate_cloud
+    from .errors import MeshError
+
+    V = np.asarray(V, dtype=np.float64)
+    r = {"points": len(V), "normals": N is not None}
+    finite = np.isfinite(V).all(axis=1)
+    r["repeated_points"] = int(finite.sum() - len(np.unique(V[finite], axis=0)))
+    r["problems"] = []
+    try:
+        validate_cloud(V, N, name="cloud")
+    except MeshError as exc:
+        r["problems"].append(str(exc).split(": ", 1)[1])
+    try:
+        import robust_laplacian  # noqa: F401
+    except ImportError:
+        r["problems"].append("point clouds need robust-laplacian: pip install 'sfop[robust]'")
+    r["fit"] = not r["problems"]
+    return r

@@ -54,3 +54,8 @@ FLIP_ROUNDS = 2  # corrections in a row at most (a second mirrored part may be l
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
 BIDIR_STRETCH = 1.13  # directions "auto": also match b -> a when a -> b's stretch is above
 #                       this (FAUST_r: correct maps 1.0-1.1, torn ones above)
+
+# --- point clouds (sfop.cloud) ------------------------------------------------------
+CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none
+CLOUD_FAN = 8  # neighbours joined into the tangent fan around each point (about one ring
+#                and a half of a uniform sampling, so that every direction is covered)

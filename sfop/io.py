@@ -21,6 +21,7 @@ from .geometry import face_areas, prescale
 log = logging.getLogger("sfop")
 
 MESH_EXTENSIONS = (".off", ".obj", ".ply", ".stl")
+CLOUD_EXTENSIONS = (".ply", ".xyz")  # a PLY without faces is a point cloud
 
 
 def read_mesh(path, validate=True):
@@ -62,6 +63,8 @@ def read_mesh(path, validate=True):
                 pass
     except OSError as exc:
         raise MeshError(f"{path}: cannot read file ({exc.strerror})") from None
+    if ext == ".ply" and _ply_has_no_faces(path):
+        raise MeshError(f"{path}: no faces (a point cloud); this needs a triangle mesh")
     if ext == ".off":
         V, faces = _parse_off(raw, path)
     elif ext == ".obj":
@@ -72,6 +75,112 @@ def read_mesh(path, validate=True):
     if validate:
         validate_mesh(V, F, name=path)
     return V, F
+
+
+def read_surface(path):
+    """Read a mesh or a point cloud: ``(V, F, N)``.
+
+    A mesh (OFF, OBJ, PLY with faces, STL): as :func:`read_mesh`, N None. A point
+    cloud (a PLY without faces, or XYZ): F None, N the (n, 3) normals where the file
+    has them (PLY ``nx ny nz``, XYZ columns 4-6), else None. Validated either way.
+    """
+    if is_point_cloud(path):
+        V, N = read_point_cloud(path)
+        return V, None, N
+    V, F = read_mesh(path)
+    return V, F, None
+
+
+def is_point_cloud(path):
+    """True for an XYZ file or a PLY file whose header declares no faces."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    return ext == ".xyz" or (ext == ".ply" and os.path.isfile(path) and _ply_has_no_faces(path))
+
+
+def _ply_has_no_faces(path):
+    """True when the PLY header declares no face element (or zero faces)."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return False  # let the mesh reader report it
+    for line in head[:end].decode("latin-1").splitlines():
+        tok = line.split()
+        if len(tok) >= 3 and tok[0] == "element" and tok[1] == "face":
+            return tok[2] == "0"
+    return True
+
+
+def read_point_cloud(path, validate=True):
+    """Read a point cloud from a PLY without faces or an XYZ text file.
+
+    Returns ``V`` (n, 3) float64 in file order and ``N`` (n, 3) float64 normals
+    (PLY properties ``nx ny nz``; XYZ lines of 6 numbers) or None. Raises
+    ``MeshError`` with the file (and line) and the problem; validated by
+    :func:`sfop.cloud.validate_cloud` unless ``validate`` is False.
+    """
+    from .cloud import validate_cloud
+
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in CLOUD_EXTENSIONS:
+        raise MeshError(f"{path}: unknown point-cloud extension '{ext or '(none)'}'; "
+                        f"expected one of {', '.join(CLOUD_EXTENSIONS)}")  # fmt: skip
+    if not os.path.exists(path):
+        raise MeshError(f"{path}: no such file")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise MeshError(f"{path}: cannot read file ({exc.strerror})") from None
+    if ext == ".xyz":
+        V, N = _parse_xyz(raw, path)
+    else:
+        V, N = _ply_points(path)
+    if validate:
+        validate_cloud(V, N, name=path)
+    return V, N
+
+
+def _parse_xyz(raw, path):
+    rows, width = [], None
+    for no, tokens in _content_lines(_decode(raw, path)):
+        if len(tokens) not in (3, 6) or (width is not None and len(tokens) != width):
+            want = {None: "3 or 6 numbers (x y z [nx ny nz])", 3: "3 numbers (x y z) like the first line",
+                    6: "6 numbers (x y z nx ny nz) like the first line"}[width]  # fmt: skip
+            raise MeshError(f"{path}, line {no}: expected {want}, got {len(tokens)}")
+        width = len(tokens)
+        try:
+            rows.append([float(t) for t in tokens])
+        except ValueError:
+            raise MeshError(f"{path}, line {no}: expected numbers, got '{' '.join(tokens)[:40]}'") from None
+    if not rows:
+        raise MeshError(f"{path}: empty file")
+    P = np.asarray(rows, dtype=np.float64)
+    return P[:, :3], (P[:, 3:] if width == 6 else None)
+
+
+def _ply_points(path):
+    try:
+        import trimesh
+
+        cloud = trimesh.load(path, process=False)
+    except Exception as exc:  # trimesh raises many types for malformed files
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise MeshError(f"{path}: cannot parse .ply file ({msg[:120]})") from None
+    V = np.asarray(getattr(cloud, "vertices", np.zeros((0, 3))), dtype=np.float64).reshape(-1, 3)
+    if not len(V):
+        raise MeshError(f"{path}: no points")
+    raw = cloud.metadata.get("_ply_raw", {}).get("vertex", {}).get("data")
+    N = None
+    names = raw.keys() if isinstance(raw, dict) else getattr(getattr(raw, "dtype", None), "names", None) or ()
+    if all(c in names for c in ("nx", "ny", "nz")):  # binary PLY: a record array; ASCII: a dict
+        N = np.column_stack([np.ravel(raw[c]) for c in ("nx", "ny", "nz")]).astype(np.float64)
+    return V, N
 
 
 def _decode(raw, path):
@@ -250,6 +359,9 @@ def validate_mesh(V, F, name="mesh"):
     if F.ndim != 2 or F.shape[1] != 3:
         raise MeshError(f"{name}: faces must be an (m, 3) array of triangles, got shape {F.shape}")
     if len(V) == 0 or len(F) == 0:
+        if len(V) and not len(F):
+            raise MeshError(f"{name}: no faces, {len(V)} points only (a point cloud); this needs a "
+                            "triangle mesh")  # fmt: skip
         raise MeshError(f"{name}: empty mesh ({len(V)} vertices, {len(F)} faces)")
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():

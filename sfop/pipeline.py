@@ -16,7 +16,7 @@ from .errors import InputError
 from .filters import get_schedule
 from .init import InitSettings, fmap_operators, initial_fmap, orientation_ratio, point_map, rank_initial_maps
 from .refine import refine
-from .shape import Shape, load_mesh, prepare_arrays
+from .shape import Shape, load_surface, prepare_arrays
 from .spectrum import check_laplacian
 from .symmetry import map_stretch, unflip
 
@@ -246,8 +246,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     if k is not None and (not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 2):
         raise InputError(f"k must be an integer >= 2, got {k!r}")
     # read and check both meshes first: a bad second mesh fails before any spectrum
-    meshes = [m if isinstance(m, Shape) else load_mesh(m) for m in (a, b)]
-    n_input = [m.n_input if isinstance(m, Shape) else len(m[0]) for m in meshes]
+    meshes = [m if isinstance(m, Shape) else load_surface(m) for m in (a, b)]
+    n_input = [m.n_input for m in meshes]
     if p2p_init is not None:
         p2p_init = np.asarray(p2p_init)
         if (p2p_init.shape != (n_input[0],) or not np.issubdtype(p2p_init.dtype, np.number)
@@ -261,7 +261,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     for label, mesh in (("a", meshes[0]), ("b", meshes[1])):
         t = time.perf_counter()
         if not isinstance(mesh, Shape):
-            mesh = prepare_arrays(*mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir,
+            mesh = prepare_arrays(mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir,
                                   laplacian=laplacian)  # fmt: skip
         shapes.append(mesh)
         setattr(timings, f"spectrum_{label}", time.perf_counter() - t)

@@ -14,6 +14,7 @@ import os
 import numpy as np
 
 from . import cache, io
+from .cloud import cloud_spectrum, validate_cloud
 from .constants import DEFAULT_K, DEFAULT_SAMPLES, N_ENERGIES, PROBE_SAMPLES, SAMPLE_THRESHOLD
 from .descriptors import wks
 from .errors import InputError
@@ -116,30 +117,56 @@ class Shape:
         return shape
 
 
-def load_mesh(mesh, name=None):
-    """``(V, F, name)`` of a mesh given as a path or a ``(V, F)`` pair, read and validated.
+@dataclasses.dataclass
+class Surface:
+    """A mesh or a point cloud, read and validated: what :func:`prepare_arrays` takes.
 
-    V : (n, 3) float64, F : (m, 3) int64, as :func:`sfop.io.read_mesh` returns them.
-    Raises :class:`sfop.InputError` (one line) for anything else.
+    vertices : (n, 3) float64, in input order. faces : (m, 3) int64, or None for a
+    point cloud. normals : (n, 3) a point cloud's normals where given, else None.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = "mesh"
+    normals: np.ndarray = None
+
+    @property
+    def is_cloud(self):
+        return self.faces is None
+
+    @property
+    def n_input(self):
+        return len(self.vertices)
+
+
+def load_surface(mesh, name=None):
+    """A :class:`Surface` from a path, a ``(V, F)`` pair or a ``(V, None)`` point cloud.
+
+    Paths: meshes as :func:`sfop.io.read_mesh` reads them; a PLY without faces or an
+    XYZ file is a point cloud (:func:`sfop.io.read_point_cloud`). Raises
+    :class:`sfop.InputError` (one line) for anything else.
     """
     if isinstance(mesh, (str, os.PathLike)):
-        V, F = io.read_mesh(mesh)
-        return V, F, name or os.fspath(mesh)
+        V, F, N = io.read_surface(mesh)
+        return Surface(V, F, name or os.fspath(mesh), N)
     name = name or "mesh"
     if not isinstance(mesh, (tuple, list)) or len(mesh) != 2:
         what = f"an array of shape {mesh.shape}" if hasattr(mesh, "shape") else type(mesh).__name__
-        raise InputError(f"{name}: expected a mesh file path, a (V, F) pair of arrays or a "
-                         f"prepared Shape, got {what}")  # fmt: skip
+        raise InputError(f"{name}: expected a mesh file path, a (V, F) pair of arrays, a (V, None) "
+                         f"point cloud or a prepared Shape, got {what}")  # fmt: skip
     try:
         V = np.asarray(mesh[0], dtype=np.float64)
-        F = np.asarray(mesh[1])
+        F = None if mesh[1] is None else np.asarray(mesh[1])
     except (TypeError, ValueError):
         raise InputError(f"{name}: (V, F) must be numeric arrays") from None
+    if F is None:
+        validate_cloud(V, name=name)
+        return Surface(V, None, name)
     if F.size and not np.issubdtype(F.dtype, np.integer):
         if not (np.issubdtype(F.dtype, np.number) and np.isfinite(F).all() and (F % 1 == 0).all()):
             raise InputError(f"{name}: faces must hold integer vertex indices, got {F.dtype}")
     io.validate_mesh(V, F, name=name)
-    return V, F.astype(np.int64), name
+    return Surface(V, F.astype(np.int64), name)
 
 
 def prepare(mesh, k=None, n_energies=N_ENERGIES, name=None, k_default=DEFAULT_K, k_min=2,
@@ -156,25 +183,40 @@ def prepare(mesh, k=None, n_energies=N_ENERGIES, name=None, k_default=DEFAULT_K,
     if isinstance(mesh, Shape):
         return mesh
     check_laplacian(laplacian)
-    V, F, name = load_mesh(mesh, name)
-    return prepare_arrays(V, F, name, k, n_energies, k_default, k_min, cache_dir, laplacian)
+    return prepare_arrays(load_surface(mesh, name), k, n_energies, k_default, k_min, cache_dir,
+                          laplacian)  # fmt: skip
 
 
-def prepare_arrays(V, F, name, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
+def prepare_arrays(surface, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
                    cache_dir=None, laplacian="auto"):  # fmt: skip
-    """:func:`prepare` for a mesh already read and validated (:func:`load_mesh`)."""
-    Vw, Fw, rep = repair_mesh(V, F, name=name)
+    """:func:`prepare` for a :class:`Surface` already read and validated (:func:`load_surface`).
+
+    A point cloud is matched on its distinct points (repeated points share their
+    first copy's map) with the point-cloud Laplacian (:mod:`sfop.cloud`); the
+    ``laplacian`` option is for meshes.
+    """
+    V, F, name = surface.vertices, surface.faces, surface.name
+    if surface.is_cloud:
+        Vw, rep = _distinct_points(V, name)
+    else:
+        Vw, Fw, rep = repair_mesh(V, F, name=name)
     if k is None:
         k = max(min(k_default, len(Vw) - 1), k_min)
     key = None
     if cache_dir is not None:
-        key = cache.shape_key(V, F, k, n_energies, laplacian)
+        N = surface.normals if surface.normals is not None else np.zeros((0, 3))
+        key = cache.shape_key(V, N if surface.is_cloud else F, k, n_energies,
+                              "cloud" if surface.is_cloud else laplacian)  # fmt: skip
         hit = cache.load(cache_dir, key, Shape.from_arrays)
         if hit is not None:
             log.info("%s: spectrum from cache %s", name, key)
             hit.name = name
             return hit
-    spec = spectrum(Vw, Fw, k=k, name=name, laplacian_kind=laplacian)
+    if surface.is_cloud:
+        N = None if surface.normals is None else surface.normals[rep.original]
+        spec = cloud_spectrum(Vw, N, k=k, name=name)
+    else:
+        spec = spectrum(Vw, Fw, k=k, name=name, laplacian_kind=laplacian)
     n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else PROBE_SAMPLES
     shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies),
                   name=name, repair=rep, samples=farthest_point_sampling(spec.vertices, n_fps))  # fmt: skip
@@ -187,3 +229,16 @@ def prepare_arrays(V, F, name, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_
         except OSError as exc:
             log.warning("%s: cannot write cache entry in %s (%s)", name, cache_dir, exc.strerror)
     return shape
+
+
+def _distinct_points(V, name):
+    """(points, :class:`Repair`): a cloud's distinct points, each repeat mapped to its first copy."""
+    _, first, inverse = np.unique(V, axis=0, return_index=True, return_inverse=True)
+    if len(first) == len(V):
+        return V, identity_repair(len(V))
+    order = np.argsort(first)  # keep the input order of first copies
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    note = f"{len(V) - len(first)} repeated points share their first copy's map"
+    log.warning("%s: %s", name, note)
+    return V[first[order]], Repair(nearest=rank[inverse.reshape(-1)], original=first[order], notes=[note])

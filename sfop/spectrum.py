@@ -157,6 +157,19 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
             f"{name}: the {kind if laplacian_kind != 'auto' else 'robust'} "
             f"Laplacian is not finite or has zero-area vertices (degenerate faces?)"
         )
+    evals, evecs = eigenpairs(W, A, k, name)
+    return Spectrum(
+        vertices=Vn, faces=np.asarray(F, dtype=np.int64), evals=evals, evecs=evecs, mass=A, scale=s
+    )
+
+
+def eigenpairs(W, A, k, name="mesh"):
+    """The first k eigenpairs of ``W phi = lambda A phi`` by shift-invert Lanczos.
+
+    W (n, n) sparse PSD stiffness, A (n,) positive lumped mass. Returns evals (k,)
+    ascending and >= 0, evecs (n, k) A-orthonormal.
+    """
+    n = W.shape[0]
     M = sp.diags(A).tocsc()
     try:
         # a fixed start vector: ARPACK's own is random, which makes the basis of a
@@ -175,6 +188,4 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
     norms = np.sqrt(np.einsum("ij,i,ij->j", evecs, A, evecs))
     evecs /= norms
     evals = np.maximum(evals, 0.0)
-    return Spectrum(
-        vertices=Vn, faces=np.asarray(F, dtype=np.int64), evals=evals, evecs=evecs, mass=A, scale=s
-    )
+    return evals, evecs

@@ -1,0 +1,161 @@
+"""Every hypothesis of the contest, recorded with its true error (prints figures; not a test).
+
+    python benchmarks/contest.py --sets faust iso qes mc dense tosca_noniso --every 6 --jobs 2 \
+        --out /tmp/contest
+
+For each pair, ``sfop.match`` (default preset) runs on prepared shapes; every refined
+hypothesis (``MatchResult.hypotheses``) is scored against the ground truth (mean geodesic
+error x100 on the target, heat-method geodesics, as in ``benchmarks/accuracy.py``).
+Printed: per pair the errors and scores of the hypotheses, the chosen one marked; per set
+how often the chosen hypothesis is the best one and what the misses cost (chosen error
+minus best error). With ``--out``, one ``.npz`` per pair keeps the hypotheses' maps
+(working-mesh indices), so that other scores can be tried on them offline
+(``--rescore``), without matching again.
+
+Sets: ``faust`` (the 190 FAUST_r test pairs, lower -> higher), ``tosca_iso``,
+``tosca_noniso`` (TOSCA_r bcicp_test_pairs.txt), and the FAUST_remeshed policies
+``iso qes mc dense`` (a remeshed pose -> another FAUST_r pose, the pairs of
+``benchmarks/remeshed.py``). ``--every N`` keeps every N-th pair of the FAUST_r and
+TOSCA_r lists; the remeshed sets take ``--pairs`` pairs each.
+"""
+
+import argparse
+import os
+import sys
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import sfop  # noqa: E402
+from sfop.evaluate import HeatGeodesics  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import accuracy  # noqa: E402
+import remeshed  # noqa: E402
+
+POLICIES = ("iso", "qes", "mc", "dense")
+
+
+def jobs_for(data, sets, every, pairs):
+    """(set, source path, target path, source name, target name) per pair."""
+    out = []
+    for s in sets:
+        if s in POLICIES:
+            for p, q in remeshed.pairs_for(s, pairs, 0):
+                src = os.path.join(data, "FAUST_remeshed", s, f"tr_reg_{s}_{p}.ply")
+                tgt = os.path.join(data, "FAUST_r", "off", f"tr_reg_{q}.off")
+                out.append((s, src, tgt, p, q))
+        else:
+            off, _, prs = accuracy.dataset(data, s)
+            for a, b in prs[::every]:
+                out.append((s, os.path.join(off, a + ".off"), os.path.join(off, b + ".off"), a, b))
+    return out
+
+
+def truth(data, job):
+    """(ia, ib): ground-truth vertex pairs (input vertices) of one job."""
+    s, src, tgt, a, b = job
+    if s in POLICIES:
+        return remeshed.ground_truth(data, s, a, b)
+    corres = os.path.join(os.path.dirname(os.path.dirname(src)), "corres")
+    ia = sfop.read_ground_truth(os.path.join(corres, a + ".vts"))[:, 0]
+    ib = sfop.read_ground_truth(os.path.join(corres, b + ".vts"))[:, 0]
+    return ia, ib
+
+
+def errors_of(maps, V, F, ia, ib):
+    """Mean geodesic error x100 of each (n_a,) map, distances solved once."""
+    geo = HeatGeodesics(V, F)
+    uniq, inv = np.unique(ib, return_inverse=True)
+    out = np.zeros(len(maps))
+    for start in range(0, len(uniq), 256):
+        D = geo.distances(uniq[start : start + 256])
+        sel = (inv >= start) & (inv < start + 256)
+        for m, p2p in enumerate(maps):
+            out[m] += D[inv[sel] - start, p2p[ia[sel]]].sum()
+    return 100 * out / len(ia) / np.sqrt(geo.area)
+
+
+def run_job(args):
+    data, cache, job, out = args
+    s, src, tgt, a, b = job
+    A = sfop.prepare(src, cache_dir=cache)
+    B = sfop.prepare(tgt, cache_dir=cache)
+    t = time.perf_counter()
+    res = sfop.match(A, B)
+    sec = time.perf_counter() - t
+    hyps = res.hypotheses
+    maps = [A.repair.pull_map(h.p2p, B.repair) for h in hyps] + [res.p2p]
+    ia, ib = truth(data, job)
+    V, F = sfop.read_mesh(tgt)
+    errs = errors_of(maps, V, F, ia, ib)
+    chosen = int(np.flatnonzero([(m == res.p2p).all() for m in maps[:-1]])[0])
+    rec = dict(
+        set=s, source=a, target=b, seconds=sec, chosen=chosen, errors=errs[:-1],
+        directions=np.array([h.direction for h in hyps]), flipped=np.array([h.flipped for h in hyps]),
+        stretch=np.array([h.stretch for h in hyps]),
+    )  # fmt: skip
+    if out:
+        np.savez(os.path.join(out, f"{s}_{a}_{b}.npz"), src=src, tgt=tgt,
+                 maps=np.array([h.p2p for h in hyps]), **rec)  # fmt: skip
+    return rec
+
+
+def summary(records):
+    by = {}
+    for r in records:
+        by.setdefault(r["set"], []).append(r)
+    print(
+        "\n| set | pairs | hypotheses | chosen = best | chosen error | best error | misses cost (mean, max) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for s, rs in by.items():
+        hit = [r["errors"][r["chosen"]] <= r["errors"].min() + 0.05 for r in rs]
+        ch = np.array([r["errors"][r["chosen"]] for r in rs])
+        best = np.array([r["errors"].min() for r in rs])
+        cost = ch - best
+        miss = cost[~np.array(hit)]
+        print(f"| {s} | {len(rs)} | {sum(len(r['errors']) for r in rs)} | {sum(hit)}/{len(rs)} | "
+              f"{ch.mean():.2f} | {best.mean():.2f} | "
+              f"{miss.mean() if len(miss) else 0:.2f}, {miss.max() if len(miss) else 0:.2f} |")  # fmt: skip
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--sets", nargs="+", default=["faust", *POLICIES, "tosca_noniso"])
+    ap.add_argument("--every", type=int, default=6)
+    ap.add_argument("--pairs", type=int, default=10)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cache", default=None, help="spectrum cache folder (sfop prepare --cache)")
+    ap.add_argument("--out", default=None, help="folder for one .npz per pair")
+    args = ap.parse_args()
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+    jobs = [
+        (args.data, args.cache, j, args.out) for j in jobs_for(args.data, args.sets, args.every, args.pairs)
+    ]
+    print(f"# {time.strftime('%Y-%m-%d')}, default preset, {len(jobs)} pairs")
+    print("| set | pair | errors (chosen *) | stretch | s |")
+    print("|---|---|---|---|---|")
+    import multiprocessing
+
+    pool = multiprocessing.get_context("spawn").Pool(args.jobs) if args.jobs > 1 else None
+    records = []
+    for r in pool.imap(run_job, jobs) if pool else map(run_job, jobs):
+        errs = " ".join(f"{e:.2f}{'*' if i == r['chosen'] else ''}" for i, e in enumerate(r["errors"]))
+        st = " ".join(f"{x:.3f}{'f' if f else ''}" for x, f in zip(r["stretch"], r["flipped"]))
+        print(
+            f"| {r['set']} | {r['source']} -> {r['target']} | {errs} | {st} | {r['seconds']:.1f} |",
+            flush=True,
+        )
+        records.append(r)
+    summary(records)
+
+
+if __name__ == "__main__":
+    main()
