@@ -8,7 +8,7 @@ hypothesis (``MatchResult.hypotheses``) is scored against the ground truth (mean
 error x100 on the target, heat-method geodesics, as in ``benchmarks/accuracy.py``).
 Printed: per pair the errors and scores of the hypotheses, the chosen one marked; per set
 how often the chosen hypothesis is the best one and what the misses cost (chosen error
-minus best error). With ``--out``, one ``.npz`` per pair keeps the hypotheses' maps
+minus best error). With ``--out``, one ``.pkl`` per pair keeps the hypotheses' maps
 (working-mesh indices), so that other scores can be tried on them offline
 (``--rescore``), without matching again.
 
@@ -16,11 +16,12 @@ Sets: ``faust`` (the 190 FAUST_r test pairs, lower -> higher), ``tosca_iso``,
 ``tosca_noniso`` (TOSCA_r bcicp_test_pairs.txt), and the FAUST_remeshed policies
 ``iso qes mc dense`` (a remeshed pose -> another FAUST_r pose, the pairs of
 ``benchmarks/remeshed.py``). ``--every N`` keeps every N-th pair of the FAUST_r and
-TOSCA_r lists; the remeshed sets take ``--pairs`` pairs each.
+TOSCA_r lists (``SET:N`` sets it for one set); the remeshed sets take ``--pairs`` pairs each.
 """
 
 import argparse
 import os
+import pickle
 import sys
 import time
 
@@ -30,6 +31,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
+import sfop.symmetry  # noqa: E402
 from sfop.evaluate import HeatGeodesics  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -44,6 +46,8 @@ def jobs_for(data, sets, every, pairs):
     """(set, source path, target path, source name, target name) per pair."""
     out = []
     for s in sets:
+        s, _, step = s.partition(":")  # "tosca_iso:6": every 6th pair of that set
+        step = int(step) if step else every
         if s in POLICIES:
             for p, q in remeshed.pairs_for(s, pairs, 0):
                 src = os.path.join(data, "FAUST_remeshed", s, f"tr_reg_{s}_{p}.ply")
@@ -51,7 +55,7 @@ def jobs_for(data, sets, every, pairs):
                 out.append((s, src, tgt, p, q))
         else:
             off, _, prs = accuracy.dataset(data, s)
-            for a, b in prs[::every]:
+            for a, b in prs[::step]:
                 out.append((s, os.path.join(off, a + ".off"), os.path.join(off, b + ".off"), a, b))
     return out
 
@@ -67,17 +71,43 @@ def truth(data, job):
     return ia, ib
 
 
-def errors_of(maps, V, F, ia, ib):
-    """Mean geodesic error x100 of each (n_a,) map, distances solved once."""
-    geo = HeatGeodesics(V, F)
-    uniq, inv = np.unique(ib, return_inverse=True)
-    out = np.zeros(len(maps))
-    for start in range(0, len(uniq), 256):
-        D = geo.distances(uniq[start : start + 256])
-        sel = (inv >= start) & (inv < start + 256)
-        for m, p2p in enumerate(maps):
-            out[m] += D[inv[sel] - start, p2p[ia[sel]]].sum()
-    return 100 * out / len(ia) / np.sqrt(geo.area)
+_DISTANCES = {}
+
+
+def errors_of(maps, tgt, ia, ib):
+    """Mean geodesic error x100 of each (n_a,) map onto mesh ``tgt``.
+
+    The distances from every vertex of the target that ground truth may name are
+    solved once per target and process (the jobs come sorted by target).
+    """
+    if tgt not in _DISTANCES:
+        _DISTANCES.clear()
+        V, F = sfop.read_mesh(tgt)
+        geo = HeatGeodesics(V, F)
+        blocks = [np.arange(s, min(s + 256, len(V))) for s in range(0, len(V), 256)]
+        rows = [geo.distances(b).astype(np.float32) for b in blocks]
+        _DISTANCES[tgt] = (np.vstack(rows), np.sqrt(geo.area))
+    D, scale = _DISTANCES[tgt]
+    return np.array([100 * D[ib, p2p[ia]].mean() / scale for p2p in maps])
+
+
+_FLIPS = []
+
+
+def _recording(correct_flips):
+    """correct_flips, keeping each FlipCorrection and its input map in _FLIPS."""
+
+    def wrapped(shape_a, shape_b, p2p, *args, **kwargs):
+        fix = correct_flips(shape_a, shape_b, p2p, *args, **kwargs)
+        if fix.trials:
+            _FLIPS.append((p2p, fix))
+        return fix
+
+    return wrapped
+
+
+# in every process (spawned workers import this module again): record the flip corrections
+sfop.symmetry.correct_flips = _recording(sfop.symmetry.correct_flips)
 
 
 def run_job(args):
@@ -85,23 +115,37 @@ def run_job(args):
     s, src, tgt, a, b = job
     A = sfop.prepare(src, cache_dir=cache)
     B = sfop.prepare(tgt, cache_dir=cache)
+    _FLIPS.clear()
     t = time.perf_counter()
     res = sfop.match(A, B)
     sec = time.perf_counter() - t
     hyps = res.hypotheses
     maps = [A.repair.pull_map(h.p2p, B.repair) for h in hyps] + [res.p2p]
+    # flip corrections tried on the way: their input map and each refined candidate
+    flip_maps = [m for p2p, fix in _FLIPS for m in [p2p] + [t.p2p for t in fix.trials]]
+    maps += [A.repair.pull_map(m, B.repair) for m in flip_maps]
     ia, ib = truth(data, job)
-    V, F = sfop.read_mesh(tgt)
-    errs = errors_of(maps, V, F, ia, ib)
+    errs = errors_of(maps, tgt, ia, ib)
+    flips, i = [], len(hyps) + 1
+    for _, fix in _FLIPS:
+        trials = [dict(side=t.side, share=t.mirrored_share, stretch_ratio=t.stretch_ratio,
+                       dirichlet=t.score.dirichlet, coverage=t.score.coverage, error=errs[i + 1 + j])
+                  for j, t in enumerate(fix.trials)]  # fmt: skip
+        flips.append(dict(share=fix.mirrored_share, dirichlet=fix.score.dirichlet,
+                          coverage=fix.score.coverage, error=errs[i],
+                          corrected_with=fix.corrected_with, trials=trials))  # fmt: skip
+        i += 1 + len(fix.trials)
+    errs = errs[: len(hyps) + 1]
     chosen = int(np.flatnonzero([(m == res.p2p).all() for m in maps[:-1]])[0])
     rec = dict(
         set=s, source=a, target=b, seconds=sec, chosen=chosen, errors=errs[:-1],
         directions=np.array([h.direction for h in hyps]), flipped=np.array([h.flipped for h in hyps]),
         stretch=np.array([h.stretch for h in hyps]),
+        flips=flips,
     )  # fmt: skip
     if out:
-        np.savez(os.path.join(out, f"{s}_{a}_{b}.npz"), src=src, tgt=tgt,
-                 maps=np.array([h.p2p for h in hyps]), **rec)  # fmt: skip
+        with open(os.path.join(out, f"{s}_{a}_{b}.pkl"), "wb") as fh:
+            pickle.dump(dict(rec, src=src, tgt=tgt, maps=np.array([h.p2p for h in hyps])), fh)
     return rec
 
 
@@ -132,13 +176,16 @@ def main():
     ap.add_argument("--pairs", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=None, help="spectrum cache folder (sfop prepare --cache)")
-    ap.add_argument("--out", default=None, help="folder for one .npz per pair")
+    ap.add_argument("--out", default=None, help="folder for one .pkl per pair")
     args = ap.parse_args()
     if args.out:
         os.makedirs(args.out, exist_ok=True)
-    jobs = [
-        (args.data, args.cache, j, args.out) for j in jobs_for(args.data, args.sets, args.every, args.pairs)
-    ]
+    # sorted by target: each process solves a target's geodesics once
+    pairs = sorted(jobs_for(args.data, args.sets, args.every, args.pairs), key=lambda j: (j[0], j[2]))
+    if args.out:  # resume: the pairs already recorded are not matched again
+        done = [os.path.join(args.out, f"{s}_{a}_{b}.pkl") for s, _, _, a, b in pairs]
+        pairs = [j for j, f in zip(pairs, done) if not os.path.exists(f)]
+    jobs = [(args.data, args.cache, j, args.out) for j in pairs]
     print(f"# {time.strftime('%Y-%m-%d')}, default preset, {len(jobs)} pairs")
     print("| set | pair | errors (chosen *) | stretch | s |")
     print("|---|---|---|---|---|")

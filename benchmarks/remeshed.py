@@ -1,15 +1,22 @@
-"""Cross-discretization accuracy: FAUST bodies meshed another way, matched to FAUST_r.
+"""Cross-discretization accuracy: FAUST bodies meshed another way (prints figures; not a test).
 
-    python benchmarks/remeshed.py --policies iso qes mc dense --pairs 10 --jobs 2
+    python benchmarks/remeshed.py --kinds to_faust --policies iso qes mc dense cloud --pairs 10
+    python benchmarks/remeshed.py --kinds between from_faust --policies iso qes mc dense --pairs 10
 
-Each pair is a remeshed pose (``FAUST_remeshed/POLICY/tr_reg_POLICY_NNN.ply``) matched to
-another pose of FAUST_r (``FAUST_r/off/tr_reg_MMM.off``), seeded and fixed. Ground truth
-through the template labels (``X.txt``, 0-based template vertex per vertex) and FAUST_r's
-``sampleID.vts``: vertex i of the remeshed shape, labelled t, corresponds to vertex
-``Y.vts[k] - 1`` of FAUST_r shape Y where ``sampleID[k] - 1 == t``. The error is the
-mean geodesic error x100 on the FAUST_r target (heat-method geodesics, sqrt-area), as
-in ``benchmarks/accuracy.py``. Seconds are the whole ``sfop.match`` (both spectra
-included), one BLAS thread per process.
+Three kinds of fixed, seeded pairs (different poses always):
+- ``to_faust``: a remeshed pose (``FAUST_remeshed/POLICY/tr_reg_POLICY_NNN.ply``; for
+  ``cloud`` a point cloud) -> another pose of FAUST_r (``FAUST_r/off/tr_reg_MMM.off``);
+- ``between``: a pose of one policy -> another pose of another policy (POLICY is the
+  source's; the target's policy is drawn among the others);
+- ``from_faust``: a FAUST_r pose -> another pose of the policy.
+Ground truth through the template labels (``X.txt``, 0-based template vertex per
+vertex) and FAUST_r's ``sampleID.vts``: vertex i of a remeshed shape, labelled t,
+corresponds to vertex ``Y.vts[k] - 1`` of FAUST_r shape Y where ``sampleID[k] - 1 == t``,
+and to the (first) vertex labelled t of another remeshed shape. The error is the mean
+geodesic error x100 on the target (heat-method geodesics, sqrt-area), as in
+``benchmarks/accuracy.py``; on a remeshed target, on its working mesh (small components
+and welded vertices as sfop matches it). Seconds are the whole ``sfop.match`` (both
+spectra included), one BLAS thread per process.
 """
 
 import argparse
@@ -29,15 +36,56 @@ DATA = os.path.join(HERE, "..", "..", "shared", "data")
 POSES = [f"{i:03d}" for i in range(80, 100)]
 
 
-def pairs_for(policy, n, seed):
-    """n fixed (source pose, target pose) pairs with different poses, for one policy."""
-    rng = np.random.default_rng([seed, sum(map(ord, policy))])
+POLICIES = ("iso", "qes", "mc", "dense")
+KINDS = ("to_faust", "between", "from_faust")
+
+
+def pairs_for(policy, n, seed, kind="to_faust"):
+    """n fixed (source pose, target pose) pairs with different poses, for one policy;
+    for ``between`` (source pose, target pose, target policy)."""
+    salt = sum(map(ord, policy)) + (0 if kind == "to_faust" else 1000 * (KINDS.index(kind)))
+    rng = np.random.default_rng([seed, salt])
     out = []
     while len(out) < n:
         p, q = rng.choice(POSES, 2, replace=False)
-        if (p, q) not in out:
-            out.append((str(p), str(q)))
+        pair = (str(p), str(q))
+        if kind == "between":
+            pair += (str(rng.choice([x for x in POLICIES if x != policy])),)
+        if pair not in out:
+            out.append(pair)
     return out
+
+
+def mesh_path(data, policy, pose):
+    """The file of one pose: FAUST_r for policy "faust", else FAUST_remeshed."""
+    if policy == "faust":
+        return os.path.join(data, "FAUST_r", "off", f"tr_reg_{pose}.off")
+    return os.path.join(data, "FAUST_remeshed", policy, f"tr_reg_{policy}_{pose}.ply")
+
+
+def labels_of(data, policy, pose):
+    """Template vertex per vertex of a shape (FAUST_r: -1 where sampleID has none)."""
+    if policy != "faust":
+        path = os.path.join(data, "FAUST_remeshed", policy, f"tr_reg_{policy}_{pose}.txt")
+        return np.loadtxt(path, dtype=np.int64)
+    corres = os.path.join(data, "FAUST_r", "corres")
+    sample = sfop.read_ground_truth(os.path.join(corres, "sampleID.vts"))[:, 0]
+    yk = sfop.read_ground_truth(os.path.join(corres, f"tr_reg_{pose}.vts"))[:, 0]
+    out = np.full(len(sfop.read_mesh(mesh_path(data, "faust", pose))[0]), -1)
+    out[yk] = sample
+    return out
+
+
+def correspondences(data, pa, a, pb, b):
+    """(idx on the source, idx on the target): vertices sharing a template label."""
+    if pb == "faust":
+        return ground_truth(data, pa, a, b)  # every sampleID row, also on shared FAUST_r vertices
+    la, lb = labels_of(data, pa, a), labels_of(data, pb, b)
+    first = np.full(max(la.max(), lb.max()) + 1, -1)
+    valid = np.flatnonzero(lb >= 0)
+    first[lb[valid[::-1]]] = valid[::-1]  # the first vertex of b with each label
+    ia = np.flatnonzero((la >= 0) & (first[np.maximum(la, 0)] >= 0))
+    return ia, first[la[ia]]
 
 
 def ground_truth(data, policy, p, q):
@@ -56,22 +104,23 @@ def ground_truth(data, policy, p, q):
 
 
 def run_pair(job):
-    data, policy, p, q, preset, laplacian = job
-    src = os.path.join(data, "FAUST_remeshed", policy, f"tr_reg_{policy}_{p}.ply")
-    tgt = os.path.join(data, "FAUST_r", "off", f"tr_reg_{q}.off")
+    data, kind, pa, a, pb, b, preset, laplacian = job
+    src, tgt = mesh_path(data, pa, a), mesh_path(data, pb, b)
     t = time.perf_counter()
     res = sfop.match(src, tgt, preset, laplacian=laplacian)
     sec = time.perf_counter() - t
-    ia, ib = ground_truth(data, policy, p, q)
-    Vb, Fb = sfop.read_mesh(tgt)
-    err = 100 * geodesic_error(res.p2p, Vb, Fb, ia, ib).mean
-    return policy, p, q, len(res.p2p), err, sec
+    ia, ib = correspondences(data, pa, a, pb, b)
+    B = sfop.prepare(tgt, k=2)  # the working mesh of the target, for its geodesics
+    spec, near = B.spectrum, B.repair.nearest
+    err = 100 * geodesic_error(near[res.p2p], spec.vertices, spec.faces, ia, near[ib]).mean
+    return kind, pa, a, pb, b, len(res.p2p), err, sec
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=DATA)
-    ap.add_argument("--policies", nargs="+", default=["iso", "qes", "mc", "dense"])
+    ap.add_argument("--policies", nargs="+", default=list(POLICIES), help="and cloud (to_faust only)")
+    ap.add_argument("--kinds", nargs="+", default=["to_faust"], choices=KINDS)
     ap.add_argument("--pairs", type=int, default=10, help="pairs per policy")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--preset", default="default")
@@ -80,16 +129,20 @@ def main():
         "--laplacian", default="auto", help="operator of both shapes (see sfop match --laplacian)"
     )
     args = ap.parse_args()
-    jobs = [
-        (args.data, pol, p, q, args.preset, args.laplacian)
-        for pol in args.policies
-        for p, q in pairs_for(pol, args.pairs, args.seed)
-    ]
+    jobs = []
+    for kind in args.kinds:
+        for pol in args.policies:
+            if pol == "cloud" and kind != "to_faust":
+                continue  # geodesics on a cloud target: not measured
+            for pair in pairs_for(pol, args.pairs, args.seed, kind):
+                p, q = pair[:2]
+                pa, pb = {"to_faust": (pol, "faust"), "from_faust": ("faust", pol)}.get(kind, (pol, pair[-1]))
+                jobs.append((args.data, kind, pa, p, pb, q, args.preset, args.laplacian))
     print(
         f"# {time.strftime('%Y-%m-%d')}, preset {args.preset}, laplacian {args.laplacian}, seed {args.seed}, "
         f"{len(jobs)} pairs"
     )
-    print("| policy | source -> target | vertices | error | s |")
+    print("| pairs | source -> target | vertices | error | s |")
     print("|---|---|---|---|---|")
     if args.jobs > 1:
         import multiprocessing
@@ -98,10 +151,11 @@ def main():
     else:
         results = map(run_pair, jobs)
     per = {}
-    for pol, p, q, n, err, sec in results:
-        print(f"| {pol} | {p} -> {q} | {n} | {err:.2f} | {sec:.1f} |", flush=True)
-        per.setdefault(pol, []).append((err, sec))
-    print("\n| policy | pairs | mean | median | pairs > 10 | s / pair |")
+    for kind, pa, a, pb, b, n, err, sec in results:
+        group = f"{kind} {pb if kind == 'from_faust' else pa}"
+        print(f"| {group} | {pa} {a} -> {pb} {b} | {n} | {err:.2f} | {sec:.1f} |", flush=True)
+        per.setdefault(group, []).append((err, sec))
+    print("\n| pairs | pairs | mean | median | pairs > 10 | s / pair |")
     print("|---|---|---|---|---|---|")
     for pol, rows in per.items():
         e, s = np.array(rows).T

@@ -181,12 +181,30 @@ def main():
     default=None,
     help="Also write the final functional map (k x k, text).",
 )
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print a JSON report on stdout: the hypotheses with their scores, the one chosen, "
+    "'unsure' (why the map may be wrong, empty when nothing is suspicious) and the timings.",
+)
 @_force_option
 @_user_errors
 @_verbosity
 @_match_options
 def match_cmd(
-    source, target, output, one_based, cache_dir, colored_dir, fmap_out, force, options, verbose, quiet
+    source,
+    target,
+    output,
+    one_based,
+    cache_dir,
+    colored_dir,
+    fmap_out,
+    as_json,
+    force,
+    options,
+    verbose,
+    quiet,
 ):
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
@@ -199,6 +217,10 @@ def match_cmd(
       sfop match scan_points.ply template.off -o map.txt
       sfop match a.ply b.ply -o map.txt --preset meyer -k 128 --fmap C.txt -v
       sfop match a.off b.off -o map.txt --filters my_bank.json --one-based
+      sfop match scan.ply template.off -o map.txt --json > report.json
+
+    A map sfop is unsure of (scores close between different maps, or every map
+    poor) is said on stderr ("unsure: ...") and in the --json report.
     """
     import sfop
     from sfop import io
@@ -214,6 +236,8 @@ def match_cmd(
     if colored_dir:
         _write_colored(colored_dir, source, target, res.p2p, force)
     res.timings.write = time.perf_counter() - t
+    if as_json:
+        click.echo(json.dumps(dict(res.report(), source=source, target=target, output=output), indent=1))
     for name, sec in res.timings.items():
         log.info("%-11s %7.3f s", name, sec)
     log.info("%-11s %7.3f s (since the command started)", "wall", time.perf_counter() - _T0)
@@ -505,6 +529,9 @@ def batch_cmd(
     failed = [r for r in records if r["status"] != "ok"]
     for r in failed:
         click.echo(f"sfop: failed {r['pair']}: {r['error']}", err=True)
+    for r in records:
+        for line in r.get("unsure", []):
+            click.echo(f"sfop: unsure {r['pair']}: {line}", err=True)
     if not quiet:
         errs = [r["geodesic_error"] for r in records if r.get("geodesic_error") is not None]
         mean = f"; mean geodesic error {sum(errs) / len(errs):.3f} over {len(errs)} pairs" if errs else ""

@@ -7,8 +7,10 @@ against a list of meshes. Each pair's map is written atomically to
 ``OUT/<name>.txt``; a pair whose output exists is skipped, so a killed run
 resumes where it stopped. Every finished pair appends one JSON line to
 ``OUT/summary.jsonl``: pair, source, target, status, seconds, output, and
-``error`` (the message) for a failed pair or ``geodesic_error`` (x100) when
-ground truth is given.
+``error`` (the message) for a failed pair; for a matched one ``unsure`` (the
+reasons the map may be wrong, see :func:`sfop.pipeline.doubts`; empty when none),
+the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
+``geodesic_error`` (x100) when ground truth is given.
 """
 
 import dataclasses
@@ -157,6 +159,10 @@ def _run_pair(pair):
         res = match(source, target, **_WORKER["options"].kwargs())
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
         rec = dict(base, status="ok", seconds=round(time.perf_counter() - t, 3), output=out)
+        if res.winner is not None:
+            rec.update(dirichlet=round(res.winner.quality.dirichlet, 4),
+                       coverage=round(res.winner.quality.coverage, 4))  # fmt: skip
+        rec["unsure"] = list(res.unsure)
         if _WORKER.get("gt_dir"):
             try:
                 rec["geodesic_error"] = _pair_error(pair, res.p2p, target)

@@ -47,13 +47,28 @@ FIELD_K = 30  # eigenfunctions of a that low-pass the orientation field (a part,
 FLIP_SHARE = 0.03  # a mirrored part above this share of a's area is looked at (FAUST_r)
 FLIP_KEEP = 0.5  # a correction must leave at most this fraction of the mirrored share
 FLIP_CLEAN = 0.2  # a correction leaving under FLIP_CLEAN * FLIP_SHARE needs no second side
-FLIP_STRETCH = 0.97  # and must shorten the image edges to this ratio at least: it removes a
-#                      seam; "correcting" a part mirrored in place opens one (FAUST_r, no pair worse)
+FLIP_DIRICHLET = 0.9  # TBD and must lower the Dirichlet ratio (sfop.score) by this factor: it
+#                       removes a seam; "correcting" a part mirrored in place opens one
+FLIP_COVERAGE = 0.05  # TBD and must not leave more of b uncovered than this
+FLIP_PROBE_MARGIN = 0.05  # on samples a candidate stops above (FLIP_DIRICHLET + this) x the
+#                           input's ratio: sampled ratios are within 0.015 of the full ones
 FLIP_ROUNDS = 2  # corrections in a row at most (a second mirrored part may be left)
 
+# --- map scores without ground truth (sfop.score) -------------------------------------
+DIRICHLET_K = 100  # eigenfunctions that low-pass the pulled-back coordinates: shapes at the
+#                    scale of a hand, far above any mesh's edge length
+COVERAGE_K = 30  # eigenfunctions that measure where the map carries a's area on b
+
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
-BIDIR_STRETCH = 1.13  # directions "auto": also match b -> a when a -> b's stretch is above
-#                       this (FAUST_r: correct maps 1.0-1.1, torn ones above)
+# directions "auto": also match b -> a when a -> b's best map is flipped or above either
+SUSPECT_DIRICHLET = 1.1  # TBD
+SUSPECT_COVERAGE = 0.3  # TBD
+# a match is reported unsure when another orientation-preserving hypothesis scores within
+# UNSURE_MARGIN of the winner and differs from it: more than UNSURE_APART (sqrt-area units,
+# an error of 10 in the published tables' x100 unit) apart on more than UNSURE_SHARE of a
+UNSURE_MARGIN = 0.02  # TBD
+UNSURE_APART = 0.1
+UNSURE_SHARE = 0.2  # TBD
 
 # --- point clouds (sfop.cloud) ------------------------------------------------------
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none

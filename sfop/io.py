@@ -84,6 +84,12 @@ def read_surface(path):
     cloud (a PLY without faces, or XYZ): F None, N the (n, 3) normals where the file
     has them (PLY ``nx ny nz``, XYZ columns 4-6), else None. Validated either way.
     """
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in MESH_EXTENSIONS + CLOUD_EXTENSIONS:
+        raise MeshError(f"{path}: unknown extension '{ext or '(none)'}'; expected a mesh "
+                        f"({', '.join(MESH_EXTENSIONS)}) or a point cloud "
+                        f"({', '.join(CLOUD_EXTENSIONS)})")  # fmt: skip
     if is_point_cloud(path):
         V, N = read_point_cloud(path)
         return V, None, N

@@ -11,11 +11,21 @@ import time
 
 import numpy as np
 
-from .constants import BIDIR_STRETCH, DEFAULT_K, DEFAULT_SAMPLES, SAMPLE_THRESHOLD
+from .constants import (
+    DEFAULT_K,
+    DEFAULT_SAMPLES,
+    SAMPLE_THRESHOLD,
+    SUSPECT_COVERAGE,
+    SUSPECT_DIRICHLET,
+    UNSURE_APART,
+    UNSURE_MARGIN,
+    UNSURE_SHARE,
+)
 from .errors import InputError
 from .filters import get_schedule
 from .init import InitSettings, fmap_operators, initial_fmap, orientation_ratio, point_map, rank_initial_maps
 from .refine import refine
+from .score import MapScore, map_score
 from .shape import Shape, load_surface, prepare_arrays
 from .spectrum import check_laplacian
 from .symmetry import map_stretch, unflip
@@ -57,6 +67,8 @@ class MatchResult:
         refinement ran on samples (its start is then a map of the samples only).
     hypotheses : the :class:`Hypothesis` list of the contest, in the order refined
         (empty when no contest ran).
+    unsure : why the map may be wrong, one sentence each with the scores (empty when
+        nothing is suspicious; see :func:`doubts`). Also logged as warnings.
     """
 
     p2p: np.ndarray
@@ -65,6 +77,33 @@ class MatchResult:
     timings: Timings
     p2p_init: np.ndarray = None
     hypotheses: list = dataclasses.field(default_factory=list)
+    unsure: list = dataclasses.field(default_factory=list)
+
+    @property
+    def winner(self):
+        """The :class:`Hypothesis` whose map was returned (None when no contest ran)."""
+        return pick_winner(self.hypotheses) if self.hypotheses else None
+
+    def report(self):
+        """A JSON-ready dict: ``unsure``, the ``hypotheses`` with their scores (the
+        returned one marked ``chosen``) and the ``timings`` in seconds."""
+        best = self.winner
+        return {
+            "unsure": list(self.unsure),
+            "hypotheses": [
+                {
+                    "direction": h.direction,
+                    "k0": h.k0,
+                    "orientation": h.orientation,
+                    "flipped": bool(h.flipped),
+                    "dirichlet": round(h.quality.dirichlet, 4),
+                    "coverage": round(h.quality.coverage, 4),
+                    "chosen": h is best,
+                }
+                for h in self.hypotheses
+            ],  # fmt: skip
+            "timings": {name: round(sec, 3) for name, sec in self.timings.items()},
+        }
 
 
 @dataclasses.dataclass
@@ -74,7 +113,9 @@ class Hypothesis:
     direction : "a->b", or "b->a" (a b -> a candidate started a -> b from its
         transposed functional map). k0, orientation : the candidate's settings.
     flipped : the final map reverses orientation (:func:`sfop.init.orientation_ratio` > 1/2).
-    stretch : :func:`sfop.symmetry.map_stretch` of the final map (lower is better).
+    quality : :class:`sfop.score.MapScore` of the final map (its ``value``: lower is better).
+    stretch : :func:`sfop.symmetry.map_stretch` of the final map: the tie-breaker of
+        :func:`pick_winner` between hypotheses whose values are within the margin.
     p2p, C : the final map (working mesh of a) and its functional map.
     C0 : the initial functional map (a -> b convention). start : the point map the
         refinement started from.
@@ -84,6 +125,7 @@ class Hypothesis:
     k0: int
     orientation: float
     flipped: bool
+    quality: MapScore
     stretch: float
     p2p: np.ndarray
     C: np.ndarray
@@ -92,8 +134,14 @@ class Hypothesis:
 
     @property
     def score(self):
-        """Sort key of the contest: orientation kept first, then the lowest stretch."""
-        return (self.flipped, self.stretch)
+        """Sort key of the contest: orientation kept first, then the lowest :attr:`quality` value."""
+        return (self.flipped, self.quality.value)
+
+    @property
+    def suspect(self):
+        """Flipped, torn or not covering b: worth matching in the other direction too."""
+        q = self.quality
+        return self.flipped or q.dirichlet > SUSPECT_DIRICHLET or q.coverage > SUSPECT_COVERAGE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -155,10 +203,11 @@ def _contest(sa, sb, init, run):
     into a map a -> b through its transposed functional map) are each fully
     refined a -> b. "both" always matches in the two directions, "forward" never
     in the reverse one, "auto" (default) only when the best a -> b map is
-    suspect: flipped, or a stretch above :data:`sfop.constants.BIDIR_STRETCH`.
-    The winner (:attr:`Hypothesis.score`) preserves orientation and, among those,
-    has the lowest stretch: a map that sends a part of a to the wrong place tears
-    it from its neighbours, which lengthens the image edges.
+    :attr:`Hypothesis.suspect`. The winner (:attr:`Hypothesis.score`) preserves
+    orientation and, among those, has the best :class:`sfop.score.MapScore`: a map
+    that sends a part of a to the wrong place tears it from its neighbours (more
+    Dirichlet energy), and one that folds a onto part of b leaves the rest of b
+    uncovered.
     """
     timings = run.timings
     kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
@@ -167,10 +216,8 @@ def _contest(sa, sb, init, run):
     hypotheses = []
     for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
         if reverse:
-            best = min(hypotheses, key=lambda h: h.score)
-            if init.directions == "forward" or (
-                init.directions == "auto" and not best.flipped and best.stretch <= BIDIR_STRETCH
-            ):
+            best = pick_winner(hypotheses)
+            if init.directions == "forward" or (init.directions == "auto" and not best.suspect):
                 break
         t = time.perf_counter()
         ranked = rank_initial_maps(X, Y, init.candidates, init.descriptor_step, init.weights,
@@ -186,13 +233,67 @@ def _contest(sa, sb, init, run):
             h = Hypothesis(
                 direction="b->a" if reverse else "a->b", k0=r.k0, orientation=r.orientation,
                 flipped=orientation_ratio(C, Qa, Qb) > 0.5,
+                quality=map_score(sa.spectrum, sb.spectrum, p2p),
                 stretch=map_stretch(sa.spectrum, sb.spectrum, p2p),
                 p2p=p2p, C=C, C0=r.C0.T if reverse else r.C0, start=start,
             )  # fmt: skip
-            log.info("hypothesis %s k0=%d orientation=%g: %s, stretch %.3f", h.direction, h.k0,
-                     h.orientation, "flipped" if h.flipped else "orientation kept", h.stretch)  # fmt: skip
+            log.info("hypothesis %s k0=%d orientation=%g: %s, Dirichlet ratio %.3f, coverage defect "
+                     "%.3f", h.direction, h.k0, h.orientation,
+                     "flipped" if h.flipped else "orientation kept", h.quality.dirichlet,
+                     h.quality.coverage)  # fmt: skip
             hypotheses.append(h)
     return hypotheses
+
+
+def pick_winner(hypotheses):
+    """The winning :class:`Hypothesis`: the best :attr:`Hypothesis.score`, except that
+    among the hypotheses of the same orientation whose values are within
+    :data:`sfop.constants.UNSURE_MARGIN` of the best, where the scores cannot tell
+    them apart, the one with the shortest image edges (``stretch``) wins.
+
+    The stretch depends on the two meshings, but all hypotheses of a pair share
+    them; a collapsed map never ties (its coverage defect is far above).
+    """
+    best = min(hypotheses, key=lambda h: h.score)  # the first of equal scores
+    close = [h for h in hypotheses if h.flipped == best.flipped
+             and h.quality.value <= best.quality.value + UNSURE_MARGIN]  # fmt: skip
+    return min(close, key=lambda h: h.stretch)
+
+
+def doubts(hypotheses, spec_a, spec_b):
+    """Why the winner of a contest may be wrong: a list of sentences (empty when none).
+
+    - every hypothesis reverses orientation;
+    - the winner is :attr:`Hypothesis.suspect` (torn, or not covering b);
+    - another orientation-preserving hypothesis scores within
+      :data:`sfop.constants.UNSURE_MARGIN` of it and sends more than
+      :data:`sfop.constants.UNSURE_SHARE` of a's area more than
+      :data:`sfop.constants.UNSURE_APART` away from where the winner does
+      (b has unit area): two different maps that the scores cannot tell apart.
+    """
+    if not hypotheses:
+        return []
+    best = pick_winner(hypotheses)
+    ranked = [best] + [h for h in sorted(hypotheses, key=lambda h: h.score) if h is not best]
+    q = best.quality
+    out = []
+    if best.flipped:
+        out.append("every hypothesis reverses orientation (a mirrored map?)")
+    elif best.suspect:
+        out.append(f"the best map looks torn or folded: Dirichlet ratio {q.dirichlet:.3f} "
+                   f"(limit {SUSPECT_DIRICHLET}), coverage defect {q.coverage:.3f} "
+                   f"(limit {SUSPECT_COVERAGE})")  # fmt: skip
+    Vb = spec_b.vertices
+    for h in ranked[1:]:
+        if h.flipped or abs(h.quality.value - q.value) > UNSURE_MARGIN:
+            continue
+        apart = float(spec_a.mass[np.linalg.norm(Vb[h.p2p] - Vb[best.p2p], axis=1) > UNSURE_APART].sum())
+        if apart > UNSURE_SHARE:
+            out.append(f"two different maps score alike: {h.direction} k0={h.k0} scores "
+                       f"{h.quality.value:.3f} against the winner's {q.value:.3f} and differs from "
+                       f"it on {100 * apart:.0f}% of the source's area")  # fmt: skip
+            break
+    return out
 
 
 def _samples_count(samples, n_a, n_b):
@@ -277,7 +378,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         log.info("refining on %d samples per shape", len(subset[0]))
     timings.sampling = time.perf_counter() - t
     run = _Run(schedule=schedule, nn_method=nn_method, unflip=unflip, subset=subset, timings=timings)
-    hypotheses = []
+    hypotheses, unsure = [], []
     t = time.perf_counter()
     if p2p_init is not None:
         start = sb.repair.nearest[p2p_init.astype(np.int64)[sa.repair.original]]
@@ -288,8 +389,11 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         p2p, C = _refine_map(sa, sb, start, run)
     elif settings.candidates:
         hypotheses = _contest(sa, sb, settings, run)
-        best = min(hypotheses, key=lambda h: h.score)  # the first of equal scores
+        best = pick_winner(hypotheses)
         p2p, C, C0, start = best.p2p, best.C, best.C0, best.start
+        unsure = doubts(hypotheses, sa.spectrum, sb.spectrum)
+        for line in unsure:
+            log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line)
     else:
         C0 = initial_fmap(sa, sb, k0=settings.k, descriptor_step=settings.descriptor_step,
                           weights=settings.weights, orientation=settings.orientation)  # fmt: skip
@@ -300,4 +404,4 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     start = sa.repair.pull_map(start, sb.repair) if subset is None else None
     timings.total = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings, p2p_init=start,
-                       hypotheses=hypotheses)  # fmt: skip
+                       hypotheses=hypotheses, unsure=unsure)  # fmt: skip

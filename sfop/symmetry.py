@@ -11,7 +11,8 @@ its winding reversed.
 the mirrored part; composing the map there with an intrinsic self-symmetry of
 one of the two shapes (:func:`symmetry_map`) gives the unflipped candidate,
 which :func:`correct_flips` refines and keeps only if its own field says it is
-less mirrored and its :func:`map_stretch` is lower.
+less mirrored and its map is smoother (:mod:`sfop.score`). :func:`map_stretch`, the
+mean image length of a's edges, is a diagnostic: it depends on the two meshings.
 """
 
 import dataclasses
@@ -22,15 +23,19 @@ import numpy as np
 from .constants import (
     FIELD_K,
     FLIP_CLEAN,
+    FLIP_COVERAGE,
+    FLIP_DIRICHLET,
     FLIP_KEEP,
+    FLIP_PROBE_MARGIN,
     FLIP_ROUNDS,
     FLIP_SHARE,
-    FLIP_STRETCH,
+    PROBE_SAMPLES,
     SYMMETRY_CANDIDATES,
 )
 from .geometry import edge_table, vertex_normals
 from .init import point_map, rank_initial_maps
 from .refine import refine
+from .score import MapScore, map_score
 
 log = logging.getLogger("sfop")
 
@@ -105,11 +110,26 @@ def symmetry_map(shape, nn_method="auto"):
 
 @dataclasses.dataclass
 class FlipTrial:
-    """One tried correction: the side whose symmetry was used, and what it gave."""
+    """One tried correction: the side whose symmetry was used, and what it gave.
+
+    mirrored_share : share of a's area the refined candidate still mirrors.
+    score : its :class:`sfop.score.MapScore`. p2p : (n_a,) the refined candidate.
+    stopped : the candidate lost on samples and was not refined in full (its
+        ``score`` is then the sampled one's, ``mirrored_share`` nan, ``p2p`` None).
+    """
 
     side: str
     mirrored_share: float
-    stretch_ratio: float
+    score: MapScore
+    p2p: np.ndarray = None
+    stopped: bool = False
+
+    def removes_seam(self, base):
+        """True when this candidate's map is smoother than the input's (``base``, a
+        :class:`sfop.score.MapScore`) by :data:`sfop.constants.FLIP_DIRICHLET` and
+        covers b no worse, up to :data:`sfop.constants.FLIP_COVERAGE`."""
+        return (self.score.dirichlet <= FLIP_DIRICHLET * base.dirichlet
+                and self.score.coverage <= base.coverage + FLIP_COVERAGE)  # fmt: skip
 
 
 @dataclasses.dataclass
@@ -117,32 +137,37 @@ class FlipCorrection:
     """What :func:`correct_flips` measured and did.
 
     mirrored_share : share of a's area the input map mirrors.
+    score : the input map's :class:`sfop.score.MapScore` (None when nothing was tried).
     corrected_with : "a", "b" (whose self-symmetry undid the flip) or "none".
     trials : the corrections tried, in order.
     p2p : (n_a,) the map kept. C : its functional map, or None when it is the input.
     """
 
     mirrored_share: float
+    score: MapScore = None
     corrected_with: str = "none"
     trials: list = dataclasses.field(default_factory=list)
     p2p: np.ndarray = None
     C: np.ndarray = None
 
 
-def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None,
-                  share=FLIP_SHARE, stretch=FLIP_STRETCH):  # fmt: skip
+def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None, share=FLIP_SHARE):
     """Undo a partial left/right flip of a refined map (working-mesh indices).
 
     Where the :func:`orientation_field` of ``p2p`` is negative on more than
     ``share`` of a's area, two candidates replace the map there: composed with
     b's self-symmetry after it, or with a's before it. Each is refined with
-    ``schedule`` and measured again. The least mirrored candidate replaces the
+    ``schedule`` and measured again; first on
+    :data:`sfop.constants.PROBE_SAMPLES` farthest-point samples, where a candidate
+    whose Dirichlet ratio does not drop (against the input refined the same way)
+    stops, so that a failed correction costs a tenth of a refinement. The least
+    mirrored candidate replaces the
     map if it is mirrored on at most :data:`sfop.constants.FLIP_KEEP` of the
-    area the input was, and if its :func:`map_stretch` is at most ``stretch``
-    times the input's. The last test tells a real flip from a part that is only
-    mirrored within itself (a foot or a hand reversed in place, a small error):
-    undoing a flip removes the seam where the map jumped from one side to the
-    other, so the image edges get shorter; "correcting" a part mirrored in place
+    area the input was, and if it :meth:`FlipTrial.removes_seam`. The last test
+    tells a real flip from a part that is only mirrored within itself (a foot or
+    a hand reversed in place, a small error): undoing a flip removes the seam
+    where the map jumped from one side to the other, which lowers the Dirichlet
+    energy of the map (:mod:`sfop.score`); "correcting" a part mirrored in place
     sends it to the other side and opens such a seam.
 
     Returns a :class:`FlipCorrection`.
@@ -153,26 +178,36 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     if base <= share:
         return out
     best_share = FLIP_KEEP * base
-    base_stretch = map_stretch(sa, sb, p2p)
+    out.score = map_score(sa, sb, p2p)
+    probe_base = None
     for side in ("b", "a"):
         q = p2p.copy()
         if side == "b":
             q[R] = symmetry_map(shape_b, nn_method)[p2p[R]]
         else:
             q[R] = p2p[symmetry_map(shape_a, nn_method)[R]]
+        # first on a few samples (a tenth of the cost): a candidate that opens a seam
+        # there opens it in the full refinement too, and stops here
+        few = (shape_a.fps(PROBE_SAMPLES), shape_b.fps(PROBE_SAMPLES))
+        if probe_base is None:
+            probe_base = map_score(sa, sb, refine(p2p, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
+        probe = map_score(sa, sb, refine(q, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
+        if probe.dirichlet > (FLIP_DIRICHLET + FLIP_PROBE_MARGIN) * probe_base.dirichlet:
+            out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True))
+            continue
         q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples)
         _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
-        trial = FlipTrial(side, s, map_stretch(sa, sb, q) / base_stretch)
+        trial = FlipTrial(side, s, map_score(sa, sb, q), q)
         out.trials.append(trial)
-        if s <= best_share and trial.stretch_ratio <= stretch:
+        if s <= best_share and trial.removes_seam(out.score):
             best_share, out.p2p, out.C, out.corrected_with = s, q, C, side
         if out.corrected_with == side and s <= FLIP_CLEAN * share:
             break  # clean enough: the other side's symmetry is not needed
     if out.corrected_with == "none":
         log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
-                 "helps (mirrored %s, stretch ratio %s)", 100 * base,
-                 "/".join(f"{100 * t.mirrored_share:.1f}%" for t in out.trials),
-                 "/".join(f"{t.stretch_ratio:.2f}" for t in out.trials))  # fmt: skip
+                 "helps (mirrored %s, Dirichlet ratio %s against %.3f)", 100 * base,
+                 "/".join("stopped" if t.stopped else f"{100 * t.mirrored_share:.1f}%" for t in out.trials),
+                 "/".join(f"{t.score.dirichlet:.3f}" for t in out.trials), out.score.dirichlet)  # fmt: skip
     else:
         log.info("mirrored part on %.1f%% of the source's area; corrected with the symmetry "
                  "of %s: %.1f%% left", 100 * base, out.corrected_with, 100 * best_share)  # fmt: skip

@@ -61,8 +61,8 @@ def test_missing_target_fails_before_any_spectrum(runner, tmp_path, example_path
 def test_library_boundary_says_what_it_expected(example_paths, no_eigensolve):
     with pytest.raises(
         sfop.InputError,
-        match=r"expected a mesh file path, a \(V, F\) pair of arrays or a "
-        r"prepared Shape, got an array of shape \(3, 3\)",
+        match=r"expected a mesh file path, a \(V, F\) pair of arrays, a \(V, None\) point cloud "
+        r"or a prepared Shape, got an array of shape \(3, 3\)",
     ):
         sfop.match(np.zeros((3, 3)), example_paths[1])
     with pytest.raises(sfop.MeshError, match="faces must be an"):
@@ -128,8 +128,8 @@ def _tet_off(path, extra=""):
 BAD_CASES = {
     "missing file": (lambda d, ex: [d / "nope.off", ex[1]], "nope.off: no such file"),
     "unknown extension": (
-        lambda d, ex: [(d / "m.xyz").write_text("x") and d / "m.xyz", ex[1]],
-        "unknown mesh extension '.xyz'",
+        lambda d, ex: [(d / "m.abc").write_text("x") and d / "m.abc", ex[1]],
+        "unknown extension '.abc'; expected a mesh (.off, .obj, .ply, .stl) or a point cloud (.ply, .xyz)",
     ),
     "empty mesh": (
         lambda d, ex: [(d / "e.off").write_text("OFF\n0 0 0\n") and d / "e.off", ex[1]],

@@ -150,11 +150,12 @@ def torn(mesh_a):
 @pytest.mark.parametrize("directions", ["both", "auto", "forward"])
 def test_the_smoother_direction_wins(torn, monkeypatch, directions):
     from sfop import pipeline
-    from sfop.symmetry import map_stretch
+    from sfop.score import map_score
 
     A, B, truth, truth_ba, bad = torn
-    assert map_stretch(A.spectrum, B.spectrum, bad) > pipeline.BIDIR_STRETCH
-    assert map_stretch(A.spectrum, B.spectrum, truth) < pipeline.BIDIR_STRETCH
+    q_bad, q_truth = map_score(A.spectrum, B.spectrum, bad), map_score(A.spectrum, B.spectrum, truth)
+    assert q_bad.dirichlet > pipeline.SUSPECT_DIRICHLET or q_bad.coverage > pipeline.SUSPECT_COVERAGE
+    assert q_truth.dirichlet < pipeline.SUSPECT_DIRICHLET and q_truth.coverage < pipeline.SUSPECT_COVERAGE
     calls = []
 
     def fake_refine(X, Y, p2p, run):
@@ -185,7 +186,7 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
 @pytest.mark.slow
 def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part;
-    the b -> a search finds the right map, and its stretch tells which to keep
+    the b -> a search finds the right map, and its score tells which to keep
     (geodesic error 15.5 against 1.5; the Euclidean proxy here reads about 7.8 and 1.4)."""
 
     Va, Fa, ga = faust_shape("tr_reg_085")

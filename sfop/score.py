@@ -1,0 +1,73 @@
+"""How good a point map looks without ground truth, as properties of the two surfaces.
+
+The contest between hypotheses, the trigger of the reverse direction and the
+acceptance of a flip correction compare maps of one pair. Their scores must not
+reward a map that sends many vertices onto few (short image edges), and must not
+depend on how either surface is triangulated. Both scores here are integrals
+over the surfaces, computed in the low frequencies of the spectra, where a fine
+and a coarse mesh of one surface agree:
+
+- :func:`dirichlet_ratio`: the Dirichlet energy on a of b's coordinates pulled back
+  through the map, over their energy on b, both low-passed on the first k
+  eigenfunctions. The Dirichlet energy is invariant under isometries, so an
+  isometric map scores 1 whatever the poses; a tear (a part sent to the wrong
+  place) adds energy along its seam; a map that folds b's surface onto less of
+  it scores below 1.
+- :func:`coverage_defect`: the low frequencies of the area that the map carries
+  onto b, ``|| int_a phi_j^b o T ||`` for j = 1..k (phi_0 is the constant): 0 for
+  an area-preserving map, about ``sqrt(k)`` for a map onto one point, and the
+  share of b's area left uncovered by a map onto part of b.
+
+:class:`MapScore` holds both; :attr:`MapScore.value` (lower is better) is what maps
+are ranked by.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from .constants import COVERAGE_K, DIRICHLET_K
+
+
+@dataclasses.dataclass(frozen=True)
+class MapScore:
+    """The two scores of a point map a -> b (see the module docstring)."""
+
+    dirichlet: float
+    coverage: float
+
+    @property
+    def value(self):
+        """Ranking key, lower is better: the Dirichlet ratio plus the coverage defect.
+
+        Both are dimensionless and 0 (coverage) or 1 (Dirichlet) for an isometry;
+        a collapse lowers the first by less than it raises the second.
+        """
+        return self.dirichlet + self.coverage
+
+
+def dirichlet_ratio(spec_a, spec_b, p2p, k=DIRICHLET_K):
+    """Low-passed Dirichlet energy of b's coordinates pulled back to a, over theirs on b.
+
+    spec_a, spec_b : :class:`sfop.spectrum.Spectrum` (unit area). p2p : (n_a,)
+    vertices of b. k : eigenfunctions of each shape (capped at their spectra).
+    """
+    k = min(int(k), spec_a.k, spec_b.k)
+    Y = spec_b.vertices[np.asarray(p2p, dtype=np.int64)]
+    ca = spec_a.evecs[:, :k].T @ (spec_a.mass[:, None] * Y)
+    cb = spec_b.evecs[:, :k].T @ (spec_b.mass[:, None] * spec_b.vertices)
+    return float((spec_a.evals[:k, None] * ca**2).sum() / (spec_b.evals[:k, None] * cb**2).sum())
+
+
+def coverage_defect(spec_a, spec_b, p2p, k=COVERAGE_K):
+    """``|| int_a phi_j^b o T ||`` over j = 1..k-1: 0 when the map carries a's area evenly onto b.
+
+    spec_a, spec_b : unit-area spectra; p2p : (n_a,) vertices of b.
+    """
+    k = min(int(k), spec_b.k)
+    return float(np.linalg.norm(spec_b.evecs[np.asarray(p2p, dtype=np.int64), 1:k].T @ spec_a.mass))
+
+
+def map_score(spec_a, spec_b, p2p):
+    """The :class:`MapScore` of a point map a -> b (working-mesh vertices)."""
+    return MapScore(dirichlet_ratio(spec_a, spec_b, p2p), coverage_defect(spec_a, spec_b, p2p))
