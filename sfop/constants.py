@@ -47,11 +47,13 @@ FIELD_K = 30  # eigenfunctions of a that low-pass the orientation field (a part,
 FLIP_SHARE = 0.03  # a mirrored part above this share of a's area is looked at (FAUST_r)
 FLIP_KEEP = 0.5  # a correction must leave at most this fraction of the mirrored share
 FLIP_CLEAN = 0.2  # a correction leaving under FLIP_CLEAN * FLIP_SHARE needs no second side
-FLIP_DIRICHLET = 0.9  # TBD and must lower the Dirichlet ratio (sfop.score) by this factor: it
-#                       removes a seam; "correcting" a part mirrored in place opens one
-FLIP_COVERAGE = 0.05  # TBD and must not leave more of b uncovered than this
-FLIP_PROBE_MARGIN = 0.05  # on samples a candidate stops above (FLIP_DIRICHLET + this) x the
-#                           input's ratio: sampled ratios are within 0.015 of the full ones
+FLIP_DIRICHLET = 0.95  # and must lower the Dirichlet ratio (sfop.score) by this factor: it
+#                        removes a seam. FAUST_r, all trials recorded (benchmarks/contest.py): the
+#                        17 real corrections 0.60-0.82 and one 0.94; in place (no seam) 0.99-1.01;
+#                        harmful 1.05-1.74
+FLIP_COVERAGE = 0.05  # and must not leave more of b uncovered (every trial recorded: +-0.05)
+FLIP_PROBE_MARGIN = 0.03  # on samples a candidate stops above (FLIP_DIRICHLET + this) x the
+#                           input's ratio there: in-place trials (~1.0) stop at a tenth of the cost
 FLIP_ROUNDS = 2  # corrections in a row at most (a second mirrored part may be left)
 
 # --- map scores without ground truth (sfop.score) -------------------------------------
@@ -60,15 +62,17 @@ DIRICHLET_K = 100  # eigenfunctions that low-pass the pulled-back coordinates: s
 COVERAGE_K = 30  # eigenfunctions that measure where the map carries a's area on b
 
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
-# directions "auto": also match b -> a when a -> b's best map is flipped or above either
-SUSPECT_DIRICHLET = 1.1  # TBD
-SUSPECT_COVERAGE = 0.3  # TBD
+# directions "auto": also match b -> a when a -> b's best map is flipped or above either:
+SUSPECT_DIRICHLET = 1.2  # FAUST_r 190 pairs: right maps 1.00-1.12 (an isometry: 1), torn 1.3-1.6
+SUSPECT_COVERAGE = 0.3  # right maps 0.02-0.15 (0 for an area-preserving map); onto half of b ~0.9
 # a match is reported unsure when another orientation-preserving hypothesis scores within
 # UNSURE_MARGIN of the winner and differs from it: more than UNSURE_APART (sqrt-area units,
 # an error of 10 in the published tables' x100 unit) apart on more than UNSURE_SHARE of a
-UNSURE_MARGIN = 0.02  # TBD
+UNSURE_MARGIN = 0.02  # also the margin inside which the image-edge stretch breaks ties (FAUST_r:
+#                       0.01-0.05 pick the same maps; without it, one orientation-preserving
+#                       front/back swap, error 54, wins by 0.003)
 UNSURE_APART = 0.1
-UNSURE_SHARE = 0.2  # TBD
+UNSURE_SHARE = 0.2
 
 # --- point clouds (sfop.cloud) ------------------------------------------------------
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none
