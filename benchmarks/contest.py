@@ -9,8 +9,11 @@ error x100 on the target, heat-method geodesics, as in ``benchmarks/accuracy.py`
 Printed: per pair the errors and scores of the hypotheses, the chosen one marked; per set
 how often the chosen hypothesis is the best one and what the misses cost (chosen error
 minus best error). With ``--out``, one ``.pkl`` per pair keeps the hypotheses' maps
-(working-mesh indices), so that other scores can be tried on them offline
-(``--rescore``), without matching again.
+(working-mesh indices) and every flip correction tried (its input's and each trial's
+scores and true errors), so that other scores and thresholds can be tried on them
+offline without matching again; a run with ``--out`` resumes where it stopped.
+The thresholds in ``sfop/constants.py`` (``SUSPECT_*``, ``FLIP_DIRICHLET``,
+``UNSURE_MARGIN``) were chosen on such a record (docs/benchmarks.md).
 
 Sets: ``faust`` (the 190 FAUST_r test pairs, lower -> higher), ``tosca_iso``,
 ``tosca_noniso`` (TOSCA_r bcicp_test_pairs.txt), and the FAUST_remeshed policies
@@ -122,25 +125,30 @@ def run_job(args):
     hyps = res.hypotheses
     maps = [A.repair.pull_map(h.p2p, B.repair) for h in hyps] + [res.p2p]
     # flip corrections tried on the way: their input map and each refined candidate
-    flip_maps = [m for p2p, fix in _FLIPS for m in [p2p] + [t.p2p for t in fix.trials]]
+    flip_maps = [m for p2p, fix in _FLIPS for m in [p2p] + [t.p2p for t in fix.trials if not t.stopped]]
     maps += [A.repair.pull_map(m, B.repair) for m in flip_maps]
     ia, ib = truth(data, job)
     errs = errors_of(maps, tgt, ia, ib)
     flips, i = [], len(hyps) + 1
     for _, fix in _FLIPS:
-        trials = [dict(side=t.side, share=t.mirrored_share, stretch_ratio=t.stretch_ratio,
-                       dirichlet=t.score.dirichlet, coverage=t.score.coverage, error=errs[i + 1 + j])
-                  for j, t in enumerate(fix.trials)]  # fmt: skip
+        full = [t for t in fix.trials if not t.stopped]
+        trials = [dict(side=t.side, share=t.mirrored_share, dirichlet=t.score.dirichlet,
+                       coverage=t.score.coverage, error=errs[i + 1 + j])
+                  for j, t in enumerate(full)]  # fmt: skip
+        stopped = [t for t in fix.trials if t.stopped]
+        trials += [dict(side=t.side, stopped=True, dirichlet=t.score.dirichlet) for t in stopped]
         flips.append(dict(share=fix.mirrored_share, dirichlet=fix.score.dirichlet,
                           coverage=fix.score.coverage, error=errs[i],
                           corrected_with=fix.corrected_with, trials=trials))  # fmt: skip
-        i += 1 + len(fix.trials)
+        i += 1 + len(full)
     errs = errs[: len(hyps) + 1]
-    chosen = int(np.flatnonzero([(m == res.p2p).all() for m in maps[:-1]])[0])
+    chosen = hyps.index(res.winner)
     rec = dict(
         set=s, source=a, target=b, seconds=sec, chosen=chosen, errors=errs[:-1],
         directions=np.array([h.direction for h in hyps]), flipped=np.array([h.flipped for h in hyps]),
         stretch=np.array([h.stretch for h in hyps]),
+        dirichlet=np.array([h.quality.dirichlet for h in hyps]),
+        coverage=np.array([h.quality.coverage for h in hyps]),
         flips=flips,
     )  # fmt: skip
     if out:
@@ -187,7 +195,7 @@ def main():
         pairs = [j for j, f in zip(pairs, done) if not os.path.exists(f)]
     jobs = [(args.data, args.cache, j, args.out) for j in pairs]
     print(f"# {time.strftime('%Y-%m-%d')}, default preset, {len(jobs)} pairs")
-    print("| set | pair | errors (chosen *) | stretch | s |")
+    print("| set | pair | errors (chosen *) | Dirichlet ratio + coverage defect (f: flipped) | s |")
     print("|---|---|---|---|---|")
     import multiprocessing
 
@@ -195,7 +203,8 @@ def main():
     records = []
     for r in pool.imap(run_job, jobs) if pool else map(run_job, jobs):
         errs = " ".join(f"{e:.2f}{'*' if i == r['chosen'] else ''}" for i, e in enumerate(r["errors"]))
-        st = " ".join(f"{x:.3f}{'f' if f else ''}" for x, f in zip(r["stretch"], r["flipped"]))
+        st = " ".join(f"{d:.3f}+{c:.3f}{'f' if f else ''}"
+                      for d, c, f in zip(r["dirichlet"], r["coverage"], r["flipped"]))  # fmt: skip
         print(
             f"| {r['set']} | {r['source']} -> {r['target']} | {errs} | {st} | {r['seconds']:.1f} |",
             flush=True,

@@ -52,8 +52,9 @@ FLIP_DIRICHLET = 0.95  # and must lower the Dirichlet ratio (sfop.score) by this
 #                        17 real corrections 0.60-0.82 and one 0.94; in place (no seam) 0.99-1.01;
 #                        harmful 1.05-1.74
 FLIP_COVERAGE = 0.05  # and must not leave more of b uncovered (every trial recorded: +-0.05)
-FLIP_PROBE_MARGIN = 0.03  # on samples a candidate stops above (FLIP_DIRICHLET + this) x the
-#                           input's ratio there: in-place trials (~1.0) stop at a tenth of the cost
+FLIP_PROBE_STOP = 1.2  # refined first on PROBE_SAMPLES samples, a candidate stops there when its
+#                        ratio rises above this x the input's: a third of the FAUST_r trials (harmful
+#                        ones reach 1.74); samples overestimate by up to 0.3, so no tighter
 FLIP_ROUNDS = 2  # corrections in a row at most (a second mirrored part may be left)
 
 # --- map scores without ground truth (sfop.score) -------------------------------------

@@ -26,7 +26,7 @@ from .constants import (
     FLIP_COVERAGE,
     FLIP_DIRICHLET,
     FLIP_KEEP,
-    FLIP_PROBE_MARGIN,
+    FLIP_PROBE_STOP,
     FLIP_ROUNDS,
     FLIP_SHARE,
     PROBE_SAMPLES,
@@ -116,6 +116,7 @@ class FlipTrial:
     score : its :class:`sfop.score.MapScore`. p2p : (n_a,) the refined candidate.
     stopped : the candidate lost on samples and was not refined in full (its
         ``score`` is then the sampled one's, ``mirrored_share`` nan, ``p2p`` None).
+    ratio : its Dirichlet ratio over the input's (both sampled when ``stopped``).
     """
 
     side: str
@@ -123,6 +124,7 @@ class FlipTrial:
     score: MapScore
     p2p: np.ndarray = None
     stopped: bool = False
+    ratio: float = float("nan")
 
     def removes_seam(self, base):
         """True when this candidate's map is smoother than the input's (``base``, a
@@ -159,8 +161,9 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     b's self-symmetry after it, or with a's before it. Each is refined with
     ``schedule`` and measured again; first on
     :data:`sfop.constants.PROBE_SAMPLES` farthest-point samples, where a candidate
-    whose Dirichlet ratio does not drop (against the input refined the same way)
-    stops, so that a failed correction costs a tenth of a refinement. The least
+    whose Dirichlet ratio rises above :data:`sfop.constants.FLIP_PROBE_STOP` times
+    the input's (refined the same way) stops: a correction that opens a seam
+    costs a tenth of a refinement. The least
     mirrored candidate replaces the
     map if it is mirrored on at most :data:`sfop.constants.FLIP_KEEP` of the
     area the input was, and if it :meth:`FlipTrial.removes_seam`. The last test
@@ -186,18 +189,22 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             q[R] = symmetry_map(shape_b, nn_method)[p2p[R]]
         else:
             q[R] = p2p[symmetry_map(shape_a, nn_method)[R]]
-        # first on a few samples (a tenth of the cost): a candidate that opens a seam
-        # there opens it in the full refinement too, and stops here
+        # first on a few samples (a tenth of the cost): a candidate that opens a clear
+        # seam there stops here. Samples can only say "worse": a sampled refinement
+        # may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00 on
+        # samples, 0.77 dense), so only a large rise stops a candidate
         few = (shape_a.fps(PROBE_SAMPLES), shape_b.fps(PROBE_SAMPLES))
         if probe_base is None:
             probe_base = map_score(sa, sb, refine(p2p, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
         probe = map_score(sa, sb, refine(q, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
-        if probe.dirichlet > (FLIP_DIRICHLET + FLIP_PROBE_MARGIN) * probe_base.dirichlet:
-            out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True))
+        if probe.dirichlet > FLIP_PROBE_STOP * probe_base.dirichlet:
+            ratio = probe.dirichlet / probe_base.dirichlet
+            out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True, ratio=ratio))
             continue
         q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples)
         _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
-        trial = FlipTrial(side, s, map_score(sa, sb, q), q)
+        score = map_score(sa, sb, q)
+        trial = FlipTrial(side, s, score, q, ratio=score.dirichlet / out.score.dirichlet)
         out.trials.append(trial)
         if s <= best_share and trial.removes_seam(out.score):
             best_share, out.p2p, out.C, out.corrected_with = s, q, C, side
@@ -205,9 +212,10 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             break  # clean enough: the other side's symmetry is not needed
     if out.corrected_with == "none":
         log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
-                 "helps (mirrored %s, Dirichlet ratio %s against %.3f)", 100 * base,
-                 "/".join("stopped" if t.stopped else f"{100 * t.mirrored_share:.1f}%" for t in out.trials),
-                 "/".join(f"{t.score.dirichlet:.3f}" for t in out.trials), out.score.dirichlet)  # fmt: skip
+                 "helps (mirrored %s, Dirichlet ratio %s of the input's)", 100 * base,
+                 "/".join("stopped on samples" if t.stopped else f"{100 * t.mirrored_share:.1f}%"
+                          for t in out.trials),
+                 "/".join(f"{t.ratio:.3f}" for t in out.trials))  # fmt: skip
     else:
         log.info("mirrored part on %.1f%% of the source's area; corrected with the symmetry "
                  "of %s: %.1f%% left", 100 * base, out.corrected_with, 100 * best_share)  # fmt: skip
