@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
 from sfop.evaluate import geodesic_error  # noqa: E402
+from sfop.repair import repair_mesh  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DATA = os.path.join(HERE, "..", "..", "shared", "data")
@@ -110,9 +111,11 @@ def run_pair(job):
     res = sfop.match(src, tgt, preset, laplacian=laplacian)
     sec = time.perf_counter() - t
     ia, ib = correspondences(data, pa, a, pb, b)
-    B = sfop.prepare(tgt, k=2)  # the working mesh of the target, for its geodesics
-    spec, near = B.spectrum, B.repair.nearest
-    err = 100 * geodesic_error(near[res.p2p], spec.vertices, spec.faces, ia, near[ib]).mean
+    # geodesics on the target's working mesh (welded, small components left out), where
+    # its heat method is well posed; input vertices reach it through the repair record
+    Vw, Fw, rep = repair_mesh(*sfop.read_mesh(tgt), name=tgt)
+    near = rep.nearest
+    err = 100 * geodesic_error(near[res.p2p], Vw, Fw, ia, near[ib]).mean
     return kind, pa, a, pb, b, len(res.p2p), err, sec
 
 
