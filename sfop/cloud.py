@@ -71,32 +71,34 @@ def _orient_along_tree(N, V, idx):
     return N * flip[labels][:, None]
 
 
-def estimate_normals(V, k=CLOUD_NORMALS):
+def estimate_normals(V, k=CLOUD_NORMALS, idx=None):
     """Unit normals (n, 3) of a point cloud V (n, 3), consistently oriented.
 
     Each normal is the direction of least variance of the point and its k
     nearest neighbours; the signs are made to agree along a minimum spanning tree
     of the neighbour graph (Hoppe et al. 1992), rooted at the point of largest x,
     whose normal points to +x. On a closed surface they then point outwards.
+    ``idx``: a :func:`neighbours` table of at least k columns, if already known.
     """
     V = np.asarray(V, dtype=np.float64)
-    idx = neighbours(V, k)
+    idx = neighbours(V, k) if idx is None else idx[:, :k]
     P = np.concatenate([V[:, None], V[idx]], axis=1)  # (n, k+1, 3)
     P = P - P.mean(axis=1, keepdims=True)
     _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", P, P))
     return _orient_along_tree(vecs[:, :, 0], V, idx)
 
 
-def tangent_fans(V, N, k=CLOUD_FAN):
+def tangent_fans(V, N, k=CLOUD_FAN, idx=None):
     """A triangle soup (m, 3) over a point cloud: a fan around every point.
 
     The k nearest neighbours of each point, sorted by angle about its normal
     in the tangent plane, joined to the point in consecutive pairs; a pair more
     than half a turn apart (the edge of the cloud) and degenerate triangles are
-    left out. Windings are counter-clockwise about the normals.
+    left out. Windings are counter-clockwise about the normals. ``idx``: a
+    :func:`neighbours` table of at least k columns, if already known.
     """
     V = np.asarray(V, dtype=np.float64)
-    idx = neighbours(V, k)
+    idx = neighbours(V, k) if idx is None else idx[:, :k]
     D = V[idx] - V[:, None]  # (n, k, 3)
     a = np.where(np.abs(N[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     e1 = np.cross(N, a)
@@ -109,7 +111,8 @@ def tangent_fans(V, N, k=CLOUD_FAN):
     gap = (np.roll(theta, -1, axis=1) - theta) % (2 * np.pi)
     centre = np.broadcast_to(np.arange(len(V))[:, None], ring.shape)
     F = np.stack([centre, ring, np.roll(ring, -1, axis=1)], axis=2)[gap < np.pi]
-    F = F[face_areas(V, F) > 1e-12 * face_areas(V, F).max()]
+    areas = face_areas(V, F)
+    F = F[areas > 1e-12 * areas.max()]
     return F.astype(np.int64)
 
 
@@ -168,7 +171,8 @@ def cloud_spectrum(V, N=None, k=200, name="point cloud"):
     centre = (A[:, None] * P).sum(axis=0) / total
     s = 1.0 / np.sqrt(total)
     Vn, A = (P - centre) * s, A / total
-    N = estimate_normals(Vn) if N is None else N / np.linalg.norm(N, axis=1, keepdims=True)
+    idx = neighbours(Vn, max(CLOUD_NORMALS, CLOUD_FAN))  # one search for both uses
+    N = estimate_normals(Vn, idx=idx) if N is None else N / np.linalg.norm(N, axis=1, keepdims=True)
     evals, evecs = eigenpairs(W, A, k, name)
-    return Spectrum(vertices=Vn, faces=tangent_fans(Vn, N), evals=evals, evecs=evecs, mass=A,
-                    scale=s / s0)  # fmt: skip
+    return Spectrum(vertices=Vn, faces=tangent_fans(Vn, N, idx=idx), evals=evals, evecs=evecs,
+                    mass=A, scale=s / s0)  # fmt: skip

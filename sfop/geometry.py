@@ -22,6 +22,17 @@ def prescale(V):
     return (V - c) / s, c, s
 
 
+def first_copies(V):
+    """``(keep, index)`` for the distinct rows of V (n, 3), in order of first appearance:
+    keep (d,) the row of each distinct position's first copy, index (n,) the distinct
+    position of every row (``V[keep][index] == V``)."""
+    _, first, inverse = np.unique(V, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return first[order], rank[inverse.reshape(-1)]
+
+
 def face_cross(V, F):
     """(m, 3) cross products (v1 - v0) x (v2 - v0): twice the area times the unit normal."""
     return np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])

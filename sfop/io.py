@@ -16,7 +16,7 @@ import tempfile
 import numpy as np
 
 from .errors import InputError, MeshError
-from .geometry import face_areas, prescale
+from .geometry import face_areas, first_copies, prescale
 
 log = logging.getLogger("sfop")
 
@@ -308,12 +308,9 @@ def _load_trimesh(path, ext):
     if ext == ".stl" and len(V):
         # STL stores a triangle soup without vertex indices: number the distinct
         # positions in order of first appearance.
-        _, first, inverse = np.unique(V, axis=0, return_index=True, return_inverse=True)
-        order = np.argsort(first)
-        rank = np.empty_like(order)
-        rank[order] = np.arange(len(order))
-        V = V[first[order]]
-        F = rank[inverse.reshape(-1)][F]
+        keep, index = first_copies(V)
+        V = V[keep]
+        F = index[F]
     return V, F
 
 

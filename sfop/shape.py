@@ -18,6 +18,7 @@ from .cloud import cloud_spectrum, validate_cloud
 from .constants import DEFAULT_K, DEFAULT_SAMPLES, N_ENERGIES, PROBE_SAMPLES, SAMPLE_THRESHOLD
 from .descriptors import wks
 from .errors import InputError
+from .geometry import first_copies
 from .init import InitSettings, Operators, fmap_operators
 from .repair import Repair, identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
@@ -233,12 +234,9 @@ def prepare_arrays(surface, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, 
 
 def _distinct_points(V, name):
     """(points, :class:`Repair`): a cloud's distinct points, each repeat mapped to its first copy."""
-    _, first, inverse = np.unique(V, axis=0, return_index=True, return_inverse=True)
-    if len(first) == len(V):
+    keep, index = first_copies(V)
+    if len(keep) == len(V):
         return V, identity_repair(len(V))
-    order = np.argsort(first)  # keep the input order of first copies
-    rank = np.empty_like(order)
-    rank[order] = np.arange(len(order))
-    note = f"{len(V) - len(first)} repeated points share their first copy's map"
+    note = f"{len(V) - len(keep)} repeated points share their first copy's map"
     log.warning("%s: %s", name, note)
-    return V[first[order]], Repair(nearest=rank[inverse.reshape(-1)], original=first[order], notes=[note])
+    return V[keep], Repair(nearest=index, original=keep, notes=[note])

@@ -182,20 +182,18 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         return out
     best_share = FLIP_KEEP * base
     out.score = map_score(sa, sb, p2p)
-    probe_base = None
+    # each candidate is refined first on a few samples (a tenth of the cost), where a
+    # candidate that opens a clear seam stops. Samples can only say "worse": a sampled
+    # refinement may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00
+    # on samples, 0.77 dense), so only a large rise stops a candidate
+    few = (shape_a.fps(PROBE_SAMPLES), shape_b.fps(PROBE_SAMPLES))
+    probe_base = map_score(sa, sb, refine(p2p, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
     for side in ("b", "a"):
         q = p2p.copy()
         if side == "b":
             q[R] = symmetry_map(shape_b, nn_method)[p2p[R]]
         else:
             q[R] = p2p[symmetry_map(shape_a, nn_method)[R]]
-        # first on a few samples (a tenth of the cost): a candidate that opens a clear
-        # seam there stops here. Samples can only say "worse": a sampled refinement
-        # may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00 on
-        # samples, 0.77 dense), so only a large rise stops a candidate
-        few = (shape_a.fps(PROBE_SAMPLES), shape_b.fps(PROBE_SAMPLES))
-        if probe_base is None:
-            probe_base = map_score(sa, sb, refine(p2p, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
         probe = map_score(sa, sb, refine(q, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
         if probe.dirichlet > FLIP_PROBE_STOP * probe_base.dirichlet:
             ratio = probe.dirichlet / probe_base.dirichlet
