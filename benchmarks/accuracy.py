@@ -56,16 +56,17 @@ def dataset(data, name):
     return os.path.join(root, "off"), os.path.join(root, "corres"), pairs
 
 
-_LAPLACIAN = {"kind": "auto"}
+_OPTIONS = {"laplacian": "auto", "cache": None, "samples": "auto"}
 
 
-def _set_laplacian(kind):
-    _LAPLACIAN["kind"] = kind
+def _set_options(laplacian, cache, samples):
+    _OPTIONS.update(laplacian=laplacian, cache=cache, samples=samples)
 
 
 def _shape(off, name):
     if name not in _SHAPES:
-        _SHAPES[name] = sfop.prepare(os.path.join(off, name + ".off"), laplacian=_LAPLACIAN["kind"])
+        _SHAPES[name] = sfop.prepare(os.path.join(off, name + ".off"), laplacian=_OPTIONS["laplacian"],
+                                     cache_dir=_OPTIONS["cache"])  # fmt: skip
     return _SHAPES[name]
 
 
@@ -77,7 +78,7 @@ def _match(job):
     out, start = [], None
     for preset in presets:
         t = time.perf_counter()
-        res = sfop.match(A, B, preset, p2p_init=start)
+        res = sfop.match(A, B, preset, p2p_init=start, samples=_OPTIONS["samples"])
         out.append((a, b, preset, res.p2p, time.perf_counter() - t))
         if same_init and start is None:
             start = res.p2p_init
@@ -107,12 +108,15 @@ def main():
     )
     ap.add_argument("--per-pair", default=None, help="also write one JSON line per pair to this file")
     ap.add_argument("--laplacian", default="auto", help="every shape's operator (sfop match --laplacian)")
+    ap.add_argument("--cache", default=None, help="spectrum cache folder (sfop prepare --cache)")
+    ap.add_argument("--samples", default="auto", help="refinement samples (sfop match --samples)")
     args = ap.parse_args()
+    samples = args.samples if args.samples == "auto" else int(args.samples)
     from multiprocessing import Pool
 
     print(
         f"# sfop {sfop.__version__}, {time.strftime('%Y-%m-%d')}, jobs={args.jobs}, "
-        f"laplacian {args.laplacian}"
+        f"laplacian {args.laplacian}, samples {args.samples}"
         + (f", same init: presets after {args.presets[0]} refine its start map" if args.same_init else "")
     )
     print("| dataset | preset | pairs | mean | median | pairs > 10 | s / pair |")
@@ -128,7 +132,9 @@ def main():
             n: sfop.read_ground_truth(os.path.join(corres, n + ".vts"))[:, 0]
             for n in {x for p in pairs for x in p}
         }
-        with Pool(args.jobs, initializer=_set_laplacian, initargs=(args.laplacian,)) as pool:
+        with Pool(
+            args.jobs, initializer=_set_options, initargs=(args.laplacian, args.cache, samples)
+        ) as pool:
             dist = {
                 b: (u, D)
                 for b, u, D in pool.imap_unordered(

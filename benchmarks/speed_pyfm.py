@@ -1,15 +1,18 @@
 """Speed against pyFM, side by side on the same FAUST_r pairs (prints figures).
 
-For each pair, two fresh processes, each timed from process start to map written
-(wall time and peak resident memory, from /usr/bin/time):
+For each pair, fresh processes run one after the other (alternately, so that the
+machine's state is shared), each timed from process start to map written (wall
+time and peak resident memory, from /usr/bin/time):
   - pyFM (`pip install pyfmaps`): TriMesh.process(k=200), WKS (100 energies, every
-    5th kept), fit with the orientation term at K=(50, 50), ZoomOut 50 -> 200
-    (step 10), point map;
+    5th kept), fit with the orientation term at K=(50, 50), ZoomOut 50 -> 200 with
+    each step asked for (1: ZoomOut's published protocol, 150 iterations; 10: 15);
   - `sfop match` with each preset asked for (cold: no cache), and again with a
     warm `--cache`.
-All maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)).
+All maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)),
+so that the table reads as accuracy against time.
 
-    python benchmarks/speed_pyfm.py [--data ../shared/data] [--pairs 3] [--presets default fast]
+    python benchmarks/speed_pyfm.py [--data ../shared/data] [--pairs 080-090 081-097]
+        [--pyfm-steps 1 10] [--presets default fast]
 """
 
 import argparse
@@ -25,14 +28,15 @@ import sys, numpy as np
 import sfop
 from pyFM.mesh import TriMesh
 from pyFM.functional import FunctionalMapping
-a, b, out = sys.argv[1:4]
+a, b, out = sys.argv[1:4]  # then the ZoomOut step
 Va, Fa = sfop.read_mesh(a); Vb, Fb = sfop.read_mesh(b)
 m1 = TriMesh(Vb, Fb, area_normalize=True)     # pyFM's p2p_21 maps mesh2 -> mesh1
 m2 = TriMesh(Va, Fa, area_normalize=True)
 fm = FunctionalMapping(m1, m2)
 fm.preprocess(n_descr=100, descr_type="WKS", subsample_step=5, k_process=200, k_descr=128)
 fm.fit(K=(50, 50), w_descr=1e0, w_lap=1e-2, w_dcomm=1e-1, w_orient=1e0)
-fm.zoomout_refine(nit=15, step=10)
+step = int(sys.argv[4])
+fm.zoomout_refine(nit=150 // step, step=step)
 np.savetxt(out, fm.get_p2p(), fmt="%d")
 """
 
@@ -60,37 +64,33 @@ def evaluate(a, b, m, corres):
 def main():
     ap = argparse.ArgumentParser(description="sfop vs pyFM speed")
     ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
-    ap.add_argument("--pairs", type=int, default=3)
+    ap.add_argument("--pairs", nargs="+", default=["080-090", "081-091", "081-097"],
+                    help="FAUST_r pairs as SOURCE-TARGET numbers")  # fmt: skip
+    ap.add_argument("--pyfm-steps", type=int, nargs="*", default=[1, 10])
     ap.add_argument("--presets", nargs="+", default=["default"])
     args = ap.parse_args()
     off = os.path.join(args.data, "FAUST_r", "off")
     corres = lambda p: os.path.join(args.data, "FAUST_r", "corres", os.path.basename(p)[:-4] + ".vts")  # noqa: E731
-    pairs = [(f"tr_reg_{80 + i:03d}", f"tr_reg_{90 + i:03d}") for i in range(args.pairs)]
-    print(
-        "| pair | pyFM s | pyFM MB | pyFM err | preset | sfop cold s | sfop MB | sfop err | speed-up "
-        "| sfop warm s |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| pair | method | cold s | MB | error | warm s |")
+    print("|---|---|---|---|---|---|")
     tmp = tempfile.mkdtemp()
-    for a, b in pairs:
+    for pair in args.pairs:
+        a, b = (f"tr_reg_{int(x):03d}" for x in pair.split("-"))
         pa, pb = os.path.join(off, a + ".off"), os.path.join(off, b + ".off")
-        m1 = os.path.join(tmp, "pyfm.txt")
-        tp, mp = timed([sys.executable, "-c", PYFM, pa, pb, m1])
-        ep = evaluate(pa, pb, m1, corres)
+        for step in args.pyfm_steps:
+            m = os.path.join(tmp, f"pyfm{step}.txt")
+            t, mb = timed([sys.executable, "-c", PYFM, pa, pb, m, str(step)])
+            print(f"| {a}-{b} | pyFM ZoomOut step {step} | {t:.1f} | {mb:.0f} | "
+                  f"{evaluate(pa, pb, m, corres):.2f} | |", flush=True)  # fmt: skip
         cache = os.path.join(tmp, "cache")
-        subprocess.run(["sfop", "prepare", pa, pb, "--cache", cache], check=True)
+        subprocess.run(["sfop", "prepare", pa, pb, "--cache", cache, "-q"], check=True)
         for preset in args.presets:
-            m2 = os.path.join(tmp, f"sfop_{preset}.txt")
-            ts, ms = timed(["sfop", "match", pa, pb, "-o", m2, "--force", "--preset", preset])
-            tw, _ = timed(
-                ["sfop", "match", pa, pb, "-o", m2 + ".w", "--cache", cache, "--force", "--preset", preset]
-            )
-            es = evaluate(pa, pb, m2, corres)
-            print(
-                f"| {a}-{b} | {tp:.1f} | {mp:.0f} | {ep:.2f} | {preset} | {ts:.1f} | {ms:.0f} | "
-                f"{es:.2f} | {tp / ts:.1f}x | {tw:.1f} |",
-                flush=True,
-            )
+            m = os.path.join(tmp, f"sfop_{preset}.txt")
+            t, mb = timed(["sfop", "match", pa, pb, "-o", m, "--force", "--preset", preset, "-q"])
+            tw, _ = timed(["sfop", "match", pa, pb, "-o", m + ".w", "--cache", cache, "--force",
+                           "--preset", preset, "-q"])  # fmt: skip
+            print(f"| {a}-{b} | sfop {preset} | {t:.1f} | {mb:.0f} | "
+                  f"{evaluate(pa, pb, m, corres):.2f} | {tw:.1f} |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

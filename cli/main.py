@@ -102,6 +102,10 @@ def _match_options(fn):
         click.option("--samples", default="auto", show_default=True,
                      help="Refine on N farthest-point samples per shape (0: all vertices; auto: "
                           "5000 above 10,000 vertices). The map written is always dense."),
+        click.option("--contest-samples", default="auto", show_default=True,
+                     help="Refine the competing initial maps on N samples per shape and only the "
+                          "winner at full resolution (0: every one at full resolution; auto: "
+                          "2000 where that halves the work)."),
         click.option("--unflip/--no-unflip", default=True, show_default=True,
                      help="Look for a part of the map that is left/right mirrored (a partial "
                           "symmetric flip) and undo it through the shapes' self-symmetries."),
@@ -113,16 +117,29 @@ def _match_options(fn):
     ]  # fmt: skip
 
     @functools.wraps(fn)
-    def wrapper(*args, preset, filters_file, k, samples, unflip, directions, laplacian, **kwargs):
+    def wrapper(*args, preset, filters_file, k, samples, contest_samples, unflip, directions,
+                laplacian, **kwargs):  # fmt: skip
         return fn(*args, options=_resolve_options(preset, filters_file, k, samples, unflip,
-                                                  directions, laplacian), **kwargs)  # fmt: skip
+                                                  directions, laplacian, contest_samples),
+                  **kwargs)  # fmt: skip
 
     for dec in reversed(decorators):
         wrapper = dec(wrapper)
     return wrapper
 
 
-def _resolve_options(preset, filters_file, k, samples, unflip, directions, laplacian):
+def _count_option(value, hint):
+    """'auto' or a non-negative integer, as given on the command line."""
+    if value == "auto":
+        return value
+    if not value.isdigit():
+        raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {value!r}",
+                                 param_hint=hint)  # fmt: skip
+    return int(value)
+
+
+def _resolve_options(preset, filters_file, k, samples, unflip, directions, laplacian,
+                     contest_samples="auto"):  # fmt: skip
     """The MatchOptions of the shared options; the schedule is read and checked here."""
     import sfop
     from sfop.pipeline import MatchOptions
@@ -130,12 +147,9 @@ def _resolve_options(preset, filters_file, k, samples, unflip, directions, lapla
     if preset and filters_file:
         raise click.UsageError("give either --preset or --filters, not both")
     schedule = sfop.load_schedule(filters_file) if filters_file else sfop.load_preset(preset or "default")
-    if samples != "auto":
-        if not samples.isdigit():
-            raise click.BadParameter(f"expected 'auto' or a non-negative integer, got {samples!r}",
-                                     param_hint="--samples")  # fmt: skip
-        samples = int(samples)
-    return MatchOptions(filters=schedule, k=k, samples=samples, laplacian=laplacian, unflip=unflip,
+    return MatchOptions(filters=schedule, k=k, samples=_count_option(samples, "--samples"),
+                        contest_samples=_count_option(contest_samples, "--contest-samples"),
+                        laplacian=laplacian, unflip=unflip,
                         init={"directions": directions} if directions else None)  # fmt: skip
 
 

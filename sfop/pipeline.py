@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from .constants import (
+    CONTEST_SAMPLES,
     DEFAULT_K,
     DEFAULT_SAMPLES,
     SAMPLE_THRESHOLD,
@@ -66,7 +67,9 @@ class MatchResult:
         schedule (``match(..., p2p_init=result.p2p_init)``); None when the
         refinement ran on samples (its start is then a map of the samples only).
     hypotheses : the :class:`Hypothesis` list of the contest, in the order refined
-        (empty when no contest ran).
+        (empty when no contest ran); see :func:`match` (``contest_samples``) for
+        which of them were refined at full resolution.
+    chosen : index of the returned map's hypothesis in ``hypotheses`` (None: no contest).
     unsure : why the map may be wrong, one sentence each with the scores (empty when
         nothing is suspicious; see :func:`doubts`). Also logged as warnings.
     """
@@ -78,11 +81,12 @@ class MatchResult:
     p2p_init: np.ndarray = None
     hypotheses: list = dataclasses.field(default_factory=list)
     unsure: list = dataclasses.field(default_factory=list)
+    chosen: int = None
 
     @property
     def winner(self):
         """The :class:`Hypothesis` whose map was returned (None when no contest ran)."""
-        return pick_winner(self.hypotheses) if self.hypotheses else None
+        return None if self.chosen is None else self.hypotheses[self.chosen]
 
     def report(self):
         """A JSON-ready dict: ``unsure``, the ``hypotheses`` with their scores (the
@@ -98,6 +102,7 @@ class MatchResult:
                     "flipped": bool(h.flipped),
                     "dirichlet": round(h.quality.dirichlet, 4),
                     "coverage": round(h.quality.coverage, 4),
+                    "samples": h.samples,
                     "chosen": h is best,
                 }
                 for h in self.hypotheses
@@ -118,7 +123,9 @@ class Hypothesis:
         :func:`pick_winner` between hypotheses whose values are within the margin.
     p2p, C : the final map (working mesh of a) and its functional map.
     C0 : the initial functional map (a -> b convention). start : the point map the
-        refinement started from.
+        refinement started from (dense, or on the samples it was refined on).
+    C_start : the functional map ``start`` was read from (a -> b convention).
+    samples : the samples per shape it was refined on (0: the match's full resolution).
     """
 
     direction: str
@@ -131,6 +138,8 @@ class Hypothesis:
     C: np.ndarray
     C0: np.ndarray
     start: np.ndarray
+    C_start: np.ndarray = None
+    samples: int = 0
 
     @property
     def score(self):
@@ -155,6 +164,7 @@ class MatchOptions:
     filters: object = "default"
     k: int = None
     samples: object = "auto"
+    contest_samples: object = "auto"
     laplacian: str = "auto"
     unflip: bool = True
     init: dict = None
@@ -180,17 +190,19 @@ class _Run:
     unflip: bool
     subset: tuple
     timings: Timings
+    contest: tuple = None  # the samples the contest refines on (None: as subset)
 
 
-def _refine_map(sa, sb, p2p, run):
-    """Refinement with the run's schedule, then the partial-flip correction: (dense p2p, C)."""
+def _refine_map(sa, sb, p2p, run, samples, flips=True):
+    """Refinement with the run's schedule on ``samples`` (None: every vertex), then,
+    with ``flips``, the partial-flip correction: (dense p2p, C)."""
     t = time.perf_counter()
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                    samples=run.subset)  # fmt: skip
+                    samples=samples)  # fmt: skip
     run.timings.refine += time.perf_counter() - t
-    if run.unflip:
+    if run.unflip and flips:
         t = time.perf_counter()
-        p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=run.subset)
+        p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples)
         run.timings.unflip += time.perf_counter() - t
     return p2p, C
 
@@ -227,22 +239,78 @@ def _contest(sa, sb, init, run):
             # a b -> a hypothesis starts a -> b from its transposed functional map
             # (for a near-isometry, the inverse map's)
             t = time.perf_counter()
-            start = point_map(r.C.T if reverse else r.C, sa, sb, run.subset, run.nn_method)
+            C_start = r.C.T if reverse else r.C
+            start = point_map(C_start, sa, sb, run.contest, run.nn_method)
             timings.init += time.perf_counter() - t
-            p2p, C = _refine_map(sa, sb, start, run)
-            h = Hypothesis(
-                direction="b->a" if reverse else "a->b", k0=r.k0, orientation=r.orientation,
-                flipped=orientation_ratio(C, Qa, Qb) > 0.5,
-                quality=map_score(sa.spectrum, sb.spectrum, p2p),
-                stretch=map_stretch(sa.spectrum, sb.spectrum, p2p),
-                p2p=p2p, C=C, C0=r.C0.T if reverse else r.C0, start=start,
-            )  # fmt: skip
-            log.info("hypothesis %s k0=%d orientation=%g: %s, Dirichlet ratio %.3f, coverage defect "
-                     "%.3f", h.direction, h.k0, h.orientation,
-                     "flipped" if h.flipped else "orientation kept", h.quality.dirichlet,
-                     h.quality.coverage)  # fmt: skip
+            h = _hypothesis(sa, sb, start, run, run.contest, Qa, Qb, direction="b->a" if reverse
+                            else "a->b", k0=r.k0, orientation=r.orientation,
+                            C0=r.C0.T if reverse else r.C0, C_start=C_start)  # fmt: skip
             hypotheses.append(h)
     return hypotheses
+
+
+def _hypothesis(sa, sb, start, run, samples, Qa, Qb, **fields):
+    """Refine ``start`` on ``samples`` (:func:`_refine_map`) and score it: a :class:`Hypothesis`.
+
+    Partial flips are corrected at the run's resolution only (on the contest's
+    samples a correction that would take densely often does not).
+    """
+    p2p, C = _refine_map(sa, sb, start, run, samples, flips=samples is run.subset)
+    h = Hypothesis(flipped=orientation_ratio(C, Qa, Qb) > 0.5,
+                   quality=map_score(sa.spectrum, sb.spectrum, p2p),
+                   stretch=map_stretch(sa.spectrum, sb.spectrum, p2p), p2p=p2p, C=C, start=start,
+                   samples=0 if samples is None else len(samples[0]), **fields)  # fmt: skip
+    log.info("hypothesis %s k0=%d orientation=%g%s: %s, Dirichlet ratio %.3f, coverage defect "
+             "%.3f", h.direction, h.k0, h.orientation,
+             f" on {h.samples} samples" if h.samples and samples is not run.subset else "",
+             "flipped" if h.flipped else "orientation kept", h.quality.dirichlet,
+             h.quality.coverage)  # fmt: skip
+    return h
+
+
+def _settle(sa, sb, hypotheses, run, init):
+    """After a contest on samples: refine its hypotheses again at the run's resolution,
+    the contest's winner and the rivals within :data:`sfop.constants.UNSURE_MARGIN`
+    of it that are other maps (:func:`apart_share` above
+    :data:`sfop.constants.UNSURE_SHARE`) first, then the others best first, until the
+    best of those refined again is not :attr:`Hypothesis.suspect`. Returns the list
+    with those replaced and the index of the winner among them (:func:`pick_winner`)."""
+    kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
+    Qa = fmap_operators(sa, kq, init.descriptor_step).Q
+    Qb = fmap_operators(sb, kq, init.descriptor_step).Q
+    out, done = list(hypotheses), []
+    # the contest's winner and its rivals within the margin that are other maps
+    # first: the tie between them is broken at full resolution
+    first = pick_winner(hypotheses)
+    sa_, sb_ = sa.spectrum, sb.spectrum
+    close = [h for h in hypotheses if h is not first and h.flipped == first.flipped
+             and h.quality.value <= first.quality.value + UNSURE_MARGIN
+             and apart_share(h, first, sa_, sb_) > UNSURE_SHARE]  # fmt: skip
+    rest = sorted((h for h in hypotheses if h is not first and h not in close), key=lambda h: h.score)
+    for n, h in enumerate([first] + close + rest):
+        t = time.perf_counter()
+        start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
+        run.timings.init += time.perf_counter() - t
+        fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start")}
+        i = next(j for j, x in enumerate(hypotheses) if x is h)
+        out[i] = _hypothesis(sa, sb, start, run, run.subset, Qa, Qb, **fields)
+        done.append(out[i])
+        if n >= len(close) and not pick_winner(done).suspect:
+            break
+    best = pick_winner(done)
+    return out, next(j for j, x in enumerate(out) if x is best)
+
+
+def _contest_count(contest_samples, sizes):
+    """Samples per shape for the contest, or 0 (refine every hypothesis at the run's
+    resolution). ``sizes``: the vertex (or sample) counts of the run. "auto":
+    :data:`sfop.constants.CONTEST_SAMPLES` where that cuts the nearest-neighbour
+    work (the product of the counts) by half or more."""
+    if isinstance(contest_samples, str) and contest_samples == "auto":
+        n = CONTEST_SAMPLES
+        return n if sizes[0] * sizes[1] >= 2 * n * n and min(sizes) > n else 0
+    n = _samples_count(contest_samples, 0, 0, name="contest_samples")
+    return n if n and min(sizes) > n else 0
 
 
 def pick_winner(hypotheses):
@@ -260,7 +328,14 @@ def pick_winner(hypotheses):
     return min(close, key=lambda h: h.stretch)
 
 
-def doubts(hypotheses, spec_a, spec_b):
+def apart_share(h, g, spec_a, spec_b):
+    """Share of a's area that hypotheses h and g send more than
+    :data:`sfop.constants.UNSURE_APART` apart on b (b has unit area)."""
+    Vb = spec_b.vertices
+    return float(spec_a.mass[np.linalg.norm(Vb[h.p2p] - Vb[g.p2p], axis=1) > UNSURE_APART].sum())
+
+
+def doubts(hypotheses, spec_a, spec_b, best=None):
     """Why the winner of a contest may be wrong: a list of sentences (empty when none).
 
     - every hypothesis reverses orientation;
@@ -270,10 +345,12 @@ def doubts(hypotheses, spec_a, spec_b):
       :data:`sfop.constants.UNSURE_SHARE` of a's area more than
       :data:`sfop.constants.UNSURE_APART` away from where the winner does
       (b has unit area): two different maps that the scores cannot tell apart.
+
+    ``best``: the winner, when not :func:`pick_winner`'s.
     """
     if not hypotheses:
         return []
-    best = pick_winner(hypotheses)
+    best = best or pick_winner(hypotheses)
     ranked = [best] + [h for h in sorted(hypotheses, key=lambda h: h.score) if h is not best]
     q = best.quality
     out = []
@@ -283,11 +360,10 @@ def doubts(hypotheses, spec_a, spec_b):
         out.append(f"the best map looks torn or folded: Dirichlet ratio {q.dirichlet:.3f} "
                    f"(limit {SUSPECT_DIRICHLET}), coverage defect {q.coverage:.3f} "
                    f"(limit {SUSPECT_COVERAGE})")  # fmt: skip
-    Vb = spec_b.vertices
     for h in ranked[1:]:
         if h.flipped or abs(h.quality.value - q.value) > UNSURE_MARGIN:
             continue
-        apart = float(spec_a.mass[np.linalg.norm(Vb[h.p2p] - Vb[best.p2p], axis=1) > UNSURE_APART].sum())
+        apart = apart_share(h, best, spec_a, spec_b)
         if apart > UNSURE_SHARE:
             out.append(f"two different maps score alike: {h.direction} k0={h.k0} scores "
                        f"{h.quality.value:.3f} against the winner's {q.value:.3f} and differs from "
@@ -296,16 +372,17 @@ def doubts(hypotheses, spec_a, spec_b):
     return out
 
 
-def _samples_count(samples, n_a, n_b):
+def _samples_count(samples, n_a, n_b, name="samples"):
     if isinstance(samples, str) and samples == "auto":
         return DEFAULT_SAMPLES if max(n_a, n_b) > SAMPLE_THRESHOLD else 0
     if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 0:
-        raise InputError(f"samples must be 'auto' or a non-negative integer, got {samples!r}")
+        raise InputError(f"{name} must be 'auto' or a non-negative integer, got {samples!r}")
     return int(samples)
 
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
-          samples="auto", p2p_init=None, laplacian="auto", unflip=True):  # fmt: skip
+          samples="auto", p2p_init=None, laplacian="auto", unflip=True,
+          contest_samples="auto"):  # fmt: skip
     """Match mesh a to mesh b.
 
     Parameters
@@ -323,6 +400,12 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     samples : refinement on farthest-point samples: an int (0: dense), or
         "auto" (5,000 samples when a mesh has more than 10,000 vertices). The
         final point map is always dense.
+    contest_samples : the contest refines its hypotheses on this many
+        farthest-point samples per shape (an int; 0: at the resolution of
+        ``samples``), then refines them again at that resolution, best first,
+        until one is not :attr:`Hypothesis.suspect`; the winner is chosen among
+        those. "auto": :data:`sfop.constants.CONTEST_SAMPLES` where that at least
+        halves the nearest-neighbour work.
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or a previous ``MatchResult.p2p_init``); skips the initial-map step.
     laplacian : "auto" (cotangent, robust where it is not valid), "cotan", "robust".
@@ -344,6 +427,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     settings = InitSettings.from_blocks(schedule.init, init)
     check_laplacian(laplacian)
     _samples_count(samples, 0, 0)  # checked now, counted once the working meshes are known
+    _contest_count(contest_samples, (0, 0))
     if k is not None and (not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 2):
         raise InputError(f"k must be an integer >= 2, got {k!r}")
     # read and check both meshes first: a bad second mesh fails before any spectrum
@@ -376,9 +460,15 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     if n_samples:
         subset = (sa.fps(n_samples), sb.fps(n_samples))
         log.info("refining on %d samples per shape", len(subset[0]))
+    sizes = (sa.spectrum.n_vertices, sb.spectrum.n_vertices) if subset is None else tuple(map(len, subset))
+    n_contest = _contest_count(contest_samples, sizes) if settings.candidates else 0
+    contest = (sa.fps(n_contest), sb.fps(n_contest)) if n_contest else subset
+    if n_contest:
+        log.info("contest on %d samples per shape", n_contest)
     timings.sampling = time.perf_counter() - t
-    run = _Run(schedule=schedule, nn_method=nn_method, unflip=unflip, subset=subset, timings=timings)
-    hypotheses, unsure = [], []
+    run = _Run(schedule=schedule, nn_method=nn_method, unflip=unflip, subset=subset, timings=timings,
+               contest=contest)  # fmt: skip
+    hypotheses, unsure, chosen = [], [], None
     t = time.perf_counter()
     if p2p_init is not None:
         start = sb.repair.nearest[p2p_init.astype(np.int64)[sa.repair.original]]
@@ -386,12 +476,23 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
             start = start[subset[0]]  # on the samples of a, as refine expects
         C0 = None
         timings.init = time.perf_counter() - t
-        p2p, C = _refine_map(sa, sb, start, run)
+        p2p, C = _refine_map(sa, sb, start, run, subset)
     elif settings.candidates:
         hypotheses = _contest(sa, sb, settings, run)
-        best = pick_winner(hypotheses)
+        if contest is subset:
+            best = pick_winner(hypotheses)
+            chosen = next(i for i, h in enumerate(hypotheses) if h is best)
+            unsure = doubts(hypotheses, sa.spectrum, sb.spectrum)
+        else:
+            sampled = hypotheses
+            hypotheses, chosen = _settle(sa, sb, sampled, run, settings)
+            best = hypotheses[chosen]
+            # the scores of one resolution compared: the samples' (a hypothesis
+            # refined again may also be torn at full resolution)
+            unsure = doubts(sampled, sa.spectrum, sb.spectrum, best=sampled[chosen])
+            if best.suspect and not sampled[chosen].suspect:
+                unsure += doubts([best], sa.spectrum, sb.spectrum)
         p2p, C, C0, start = best.p2p, best.C, best.C0, best.start
-        unsure = doubts(hypotheses, sa.spectrum, sb.spectrum)
         for line in unsure:
             log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line)
     else:
@@ -399,9 +500,9 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
                           weights=settings.weights, orientation=settings.orientation)  # fmt: skip
         start = point_map(C0, sa, sb, subset, nn_method)
         timings.init = time.perf_counter() - t
-        p2p, C = _refine_map(sa, sb, start, run)
+        p2p, C = _refine_map(sa, sb, start, run, subset)
     p2p = sa.repair.pull_map(p2p, sb.repair)
     start = sa.repair.pull_map(start, sb.repair) if subset is None else None
     timings.total = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings, p2p_init=start,
-                       hypotheses=hypotheses, unsure=unsure)  # fmt: skip
+                       hypotheses=hypotheses, unsure=unsure, chosen=chosen)  # fmt: skip

@@ -220,6 +220,15 @@ def test_usage_errors_exit_2(runner, args):
     assert runner.invoke(main, args).exit_code == 2
 
 
+@pytest.mark.parametrize("flag", ["--samples", "--contest-samples"])
+def test_sample_counts_are_checked(runner, tmp_path, example_paths, flag):
+    out = tmp_path / "m.txt"
+    r = runner.invoke(main, ["match", *example_paths, "-o", str(out), flag, "many"])
+    assert r.exit_code == 2 and not out.exists()
+    expected = f"Error: Invalid value for {flag}: expected 'auto' or a non-negative integer, got 'many'"
+    assert expected in r.output
+
+
 def test_unknown_preset_is_input_error(runner, tmp_path, example_paths):
     r = runner.invoke(main, ["match", *example_paths, "-o", str(tmp_path / "m.txt"), "-p", "nope"])
     assert r.exit_code == 1 and "unknown preset 'nope'" in r.output

@@ -158,7 +158,7 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
     assert q_truth.dirichlet < pipeline.SUSPECT_DIRICHLET and q_truth.coverage < pipeline.SUSPECT_COVERAGE
     calls = []
 
-    def fake_refine(X, Y, p2p, run):
+    def fake_refine(X, Y, p2p, run, samples=None, flips=True):
         # the refinement of the a -> b hypothesis "lands" on the torn map; the b -> a
         # hypothesis (turned into a start a -> b) is returned as it starts
         assert X is A and Y is B
@@ -198,3 +198,62 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
 
     assert err(sfop.match(A, B, init={"directions": "forward"}).p2p) > 0.06  # torn (Euclidean x100 > 6)
     assert err(sfop.match(A, B).p2p) < 0.04
+
+
+def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_gt):
+    # the hypotheses refined on 400 samples per shape, then again at full resolution,
+    # best first, until one is not suspect: as accurate as the contest at full
+    # resolution; the winner is one of those refined again and its map is returned;
+    # its start, given back as p2p_init, reruns that refinement exactly
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    Vb, Fb = B.spectrum.vertices, B.spectrum.faces
+    full = sfop.match(A, B, contest_samples=0)
+    cheap = sfop.match(A, B, contest_samples=400)
+    assert [h.samples for h in full.hypotheses] == [0, 0]
+    assert sorted(h.samples for h in cheap.hypotheses) == [0, 400]  # the best was not suspect
+    gt = (np.arange(len(example_gt)), example_gt)
+    e_full = geodesic_error(full.p2p, Vb, Fb, *gt).mean
+    e_cheap = geodesic_error(cheap.p2p, Vb, Fb, *gt).mean
+    assert e_cheap < max(1.2 * e_full, e_full + 0.005)
+    best = cheap.winner
+    assert best is cheap.hypotheses[cheap.chosen] and best.samples == 0
+    assert np.array_equal(best.p2p, cheap.p2p) and best.start.shape == cheap.p2p.shape
+    assert all(h.p2p.shape == (A.spectrum.n_vertices,) for h in cheap.hypotheses)
+    report = cheap.report()["hypotheses"]
+    assert [h["chosen"] for h in report].count(True) == 1 and {h["samples"] for h in report} == {0, 400}
+    again = sfop.match(A, B, p2p_init=cheap.p2p_init)
+    assert np.array_equal(again.p2p, cheap.p2p)
+
+
+def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_paths, monkeypatch):
+    # every map scored as torn: each hypothesis is refined again at full resolution
+    from sfop import pipeline
+
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    monkeypatch.setattr(pipeline, "SUSPECT_DIRICHLET", 0.0)
+    res = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    assert [h.samples for h in res.hypotheses] == [0, 0]
+    assert any("torn or folded" in u for u in res.unsure)
+
+
+def test_contest_on_samples_matches_a_shuffled_copy_back(mesh_a):
+    V, F = mesh_a
+    perm = np.random.default_rng(3).permutation(len(V))
+    inv = np.argsort(perm)
+    res = sfop.match((V, F), (V[perm], inv[F]), contest_samples=300)
+    assert (res.p2p == inv).mean() > 0.95
+
+
+def test_contest_sample_counts():
+    from sfop.constants import CONTEST_SAMPLES
+    from sfop.pipeline import _contest_count
+
+    n = CONTEST_SAMPLES
+    assert _contest_count("auto", (5000, 5000)) == n  # 6x fewer vertex pairs
+    assert _contest_count("auto", (int(1.2 * n), int(1.2 * n))) == 0  # not worth it
+    assert _contest_count("auto", (n // 2, 20 * n)) == 0  # one shape below the samples
+    assert _contest_count(300, (1000, 900)) == 300 and _contest_count(1000, (1000, 900)) == 0
+    assert _contest_count(0, (5000, 5000)) == 0
+    msg = "contest_samples must be 'auto' or a non-negative integer, got -1"
+    with pytest.raises(sfop.InputError, match=msg):
+        sfop.match(np.eye(3), np.eye(3), contest_samples=-1)
