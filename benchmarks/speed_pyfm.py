@@ -5,7 +5,10 @@ machine's state is shared), each timed from process start to map written (wall
 time and peak resident memory, from /usr/bin/time):
   - pyFM (`pip install pyfmaps`): TriMesh.process(k=200), WKS (100 energies, every
     5th kept), fit with the orientation term at K=(50, 50), ZoomOut 50 -> 200 with
-    each step asked for (1: ZoomOut's published protocol, 150 iterations; 10: 15);
+    each step asked for (1: ZoomOut's published protocol, 150 iterations; 10: 15),
+    the point map read from the refined map (pyfmaps 1.3's ``zoomout_refine`` returns
+    it and leaves the fitted map in place: until 2026-12-15 this script wrote the map
+    of the fit, without ZoomOut);
   - `sfop match` with each preset asked for (cold: no cache), and again with a
     warm `--cache`.
 All maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)),
@@ -36,8 +39,9 @@ fm = FunctionalMapping(m1, m2)
 fm.preprocess(n_descr=100, descr_type="WKS", subsample_step=5, k_process=200, k_descr=128)
 fm.fit(K=(50, 50), w_descr=1e0, w_lap=1e-2, w_dcomm=1e-1, w_orient=1e0)
 step = int(sys.argv[4])
-fm.zoomout_refine(nit=150 // step, step=step)
-np.savetxt(out, fm.get_p2p(), fmt="%d")
+# pyfmaps 1.3 returns the refined map and leaves fm.FM_12 as fitted: pass it on
+FM = fm.zoomout_refine(nit=150 // step, step=step)
+np.savetxt(out, fm.get_p2p(FM=FM), fmt="%d")
 """
 
 

@@ -23,10 +23,10 @@ NEGATIVE_WEIGHTS_NOTE = 0.05  # sfop check notes a mesh with more negative cotan
 SAMPLE_THRESHOLD = 10000  # above this many vertices refine on samples: a 20K pair took 25 s dense
 #                           (error 1.07) and 2.8 s on 5,000 samples (1.05), scale benchmark
 DEFAULT_SAMPLES = 5000  # samples per shape then (10,000 samples: 1.07 in 7.6 s, no better)
-CONTEST_SAMPLES = 2000  # the hypotheses of the contest are refined on this many samples, the winner
-#                        then at full resolution: a spacing of ~0.022 sqrt(area), five samples per
-#                        wavelength of the 200th eigenfunction; FAUST_r every 5th pair: 1.70 in 3.9 s
-#                        against 1.65 in 7.4 s all dense (3,000 samples: 1.62 in 5.4 s)
+CONTEST_SAMPLES = 2000  # the contest ranks its hypotheses refined on this many samples per shape
+#                        (a spacing of ~0.022 sqrt(area): five samples per wavelength of the 200th
+#                        eigenfunction); FAUST_r 190 pairs: 161 maps the same as the contest at full
+#                        resolution, mean 1.89 against 1.87, 6.04 s per pair against 8.63
 PROBE_SAMPLES = 1000  # samples for the brief refinement that ranks each candidate initial map
 
 # --- initial map: the quadratic energy's default weights (see sfop.fmap) ------------
