@@ -22,6 +22,11 @@ FAUST_r: the 190 unordered pairs of tr_reg_080..099, matched in one direction
 (lower number -> higher). TOSCA_r: the pairs of bcicp_test_pairs.txt.
 Geodesic distances are computed once per target shape from its ground-truth
 points and shared by all presets.
+
+The baseline ``pyfm1`` / ``pyfm10`` (``--presets pyfm10``, needs ``pip install pyfmaps``)
+is pyFM's pipeline as `benchmarks/speed_pyfm.py` runs it: WKS (100 energies, every
+5th), the fit with the orientation term at K = (50, 50), ZoomOut 50 -> 200 with step 1
+or 10; its seconds include its two eigendecompositions (k = 200), sfop's do not.
 """
 
 import argparse
@@ -70,14 +75,32 @@ def _shape(off, name):
     return _SHAPES[name]
 
 
+def _pyfm(off, a, b, step):
+    """pyFM's map a -> b (its p2p_21 with mesh1 = b, mesh2 = a)."""
+    from pyFM.functional import FunctionalMapping
+    from pyFM.mesh import TriMesh
+
+    Va, Fa = sfop.read_mesh(os.path.join(off, a + ".off"))
+    Vb, Fb = sfop.read_mesh(os.path.join(off, b + ".off"))
+    fm = FunctionalMapping(TriMesh(Vb, Fb, area_normalize=True), TriMesh(Va, Fa, area_normalize=True))
+    fm.preprocess(n_descr=100, descr_type="WKS", subsample_step=5, k_process=200, k_descr=128)
+    fm.fit(K=(50, 50), w_descr=1e0, w_lap=1e-2, w_dcomm=1e-1, w_orient=1e0)
+    FM = fm.zoomout_refine(nit=150 // step, step=step)  # returned, not stored (pyfmaps 1.3)
+    return np.asarray(fm.get_p2p(FM=FM), dtype=np.int64)
+
+
 def _match(job):
     """Every preset on one pair: each a whole `sfop.match`, or with same_init the presets
     after the first refine the first one's start map (`p2p_init`)."""
     off, a, b, presets, same_init = job
-    A, B = _shape(off, a), _shape(off, b)
+    sfop_presets = [p for p in presets if not p.startswith("pyfm")]
+    A, B = (_shape(off, a), _shape(off, b)) if sfop_presets else (None, None)
     out, start = [], None
     for preset in presets:
         t = time.perf_counter()
+        if preset.startswith("pyfm"):
+            out.append((a, b, preset, _pyfm(off, a, b, int(preset[4:])), time.perf_counter() - t))
+            continue
         res = sfop.match(A, B, preset, p2p_init=start, samples=_OPTIONS["samples"])
         out.append((a, b, preset, res.p2p, time.perf_counter() - t))
         if same_init and start is None:
