@@ -222,9 +222,7 @@ def _contest(sa, sb, init, run):
     uncovered.
     """
     timings = run.timings
-    kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
-    Qa = fmap_operators(sa, kq, init.descriptor_step).Q
-    Qb = fmap_operators(sb, kq, init.descriptor_step).Q
+    Qa, Qb = _orientation_operators(sa, sb, init)
     hypotheses = []
     for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
         if reverse:
@@ -247,6 +245,12 @@ def _contest(sa, sb, init, run):
                             C0=r.C0.T if reverse else r.C0, C_start=C_start)  # fmt: skip
             hypotheses.append(h)
     return hypotheses
+
+
+def _orientation_operators(sa, sb, init):
+    """(Qa, Qb): the orientation operators that tell a flipped hypothesis (memoised per shape)."""
+    kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
+    return fmap_operators(sa, kq, init.descriptor_step).Q, fmap_operators(sb, kq, init.descriptor_step).Q
 
 
 def _hypothesis(sa, sb, start, run, samples, Qa, Qb, **fields):
@@ -275,30 +279,29 @@ def _settle(sa, sb, hypotheses, run, init):
     :data:`sfop.constants.UNSURE_SHARE`) first, then the others best first, until the
     best of those refined again is not :attr:`Hypothesis.suspect`. Returns the list
     with those replaced and the index of the winner among them (:func:`pick_winner`)."""
-    kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
-    Qa = fmap_operators(sa, kq, init.descriptor_step).Q
-    Qb = fmap_operators(sb, kq, init.descriptor_step).Q
+    Qa, Qb = _orientation_operators(sa, sb, init)
     out, done = list(hypotheses), []
     # the contest's winner and its rivals within the margin that are other maps
     # first: the tie between them is broken at full resolution
     first = pick_winner(hypotheses)
-    sa_, sb_ = sa.spectrum, sb.spectrum
-    close = [h for h in hypotheses if h is not first and h.flipped == first.flipped
+    i_first = next(i for i, h in enumerate(hypotheses) if h is first)
+    close = [i for i, h in enumerate(hypotheses) if i != i_first and h.flipped == first.flipped
              and h.quality.value <= first.quality.value + UNSURE_MARGIN
-             and apart_share(h, first, sa_, sb_) > UNSURE_SHARE]  # fmt: skip
-    rest = sorted((h for h in hypotheses if h is not first and h not in close), key=lambda h: h.score)
-    for n, h in enumerate([first] + close + rest):
+             and apart_share(h, first, sa.spectrum, sb.spectrum) > UNSURE_SHARE]  # fmt: skip
+    rest = sorted((i for i in range(len(hypotheses)) if i != i_first and i not in close),
+                  key=lambda i: hypotheses[i].score)  # fmt: skip
+    for n, i in enumerate([i_first] + close + rest):
+        h = hypotheses[i]
         t = time.perf_counter()
         start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
         run.timings.init += time.perf_counter() - t
         fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start")}
-        i = next(j for j, x in enumerate(hypotheses) if x is h)
         out[i] = _hypothesis(sa, sb, start, run, run.subset, Qa, Qb, **fields)
-        done.append(out[i])
-        if n >= len(close) and not pick_winner(done).suspect:
+        done.append(i)
+        if n >= len(close) and not pick_winner([out[j] for j in done]).suspect:
             break
-    best = pick_winner(done)
-    return out, next(j for j, x in enumerate(out) if x is best)
+    best = pick_winner([out[j] for j in done])
+    return out, next(j for j in done if out[j] is best)
 
 
 def _contest_count(contest_samples, sizes):
@@ -402,9 +405,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         final point map is always dense.
     contest_samples : the contest refines its hypotheses on this many
         farthest-point samples per shape (an int; 0: at the resolution of
-        ``samples``), then refines them again at that resolution, best first,
-        until one is not :attr:`Hypothesis.suspect`; the winner is chosen among
-        those. "auto": :data:`sfop.constants.CONTEST_SAMPLES` where that at least
+        ``samples``), then some of them again at that resolution (:func:`_settle`);
+        the winner is chosen among those. "auto": :data:`sfop.constants.CONTEST_SAMPLES` where that at least
         halves the nearest-neighbour work.
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or a previous ``MatchResult.p2p_init``); skips the initial-map step.
