@@ -29,7 +29,7 @@ from .refine import refine
 from .score import MapScore, map_score
 from .shape import Shape, load_surface, prepare_arrays
 from .spectrum import check_laplacian
-from .symmetry import map_stretch, unflip
+from .symmetry import flip_region, map_stretch, orientation_field, unflip
 
 log = logging.getLogger("sfop")
 
@@ -100,6 +100,7 @@ class MatchResult:
                     "k0": h.k0,
                     "orientation": h.orientation,
                     "flipped": bool(h.flipped),
+                    "mirrored": round(h.mirrored, 4),
                     "dirichlet": round(h.quality.dirichlet, 4),
                     "coverage": round(h.quality.coverage, 4),
                     "samples": h.samples,
@@ -117,7 +118,9 @@ class Hypothesis:
 
     direction : "a->b", or "b->a" (a b -> a candidate started a -> b from its
         transposed functional map). k0, orientation : the candidate's settings.
-    flipped : the final map reverses orientation (:func:`sfop.init.orientation_ratio` > 1/2).
+    flipped : the final map reverses orientation: its functional map does
+        (:func:`sfop.init.orientation_ratio` > 1/2) and so does the point map on more
+        than half of a's area (``mirrored``, :func:`sfop.symmetry.orientation_field`).
     quality : :class:`sfop.score.MapScore` of the final map (its ``value``: lower is better).
     stretch : :func:`sfop.symmetry.map_stretch` of the final map: the tie-breaker of
         :func:`pick_winner` between hypotheses whose values are within the margin.
@@ -126,6 +129,7 @@ class Hypothesis:
         refinement started from (dense, or on the samples it was refined on).
     C_start : the functional map ``start`` was read from (a -> b convention).
     samples : the samples per shape it was refined on (0: the match's full resolution).
+    mirrored : share of a's area on which the final map reverses orientation.
     """
 
     direction: str
@@ -140,6 +144,7 @@ class Hypothesis:
     start: np.ndarray
     C_start: np.ndarray = None
     samples: int = 0
+    mirrored: float = 0.0
 
     @property
     def score(self):
@@ -191,18 +196,22 @@ class _Run:
     subset: tuple
     timings: Timings
     contest: tuple = None  # the samples the contest refines on (None: as subset)
+    coarse: tuple = None  # refinements at the run's resolution run their steps below the
+    #                       largest size on these samples (None: no coarse part; see refine)
 
 
 def _refine_map(sa, sb, p2p, run, samples, flips=True):
     """Refinement with the run's schedule on ``samples`` (None: every vertex), then,
     with ``flips``, the partial-flip correction: (dense p2p, C)."""
     t = time.perf_counter()
+    coarse = run.coarse if samples is run.subset else None
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                    samples=samples)  # fmt: skip
+                    samples=samples, coarse=coarse)  # fmt: skip
     run.timings.refine += time.perf_counter() - t
     if run.unflip and flips:
         t = time.perf_counter()
-        p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples)
+        p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples,
+                        coarse=coarse)  # fmt: skip
         run.timings.unflip += time.perf_counter() - t
     return p2p, C
 
@@ -260,7 +269,10 @@ def _hypothesis(sa, sb, start, run, samples, Qa, Qb, **fields):
     samples a correction that would take densely often does not).
     """
     p2p, C = _refine_map(sa, sb, start, run, samples, flips=samples is run.subset)
-    h = Hypothesis(flipped=orientation_ratio(C, Qa, Qb) > 0.5,
+    # reversed by its functional map and on most of a's area: a map right but for a
+    # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
+    mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
+    h = Hypothesis(flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5, mirrored=mirrored,
                    quality=map_score(sa.spectrum, sb.spectrum, p2p),
                    stretch=map_stretch(sa.spectrum, sb.spectrum, p2p), p2p=p2p, C=C, start=start,
                    samples=0 if samples is None else len(samples[0]), **fields)  # fmt: skip
@@ -290,18 +302,33 @@ def _settle(sa, sb, hypotheses, run, init):
              and apart_share(h, first, sa.spectrum, sb.spectrum) > UNSURE_SHARE]  # fmt: skip
     rest = sorted((i for i in range(len(hypotheses)) if i != i_first and i not in close),
                   key=lambda i: hypotheses[i].score)  # fmt: skip
-    for n, i in enumerate([i_first] + close + rest):
-        h = hypotheses[i]
+    order = [i_first] + close + rest
+    _refine_again(sa, sb, out, done, order, len(close), run, Qa, Qb)
+    best = pick_winner([out[j] for j in done])
+    if best.suspect and run.coarse is not None:
+        # coarse to fine is trusted with maps that look right; a torn or flipped best
+        # is refined again at full resolution throughout (FAUST_r 080 -> 094: 16.1
+        # coarse to fine, 1.70 dense, from the same start)
+        _refine_again(sa, sb, out, done, order, len(close), dataclasses.replace(run, coarse=None), Qa, Qb)
+        best = pick_winner([out[j] for j in done])
+    return out, next(j for j in done if out[j] is best)
+
+
+def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
+    """Refine ``out[i]`` again at the run's resolution for i in ``order`` (the first
+    ``n_first + 1`` in any case), until the best of ``done`` is not suspect; ``out``
+    and ``done`` (indices refined again) are updated in place."""
+    for n, i in enumerate(order):
+        h = out[i]
         t = time.perf_counter()
         start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
         run.timings.init += time.perf_counter() - t
         fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start")}
         out[i] = _hypothesis(sa, sb, start, run, run.subset, Qa, Qb, **fields)
-        done.append(i)
-        if n >= len(close) and not pick_winner([out[j] for j in done]).suspect:
-            break
-    best = pick_winner([out[j] for j in done])
-    return out, next(j for j in done if out[j] is best)
+        if i not in done:
+            done.append(i)
+        if n >= n_first and not pick_winner([out[j] for j in done]).suspect:
+            return
 
 
 def _contest_count(contest_samples, sizes):
@@ -469,7 +496,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         log.info("contest on %d samples per shape", n_contest)
     timings.sampling = time.perf_counter() - t
     run = _Run(schedule=schedule, nn_method=nn_method, unflip=unflip, subset=subset, timings=timings,
-               contest=contest)  # fmt: skip
+               contest=contest, coarse=contest if n_contest else None)  # fmt: skip
     hypotheses, unsure, chosen = [], [], None
     t = time.perf_counter()
     if p2p_init is not None:

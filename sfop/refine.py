@@ -9,12 +9,13 @@ i.e. the element-wise mask ``W_ij = sum_s h_s(l^a_i) h_s(l^b_j) / G(l^b_j)`` on
 ``C_pi``. Then the point map is recomputed from C, and so on.
 """
 
+import dataclasses
 import logging
 
 import numpy as np
 
 from .errors import FilterBankError
-from .pointmap import fmap_from_pointmap, guided_pointmap, pointmap_from_fmap
+from .pointmap import fmap_from_pointmap, guided_pointmap, nearest_neighbors, pointmap_from_fmap
 
 log = logging.getLogger("sfop")
 
@@ -52,7 +53,48 @@ def stage_mask(stage, evals_a, evals_b, size, where="filter bank"):
     return sfop_mask(Ha, Hb, where=where)
 
 
-def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True):
+@dataclasses.dataclass
+class _Level:
+    """One resolution of a refinement: the vertices it runs on (None: every vertex)
+    and what its steps reuse (single-precision search copies; with samples, the
+    sampled rows of a's basis and their Gram matrix)."""
+
+    ia: np.ndarray
+    ib: np.ndarray
+    nn_a: np.ndarray
+    nn_b: np.ndarray
+    Es: np.ndarray = None
+    Gs: np.ndarray = None
+
+
+def _level(spec_a, spec_b, samples, k_top):
+    Ea, Eb = spec_a.evecs, spec_b.evecs
+    if samples is None:
+        return _Level(None, None, Ea.astype(np.float32), Eb.astype(np.float32))
+    ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
+    # least squares on the sampled rows at every size from one Gram matrix (the samples
+    # are well spread, so it is well conditioned): leading blocks serve every smaller size
+    Es = Ea[ia, :k_top]
+    return _Level(ia, ib, Ea[ia].astype(np.float32), Eb[ib].astype(np.float32), Es, Es.T @ Es)
+
+
+def _onto(cur, level, spec_a, spec_b):
+    """A map ``cur`` (dense (n_a,), or of the level's samples of a) as the level's
+    map: for its samples of a, onto its samples of b (the nearest one in space)."""
+    if level.ia is None:
+        return cur
+    if len(cur) == spec_a.n_vertices and len(level.ia) != spec_a.n_vertices:
+        cur = cur[level.ia]
+    pos = np.full(spec_b.n_vertices, -1, dtype=np.int64)
+    pos[level.ib] = np.arange(len(level.ib))
+    if (pos[cur] < 0).any():
+        snap = nearest_neighbors(spec_b.vertices, spec_b.vertices[level.ib], "kdtree")
+        cur = level.ib[snap[cur]]
+    return cur
+
+
+def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True,
+           coarse=None):  # fmt: skip
     """Run a refinement schedule from an initial point map.
 
     Parameters
@@ -69,6 +111,12 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         the samples of a, as vertex indices of b). With samples, the dense map
         is searched near the samples' matches (``guided``, linear cost, see
         :func:`sfop.pointmap.guided_pointmap`) or among all of b.
+    coarse : optional (idx_a, idx_b), fewer samples than ``samples``: coarse to
+        fine. Every step below the schedule's largest spectral size runs on
+        these samples, the steps at that size at the resolution of ``samples``;
+        the map passes from one to the other through the guided search. Samples
+        that resolve the largest size's eigenfunctions find the map; the last
+        steps settle it on the finer resolution.
 
     Returns
     -------
@@ -76,38 +124,29 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
     """
     k_avail = min(spec_a.k, spec_b.k)
     Ea, Eb = spec_a.evecs, spec_b.evecs
-    if samples is None:
-        ia, ib = None, None
-        cur = np.asarray(p2p, dtype=np.int64)
-    else:
-        ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
-        cur = np.asarray(p2p, dtype=np.int64)
-        if len(cur) == spec_a.n_vertices and len(ia) != spec_a.n_vertices:
-            cur = cur[ia]
-        # as indices into b's vertices: keep only those among the samples of b
-        pos = np.full(spec_b.n_vertices, -1, dtype=np.int64)
-        pos[ib] = np.arange(len(ib))
-        if (pos[cur] < 0).any():
-            # dense initial map onto non-sampled vertices: snap to the nearest sample of b
-            from .pointmap import nearest_neighbors
+    k_top = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
+    fine = _level(spec_a, spec_b, samples, k_top)
+    lv, until = fine, 0
+    if coarse is not None:
+        until = k_top - 1
+        lv = _level(spec_a, spec_b, coarse, until)
+    p2p = np.asarray(p2p, dtype=np.int64)
+    cur = _onto(p2p, lv, spec_a, spec_b)
 
-            snap = nearest_neighbors(spec_b.vertices, spec_b.vertices[ib], "kdtree")
-            cur = ib[snap[cur]]
-    if ia is not None:
-        # least squares on the sampled rows at every size from one Gram matrix (the
-        # samples are well spread, so it is well conditioned)
-        k_top = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
-        Es = Ea[ia, :k_top]
-        Gs = Es.T @ Es  # normal equations: leading blocks serve every smaller size
-    # single-precision copies for the nearest-neighbour searches, made once
-    nn_a = (Ea if ia is None else Ea[ia]).astype(np.float32)
-    nn_b = (Eb if ib is None else Eb[ib]).astype(np.float32)
+    def finer(cur, C):
+        # from the coarse samples to the finer resolution, through a dense map searched
+        # near the samples' matches (before any step: the initial map)
+        dense_map = p2p if C is None else guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
+        return _onto(dense_map, fine, spec_a, spec_b)
+
     masks = {}
     C = None
     fixed = None  # (stage, size) at which the map stopped changing
     back = None  # the reverse map b -> a, for bidirectional stages
     for stage, size in schedule.steps():
         size = min(size, k_avail)
+        if lv is not fine and size > until:
+            cur, lv = finer(cur, C), fine
         key = (id(stage), size)
         if key == fixed:
             continue
@@ -116,29 +155,31 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             masks[key] = stage_mask(
                 stage, spec_a.evals, spec_b.evals, size, where=f"{schedule.name}: stages[{idx}]"
             )
-        if ia is None and stage.params.get("bidirectional"):
+        if lv.ia is None and stage.params.get("bidirectional"):
             # average the map's functional map with the transpose of the reverse map's
             C_ab = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             if back is None:
-                back = pointmap_from_fmap(C_ab.T, nn_b, nn_a, method=nn_method)
+                back = pointmap_from_fmap(C_ab.T, lv.nn_b, lv.nn_a, method=nn_method)
             C_pi = 0.5 * (C_ab + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
             C = C_pi * masks[key]
-            new = pointmap_from_fmap(C, nn_a, nn_b, method=nn_method)
-            back = pointmap_from_fmap(C.T, nn_b, nn_a, method=nn_method)
-        elif ia is None:
+            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)
+            back = pointmap_from_fmap(C.T, lv.nn_b, lv.nn_a, method=nn_method)
+        elif lv.ia is None:
             C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             C = C_pi * masks[key]
-            new = pointmap_from_fmap(C, nn_a, nn_b, method=nn_method)
+            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)
         else:
-            C_pi = np.linalg.solve(Gs[:size, :size], Es[:, :size].T @ Eb[cur, :size])
+            C_pi = np.linalg.solve(lv.Gs[:size, :size], lv.Es[:, :size].T @ Eb[cur, :size])
             C = C_pi * masks[key]
-            new = ib[pointmap_from_fmap(C, nn_a, nn_b, method=nn_method)]
+            new = lv.ib[pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)]
         if np.array_equal(new, cur):
             fixed = key
         cur = new
-    if ia is not None and dense:
+    if lv is not fine:  # every size was coarse
+        cur, lv = finer(cur, C), fine
+    if lv.ia is not None and dense:
         if guided:
-            cur = guided_pointmap(C, spec_a, spec_b, (ia, ib), cur)
+            cur = guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
         else:
             cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
     return cur, C

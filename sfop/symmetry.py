@@ -153,7 +153,8 @@ class FlipCorrection:
     C: np.ndarray = None
 
 
-def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None, share=FLIP_SHARE):
+def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None, share=FLIP_SHARE,
+                  coarse=None):  # fmt: skip
     """Undo a partial left/right flip of a refined map (working-mesh indices).
 
     Where the :func:`orientation_field` of ``p2p`` is negative on more than
@@ -199,7 +200,7 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             ratio = probe.dirichlet / probe_base.dirichlet
             out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True, ratio=ratio))
             continue
-        q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples)
+        q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse)
         _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
         score = map_score(sa, sb, q)
         trial = FlipTrial(side, s, score, q, ratio=score.dirichlet / out.score.dirichlet)
@@ -220,10 +221,11 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     return out
 
 
-def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None):
+def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None, coarse=None):
     """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
     for _ in range(FLIP_ROUNDS):
-        fix = correct_flips(shape_a, shape_b, p2p, schedule, nn_method=nn_method, samples=samples)
+        fix = correct_flips(shape_a, shape_b, p2p, schedule, nn_method=nn_method, samples=samples,
+                            coarse=coarse)  # fmt: skip
         if fix.C is None:
             break
         p2p, C = fix.p2p, fix.C

@@ -221,19 +221,60 @@ def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, exam
     assert all(h.p2p.shape == (A.spectrum.n_vertices,) for h in cheap.hypotheses)
     report = cheap.report()["hypotheses"]
     assert [h["chosen"] for h in report].count(True) == 1 and {h["samples"] for h in report} == {0, 400}
-    again = sfop.match(A, B, p2p_init=cheap.p2p_init)
+    again = sfop.match(A, B, p2p_init=cheap.p2p_init, contest_samples=400)  # coarse to fine as well
     assert np.array_equal(again.p2p, cheap.p2p)
 
 
 def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_paths, monkeypatch):
-    # every map scored as torn: each hypothesis is refined again at full resolution
+    # every map scored as torn: each hypothesis is refined again at full resolution,
+    # coarse to fine (on the contest's samples below the largest size), then, the
+    # best still torn, densely throughout
     from sfop import pipeline
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     monkeypatch.setattr(pipeline, "SUSPECT_DIRICHLET", 0.0)
+    calls, real = [], pipeline.refine
+
+    def spy(*args, samples=None, coarse=None, **kw):
+        calls.append("sampled" if samples is not None else "coarse" if coarse is not None else "dense")
+        return real(*args, samples=samples, coarse=coarse, **kw)
+
+    monkeypatch.setattr(pipeline, "refine", spy)
     res = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    assert calls == ["sampled", "sampled", "coarse", "coarse", "dense", "dense"]
     assert [h.samples for h in res.hypotheses] == [0, 0]
     assert any("torn or folded" in u for u in res.unsure)
+
+
+def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
+    # the steps below the largest size on samples, the last ones dense: an isometric
+    # copy with shuffled vertices is matched back exactly, and on the example pair the
+    # map is as accurate as the dense refinement's
+    from sfop.sampling import farthest_point_sampling
+
+    V, F = mesh_a
+    perm = np.random.default_rng(5).permutation(len(V))
+    inv = np.argsort(perm)
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    sizes = {"start": 10, "stop": 60, "step": 10}
+    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    coarse = (farthest_point_sampling(V, 300), farthest_point_sampling(V[perm], 300))
+    from scipy.spatial import cKDTree
+
+    near = cKDTree(V).query(V, k=8)[1]  # the truth, each vertex moved to one of its neighbours
+    start = inv[near[np.arange(len(V)), np.random.default_rng(6).integers(0, 8, len(V))]]
+    assert (start == inv).mean() < 0.2
+    p2p, C = refine(start, A.spectrum, B.spectrum, sched, coarse=coarse)
+    np.testing.assert_array_equal(p2p, inv)
+    assert C.shape == (60, 60)
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    Vb, Fb = B.spectrum.vertices, B.spectrum.faces
+    gt = (np.arange(len(example_gt)), example_gt)
+    start = sfop.match(A, B, contest_samples=0).p2p_init
+    sched = sfop.get_schedule("default")
+    dense = geodesic_error(refine(start, A.spectrum, B.spectrum, sched)[0], Vb, Fb, *gt).mean
+    cf = refine(start, A.spectrum, B.spectrum, sched, coarse=(A.fps(400), B.fps(400)))[0]
+    assert geodesic_error(cf, Vb, Fb, *gt).mean < max(1.2 * dense, dense + 0.005)
 
 
 def test_contest_on_samples_matches_a_shuffled_copy_back(mesh_a):
