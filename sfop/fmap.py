@@ -18,6 +18,7 @@ Matrices are vectorised row-major: ``vec(A X B) = kron(A, B^T) vec(X)``.
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 
 from .constants import DEFAULT_WEIGHTS
 from .geometry import face_normals_areas, gradient_operator
@@ -72,13 +73,19 @@ def _add_kron_eye(H, M, k):
 
 
 def _cross(Oa, Ob):
-    """sum_f kron(Oa_f, Ob_f) plus its transpose, (k_a k_b, k_a k_b), in row-major vec(C)."""
-    d, k_a, k_b = Oa.shape[0], Oa.shape[1], Ob.shape[1]
-    # as one matrix product: entry ((i,j),(k,l)) = sum_f Oa_f[i,k] Ob_f[j,l]
-    cross = (Oa.reshape(d, -1).T @ Ob.reshape(d, -1)).reshape(k_a, k_a, k_b, k_b)
-    cross = np.ascontiguousarray(cross.transpose(0, 2, 1, 3)).reshape(k_a * k_b, k_a * k_b)
-    cross += cross.T
-    return cross
+    """sum_f kron(Oa_f, Ob_f) plus its transpose, (k_a k_b, k_a k_b), in row-major vec(C).
+
+    Entry ((i,j),(k,l)) is sum_f Oa_f[i,k] Ob_f[j,l] + Oa_f[k,i] Ob_f[l,j]: one
+    matrix product per row block i of the stacked operators and their transposes,
+    written in place (no pass over the whole matrix to transpose or symmetrise it).
+    """
+    k_a, k_b = Oa.shape[1], Ob.shape[1]
+    A = np.concatenate([Oa, Oa.transpose(0, 2, 1)])  # (2d, k_a, k_a)
+    B = np.concatenate([Ob, Ob.transpose(0, 2, 1)]).reshape(len(A), -1)  # (2d, k_b k_b)
+    out = np.empty((k_a, k_b, k_a, k_b))
+    for i in range(k_a):
+        out[i] = (A[:, i, :].T @ B).reshape(k_a, k_b, k_b).transpose(1, 0, 2)
+    return out.reshape(k_a * k_b, k_a * k_b)
 
 
 def commutator_hessian(Ob, Oa, sign=1.0, cross=None):
@@ -189,7 +196,12 @@ def solve_fmap(terms, weights=None, shape=None):
     if w.get("laplacian"):
         H[np.diag_indices(n)] += w["laplacian"] * lap
     H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
-    c = scipy.linalg.solve(H, rhs, assume_a="pos", check_finite=False, overwrite_a=True)
+    # Cholesky solve by LAPACK directly (half the time of scipy.linalg.solve, which also
+    # estimates the condition number); H is symmetric, so its transpose is the
+    # Fortran-ordered matrix LAPACK wants, without a copy
+    _, c, info = scipy.linalg.lapack.dposv(H.T, rhs, lower=0, overwrite_a=1, overwrite_b=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"functional-map energy not positive definite (LAPACK info {info})")
     return c.reshape(shape) if shape else c
 
 
