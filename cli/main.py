@@ -104,8 +104,10 @@ def _match_options(fn):
                           "5000 above 10,000 vertices). The map written is always dense."),
         click.option("--contest-samples", default="auto", show_default=True,
                      help="Rank the competing initial maps refined on N samples per shape; refine "
-                          "only the best (and close rivals) again at full resolution (0: every "
-                          "one at full resolution; auto: 2000 where that halves the work)."),
+                          "only the best (and close rivals) again, coarse to fine: on the N "
+                          "samples up to the last size, at full resolution there (0: every one "
+                          "at full resolution throughout; auto: 2000 where that halves the "
+                          "work)."),
         click.option("--unflip/--no-unflip", default=True, show_default=True,
                      help="Look for a part of the map that is left/right mirrored (a partial "
                           "symmetric flip) and undo it through the shapes' self-symmetries."),

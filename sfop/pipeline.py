@@ -433,8 +433,12 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     contest_samples : the contest refines its hypotheses on this many
         farthest-point samples per shape (an int; 0: at the resolution of
         ``samples``), then some of them again at that resolution (:func:`_settle`);
-        the winner is chosen among those. "auto": :data:`sfop.constants.CONTEST_SAMPLES` where that at least
-        halves the nearest-neighbour work.
+        the winner is chosen among those. Those refinements, and ``p2p_init``'s,
+        run coarse to fine: every step below the schedule's largest size on these
+        samples, the steps at that size at the resolution of ``samples`` (a best
+        map still suspect is refined again at that resolution throughout).
+        "auto": :data:`sfop.constants.CONTEST_SAMPLES` where that at least halves
+        the nearest-neighbour work.
     p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
         method, or a previous ``MatchResult.p2p_init``); skips the initial-map step.
     laplacian : "auto" (cotangent, robust where it is not valid), "cotan", "robust".

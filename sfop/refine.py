@@ -131,6 +131,10 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         until = k_top - 1
         lv = _level(spec_a, spec_b, coarse, until)
     p2p = np.asarray(p2p, dtype=np.int64)
+    if lv is not fine and len(p2p) != spec_a.n_vertices:
+        # a map of the samples of a, as the coarse level needs a dense one: every vertex
+        # takes the image of its nearest sample (the samples keep theirs)
+        p2p = p2p[nearest_neighbors(spec_a.vertices, spec_a.vertices[fine.ia], "kdtree")]
     cur = _onto(p2p, lv, spec_a, spec_b)
 
     def finer(cur, C):

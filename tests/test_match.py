@@ -246,6 +246,18 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     assert any("torn or folded" in u for u in res.unsure)
 
 
+def test_contest_and_refinement_both_on_samples(example_paths, example_gt):
+    # refinement on 1,200 samples, the contest and the coarse steps on 400 of them: a
+    # dense map, as accurate as the refinement on samples with the contest at its resolution
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    Vb, Fb = B.spectrum.vertices, B.spectrum.faces
+    gt = (np.arange(len(example_gt)), example_gt)
+    plain = geodesic_error(sfop.match(A, B, samples=1200, contest_samples=0).p2p, Vb, Fb, *gt).mean
+    res = sfop.match(A, B, samples=1200, contest_samples=400)
+    assert res.p2p.shape == (A.spectrum.n_vertices,)
+    assert geodesic_error(res.p2p, Vb, Fb, *gt).mean < max(1.2 * plain, plain + 0.005)
+
+
 def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
     # the steps below the largest size on samples, the last ones dense: an isometric
     # copy with shuffled vertices is matched back exactly, and on the example pair the
