@@ -9,6 +9,10 @@ initial map that a schedule may override (its ``init`` block) are in
 
 # --- spectrum and descriptors -------------------------------------------------------
 DEFAULT_K = 200  # eigenpairs per shape: the default schedule refines up to size 200
+SLICE_VERTICES = 10000  # above this many vertices the eigenpairs are computed in slices (an 80K
+#                        body: 40 s -> 26 s, 20K: 6.6 -> 4.2 s; at 5K only 1.5 -> 1.25 s, not worth a change)
+SLICE_PAIRS = 50  # eigenpairs per slice (4 slices for k = 200: 4.2 s at 20K against 5.0 with 2)
+SLICE_OVERLAP = 10  # each slice asks for this many more, so that consecutive slices overlap
 N_ENERGIES = 100  # WKS energies (the usual choice of the WKS and pyFM codes)
 
 # --- mesh repair ----------------------------------------------------------------------

@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigsh
 
+from .constants import SLICE_OVERLAP, SLICE_PAIRS, SLICE_VERTICES
 from .errors import InputError, SpectrumError
 from .geometry import unit_area
 
@@ -163,11 +164,60 @@ def spectrum(V, F, k=200, name="mesh", laplacian_kind="auto"):
     )
 
 
+def _lanczos(W, M, k, sigma, v0):
+    """The k eigenpairs nearest ``sigma`` by shift-invert Lanczos (ARPACK)."""
+    return eigsh(W, k=int(k), M=M, sigma=sigma, which="LM", tol=0, v0=v0)
+
+
+def _sliced(W, A, M, k, v0):
+    """The first k eigenpairs in slices of :data:`sfop.constants.SLICE_PAIRS`: one
+    shift-invert run per slice, each centred above the top eigenvalue found so far
+    (Weyl's law: eigenvalues grow about linearly) and overlapping it, then
+    Rayleigh-Ritz on the union of the slices' vectors. None when a slice does not
+    reach down to the previous one (an eigenvalue could be missed in between).
+
+    Shift-invert finds every eigenvalue within its slice's interval, so with
+    overlapping slices none below the top one is missed.
+    """
+    per = SLICE_PAIRS + SLICE_OVERLAP
+    evals, blocks = [], []
+    sigma, top = -0.01, -np.inf
+    while True:
+        e, X = _lanczos(W, M, per, sigma, v0)
+        if blocks and e.min() >= top:
+            return None
+        evals.append(e)
+        blocks.append(X)
+        top = max(top, float(e.max()))
+        # distinct eigenvalues found (the overlaps hold each twice; a double eigenvalue
+        # counted once costs at most one slice more)
+        found = np.unique(np.round(np.concatenate(evals) / top, 8))
+        if len(found) >= k:
+            break
+        spacing = (found[-1] - found[0]) * top / (len(found) - 1)
+        # centred so that the next slice reaches about SLICE_OVERLAP eigenvalues below top
+        sigma = top + spacing * (SLICE_PAIRS - SLICE_OVERLAP) / 2
+    Q = np.hstack(blocks)
+    Wq = Q.T @ (W @ Q)
+    Aq = Q.T @ (A[:, None] * Q)
+    # an A-orthonormal basis of the union (the overlaps make it dependent), then its Ritz pairs
+    s, U = np.linalg.eigh(0.5 * (Aq + Aq.T))
+    keep = s > 1e-10 * s.max()
+    B = U[:, keep] / np.sqrt(s[keep])
+    ritz, Z = np.linalg.eigh(B.T @ (0.5 * (Wq + Wq.T)) @ B)
+    if len(ritz) < k or ritz[k - 1] > top * (1 + 1e-9):
+        return None
+    return ritz[:k], Q @ (B @ Z[:, :k])
+
+
 def eigenpairs(W, A, k, name="mesh"):
     """The first k eigenpairs of ``W phi = lambda A phi`` by shift-invert Lanczos.
 
     W (n, n) sparse PSD stiffness, A (n,) positive lumped mass. Returns evals (k,)
-    ascending and >= 0, evecs (n, k) A-orthonormal.
+    ascending and >= 0, evecs (n, k) A-orthonormal. Above
+    :data:`sfop.constants.SLICE_VERTICES` vertices the spectrum is computed in
+    slices (:func:`_sliced`): ARPACK's own work grows with the square of the
+    Lanczos basis, so four runs of 60 cost less than one of 200.
     """
     n = W.shape[0]
     M = sp.diags(A).tocsc()
@@ -175,7 +225,12 @@ def eigenpairs(W, A, k, name="mesh"):
         # a fixed start vector: ARPACK's own is random, which makes the basis of a
         # (near-)repeated eigenvalue, and so the map of a very symmetric shape, vary by run
         v0 = np.random.default_rng(0).standard_normal(n)
-        evals, evecs = eigsh(W, k=int(k), M=M, sigma=-0.01, which="LM", tol=0, v0=v0)
+        out = None
+        if n > SLICE_VERTICES and k >= 2 * SLICE_PAIRS:
+            out = _sliced(W, A, M, k, v0)
+            if out is None:
+                log.info("%s: spectrum slices left a gap; one Lanczos run instead", name)
+        evals, evecs = out if out is not None else _lanczos(W, M, k, -0.01, v0)
     except (ArpackError, ArpackNoConvergence, RuntimeError) as exc:
         raise SpectrumError(f"{name}: eigensolver failed ({str(exc).splitlines()[0][:120]})") from None
     order = np.argsort(evals)

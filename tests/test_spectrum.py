@@ -103,3 +103,44 @@ def test_intrinsic_delaunay_operator():
         np.testing.assert_allclose(W @ np.ones(len(V)), 0, atol=1e-9)
         assert (A > 0).all()
     assert spectrum(Vs, F, k=6, laplacian_kind="delaunay").evals[1] > 0
+
+
+def test_spectrum_in_slices_equals_one_lanczos_run(mesh_a, spec, monkeypatch):
+    # slices of 10 (+ 4 overlapping) eigenpairs give the same spectrum as one run: the
+    # same eigenvalues, A-orthonormal eigenvectors spanning the same eigenspaces
+    from sfop import spectrum as S
+
+    monkeypatch.setattr(S, "SLICE_VERTICES", 0)
+    monkeypatch.setattr(S, "SLICE_PAIRS", 10)
+    monkeypatch.setattr(S, "SLICE_OVERLAP", 4)
+    runs = []
+    real = S._lanczos
+    monkeypatch.setattr(S, "_lanczos", lambda *a: runs.append(a[2]) or real(*a))
+    sliced = spectrum(*mesh_a, k=60)
+    assert len(runs) >= 6 and runs[0] == 14  # sliced, not one run of 60
+    np.testing.assert_allclose(sliced.evals[1:], spec.evals[1:], rtol=1e-9)
+    G = sliced.evecs.T @ (sliced.mass[:, None] * sliced.evecs)
+    np.testing.assert_allclose(G, np.eye(60), atol=1e-8)
+    # each eigenvector of one run lies in the span of the slices' (distinct eigenvalues)
+    P = spec.evecs.T @ (spec.mass[:, None] * sliced.evecs)
+    np.testing.assert_allclose(np.linalg.norm(P, axis=1), 1.0, atol=1e-6)
+
+
+def test_spectrum_slices_with_a_gap_fall_back_to_one_run(mesh_a, spec, monkeypatch):
+    # a slice that does not reach down to the previous one could miss an eigenvalue:
+    # the spectrum is then computed in one run
+    from sfop import spectrum as S
+
+    monkeypatch.setattr(S, "SLICE_VERTICES", 0)
+    monkeypatch.setattr(S, "SLICE_PAIRS", 10)
+    runs = []
+    real = S._lanczos
+
+    def gap(W, M, k, sigma, v0):
+        runs.append(k)
+        return real(W, M, k, sigma * 3 if sigma > 0 else sigma, v0)  # the second slice far too high
+
+    monkeypatch.setattr(S, "_lanczos", gap)
+    out = spectrum(*mesh_a, k=60)
+    assert runs[-1] == 60 and len(runs) == 3  # two slices, then one run of 60
+    np.testing.assert_allclose(out.evals[1:], spec.evals[1:], rtol=1e-9)
