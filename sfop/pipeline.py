@@ -320,9 +320,12 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
     and ``done`` (indices refined again) are updated in place."""
     for n, i in enumerate(order):
         h = out[i]
-        t = time.perf_counter()
-        start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
-        run.timings.init += time.perf_counter() - t
+        if i in done:  # refined again before (coarse to fine): the same start at this resolution
+            start = h.start
+        else:
+            t = time.perf_counter()
+            start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
+            run.timings.init += time.perf_counter() - t
         fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start")}
         out[i] = _hypothesis(sa, sb, start, run, run.subset, Qa, Qb, **fields)
         if i not in done:
