@@ -16,6 +16,8 @@ so the exact minimiser is one dense SPD solve in the k0^2 entries of C.
 Matrices are vectorised row-major: ``vec(A X B) = kron(A, B^T) vec(X)``.
 """
 
+import dataclasses
+
 import numpy as np
 import scipy.linalg
 import scipy.linalg.lapack
@@ -88,18 +90,54 @@ def _cross(Oa, Ob):
     return out.reshape(k_a * k_b, k_a * k_b)
 
 
-def commutator_hessian(Ob, Oa, sign=1.0, cross=None):
-    """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C).
+@dataclasses.dataclass
+class Commutator:
+    """A commutator term's Hessian in factored form, (n, n) with n = k_a k_b, row-major vec(C).
+
+    H = coef * cross + kron(I_{k_a}, left) + kron(right, I_{k_b}). ``cross`` is
+    ``_cross(Oa, Ob)``, shared between terms and sizes and never written; keeping it
+    apart from its coefficient saves a pass over (and a copy of) the n x n matrix
+    per term. ``left`` (k_b, k_b), ``right`` (k_a, k_a).
+    """
+
+    cross: np.ndarray
+    coef: float
+    left: np.ndarray
+    right: np.ndarray
+
+    def scaled(self, s):
+        """The same term times s."""
+        return Commutator(self.cross, self.coef * s, self.left * s, self.right * s)
+
+    def trace(self):
+        k_a, k_b = len(self.right), len(self.left)
+        return self.coef * np.trace(self.cross) + k_a * np.trace(self.left) + k_b * np.trace(self.right)
+
+    def dense(self):
+        """H as an (n, n) array."""
+        H = self.coef * self.cross
+        _add_eye_kron(H, self.left, len(self.right))
+        _add_kron_eye(H, self.right, len(self.left))
+        return H
+
+
+def commutator_term(Ob, Oa, sign=1.0, cross=None):
+    """The Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 as a :class:`Commutator`.
 
     ``cross``: ``_cross(Oa, Ob)`` when already known (it is the leading block of
     the same matrix for larger operators, see :func:`nested_fmap_terms`).
     """
-    k_a, k_b = Oa.shape[1], Ob.shape[1]
-    H = _cross(Oa, Ob) if cross is None else cross.copy()
-    H *= -sign
-    _add_eye_kron(H, np.einsum("fij,fkj->ik", Ob, Ob), k_a)
-    _add_kron_eye(H, np.einsum("fji,fjk->ik", Oa, Oa), k_b)
-    return H
+    return Commutator(
+        _cross(Oa, Ob) if cross is None else cross,
+        -float(sign),
+        np.einsum("fij,fkj->ik", Ob, Ob),
+        np.einsum("fji,fjk->ik", Oa, Oa),
+    )
+
+
+def commutator_hessian(Ob, Oa, sign=1.0, cross=None):
+    """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C), dense (n, n)."""
+    return commutator_term(Ob, Oa, sign, cross).dense()
 
 
 def _leading_block(cross, k_a, k_b, K_a, K_b):
@@ -116,9 +154,9 @@ def fmap_terms(
 
     Returns a dict name -> (H, g): the term is ``c^T H c - 2 g^T c + const`` in
     the row-major vec c of C, with H scaled to unit mean diagonal. H is stored
-    compactly where it is sparse: a vector (its diagonal) for the Laplacian term,
-    the (k_b, k_b) block B of H = kron(I_{k_a}, B) for the descriptor term, the
-    dense (n, n) matrix otherwise. g is None for the homogeneous terms.
+    compactly: a vector (its diagonal) for the Laplacian term, the (k_b, k_b)
+    block B of H = kron(I_{k_a}, B) for the descriptor term, a :class:`Commutator`
+    for the commutativity and orientation terms. g is None for the homogeneous terms.
     ``crosses``: optional {"commutativity": ..., "orientation": ...} ``_cross``
     matrices of these operators (internal, see :func:`nested_fmap_terms`).
     """
@@ -133,9 +171,8 @@ def fmap_terms(
     terms["laplacian"] = (lap / lap.mean(), None)
     for name, Oa, Ob, sign in (("commutativity", Xa, Xb, 1.0), ("orientation", Qa, Qb, orientation_sign)):
         if Oa is not None:
-            H = commutator_hessian(Ob, Oa, sign=sign, cross=crosses.get(name))
-            H /= np.trace(H) / n
-            terms[name] = (H, None)
+            H = commutator_term(Ob, Oa, sign=sign, cross=crosses.get(name))
+            terms[name] = (H.scaled(n / H.trace()), None)
     return terms
 
 
@@ -175,22 +212,35 @@ def nested_fmap_terms(
     return out
 
 
+def _combine(terms, n):
+    """sum_t w_t coef_t cross_t, (n, n), in row blocks that stay in cache (no n x n temporaries)."""
+    H = np.empty((n, n))
+    if not terms:
+        H.fill(0.0)
+        return H
+    step = max(1, 2**15 // n)
+    for r in range(0, n, step):
+        block = H[r : r + step]
+        (w0, t0), rest = terms[0], terms[1:]
+        np.multiply(t0.cross[r : r + step], w0 * t0.coef, out=block)
+        for w, t in rest:
+            block += (w * t.coef) * t.cross[r : r + step]
+    return H
+
+
 def solve_fmap(terms, weights=None, shape=None):
     """Minimise the weighted sum of ``fmap_terms``; returns C of the given (k_a, k_b) shape."""
     w = dict(DEFAULT_WEIGHTS)
     w.update(weights or {})
     B, g = terms["descriptor"]
     n, k_b = len(g), B.shape[0]
-    H = None
-    for name, (Ht, _) in terms.items():
-        if Ht.ndim == 2 and Ht.shape[0] == n and name != "descriptor" and w.get(name):
-            if H is None:
-                H = w[name] * Ht
-            else:
-                H += w[name] * Ht
-    if H is None:
-        H = np.zeros((n, n))
-    _add_eye_kron(H, w["descriptor"] * B, n // k_b)
+    k_a = n // k_b
+    used = [(w[name], t) for name, (t, _) in terms.items() if isinstance(t, Commutator) and w.get(name)]
+    H = _combine(used, n)
+    left = w["descriptor"] * B + sum(wt * t.left for wt, t in used)
+    _add_eye_kron(H, left, k_a)
+    if used:
+        _add_kron_eye(H, sum(wt * t.right for wt, t in used), k_b)
     rhs = w["descriptor"] * g
     lap = terms["laplacian"][0]
     if w.get("laplacian"):

@@ -25,7 +25,7 @@ from .constants import (
 from .errors import InputError
 from .filters import get_schedule
 from .init import InitSettings, fmap_operators, initial_fmap, orientation_ratio, point_map, rank_initial_maps
-from .refine import refine
+from .refine import Checkpoint, refine
 from .score import MapScore, map_score
 from .shape import Shape, load_surface, prepare_arrays
 from .spectrum import check_laplacian
@@ -130,6 +130,8 @@ class Hypothesis:
     C_start : the functional map ``start`` was read from (a -> b convention).
     samples : the samples per shape it was refined on (0: the match's full resolution).
     mirrored : share of a's area on which the final map reverses orientation.
+    checkpoint : on the contest's samples of a coarse-to-fine run, the
+        :class:`sfop.refine.Checkpoint` its refinement at the run's resolution resumes from.
     """
 
     direction: str
@@ -145,6 +147,7 @@ class Hypothesis:
     C_start: np.ndarray = None
     samples: int = 0
     mirrored: float = 0.0
+    checkpoint: object = None
 
     @property
     def score(self):
@@ -200,13 +203,15 @@ class _Run:
     #                       largest size on these samples (None: no coarse part; see refine)
 
 
-def _refine_map(sa, sb, p2p, run, samples, flips=True):
+def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=None):
     """Refinement with the run's schedule on ``samples`` (None: every vertex), then,
-    with ``flips``, the partial-flip correction: (dense p2p, C)."""
+    with ``flips``, the partial-flip correction: (dense p2p, C). ``checkpoint``,
+    ``resume``: as in :func:`sfop.refine.refine`."""
     t = time.perf_counter()
     coarse = run.coarse if samples is run.subset else None
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                    samples=samples, coarse=coarse)  # fmt: skip
+                    samples=samples, coarse=coarse, checkpoint=checkpoint,
+                    resume=resume if coarse is not None else None)  # fmt: skip
     run.timings.refine += time.perf_counter() - t
     if run.unflip and flips:
         t = time.perf_counter()
@@ -262,20 +267,26 @@ def _orientation_operators(sa, sb, init):
     return fmap_operators(sa, kq, init.descriptor_step).Q, fmap_operators(sb, kq, init.descriptor_step).Q
 
 
-def _hypothesis(sa, sb, start, run, samples, Qa, Qb, **fields):
+def _hypothesis(sa, sb, start, run, samples, Qa, Qb, resume=None, **fields):
     """Refine ``start`` on ``samples`` (:func:`_refine_map`) and score it: a :class:`Hypothesis`.
 
     Partial flips are corrected at the run's resolution only (on the contest's
-    samples a correction that would take densely often does not).
+    samples a correction that would take densely often does not). On the samples
+    of a coarse-to-fine run, the refinement's :class:`sfop.refine.Checkpoint` is
+    kept; ``resume``: one to go on from at the run's resolution.
     """
-    p2p, C = _refine_map(sa, sb, start, run, samples, flips=samples is run.subset)
+    keep = Checkpoint() if run.coarse is not None and samples is run.coarse else None
+    p2p, C = _refine_map(sa, sb, start, run, samples, flips=samples is run.subset,
+                         checkpoint=keep, resume=resume)  # fmt: skip
     # reversed by its functional map and on most of a's area: a map right but for a
     # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
     mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
     h = Hypothesis(flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5, mirrored=mirrored,
                    quality=map_score(sa.spectrum, sb.spectrum, p2p),
                    stretch=map_stretch(sa.spectrum, sb.spectrum, p2p), p2p=p2p, C=C, start=start,
-                   samples=0 if samples is None else len(samples[0]), **fields)  # fmt: skip
+                   samples=0 if samples is None else len(samples[0]),
+                   checkpoint=keep if keep is not None and keep.C is not None else None,
+                   **fields)  # fmt: skip
     log.info("hypothesis %s k0=%d orientation=%g%s: %s, Dirichlet ratio %.3f, coverage defect "
              "%.3f", h.direction, h.k0, h.orientation,
              f" on {h.samples} samples" if h.samples and samples is not run.subset else "",
@@ -327,7 +338,10 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
             start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
             run.timings.init += time.perf_counter() - t
         fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start")}
-        out[i] = _hypothesis(sa, sb, start, run, run.subset, Qa, Qb, **fields)
+        # coarse to fine goes on from the contest's refinement on the same samples
+        # (its steps below the largest size are those of the coarse part)
+        resume = h.checkpoint if run.coarse is not None else None
+        out[i] = _hypothesis(sa, sb, start, run, run.subset, Qa, Qb, resume=resume, **fields)
         if i not in done:
             done.append(i)
         if n >= n_first and not pick_winner([out[j] for j in done]).suspect:

@@ -67,6 +67,21 @@ class _Level:
     Gs: np.ndarray = None
 
 
+@dataclasses.dataclass
+class Checkpoint:
+    """A refinement's state after its steps below the schedule's largest size.
+
+    cur : the map of the samples of a then (vertex indices of b). C : the last
+    functional map. samples : the (idx_a, idx_b) it ran on. Filled in by
+    :func:`refine` (``checkpoint=``); a refinement coarse to fine on the same
+    samples resumes from it (``resume=``) instead of repeating those steps.
+    """
+
+    cur: np.ndarray = None
+    C: np.ndarray = None
+    samples: tuple = None
+
+
 def _level(spec_a, spec_b, samples, k_top):
     Ea, Eb = spec_a.evecs, spec_b.evecs
     if samples is None:
@@ -94,12 +109,12 @@ def _onto(cur, level, spec_a, spec_b):
 
 
 def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True,
-           coarse=None):  # fmt: skip
+           coarse=None, checkpoint=None, resume=None):  # fmt: skip
     """Run a refinement schedule from an initial point map.
 
     Parameters
     ----------
-    p2p : (n_a,) int, initial map a -> b (vertex indices of b).
+    p2p : (n_a,) int, initial map a -> b (vertex indices of b); unused with ``resume``.
     spec_a, spec_b : :class:`sfop.spectrum.Spectrum` with at least
         ``schedule.k_max`` eigenpairs (larger sizes are clipped).
     schedule : :class:`sfop.filters.Schedule`.
@@ -117,6 +132,11 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         the map passes from one to the other through the guided search. Samples
         that resolve the largest size's eigenfunctions find the map; the last
         steps settle it on the finer resolution.
+    checkpoint : optional :class:`Checkpoint`, filled in with the state before
+        the first step at the largest size (left empty when no step comes before).
+    resume : optional filled :class:`Checkpoint` of a refinement on ``coarse``
+        with the same schedule: the steps below the largest size are skipped and
+        the refinement goes on from its state.
 
     Returns
     -------
@@ -130,12 +150,17 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
     if coarse is not None:
         until = k_top - 1
         lv = _level(spec_a, spec_b, coarse, until)
-    p2p = np.asarray(p2p, dtype=np.int64)
-    if lv is not fine and len(p2p) != spec_a.n_vertices:
-        # a map of the samples of a, as the coarse level needs a dense one: every vertex
-        # takes the image of its nearest sample (the samples keep theirs)
-        p2p = p2p[nearest_neighbors(spec_a.vertices, spec_a.vertices[fine.ia], "kdtree")]
-    cur = _onto(p2p, lv, spec_a, spec_b)
+    if resume is not None:
+        if coarse is None or any(not np.array_equal(r, c) for r, c in zip(resume.samples, coarse)):
+            raise ValueError("resume: a checkpoint on other samples than coarse")
+        cur, C = resume.cur, resume.C
+    else:
+        p2p = np.asarray(p2p, dtype=np.int64)
+        if lv is not fine and len(p2p) != spec_a.n_vertices:
+            # a map of the samples of a, as the coarse level needs a dense one: every vertex
+            # takes the image of its nearest sample (the samples keep theirs)
+            p2p = p2p[nearest_neighbors(spec_a.vertices, spec_a.vertices[fine.ia], "kdtree")]
+        cur, C = _onto(p2p, lv, spec_a, spec_b), None
 
     def finer(cur, C):
         # from the coarse samples to the finer resolution, through a dense map searched
@@ -144,11 +169,14 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         return _onto(dense_map, fine, spec_a, spec_b)
 
     masks = {}
-    C = None
     fixed = None  # (stage, size) at which the map stopped changing
     back = None  # the reverse map b -> a, for bidirectional stages
     for stage, size in schedule.steps():
         size = min(size, k_avail)
+        if resume is not None and size < k_top:
+            continue
+        if checkpoint is not None and size >= k_top and checkpoint.C is None and C is not None:
+            checkpoint.cur, checkpoint.C, checkpoint.samples = cur, C, (lv.ia, lv.ib)
         if lv is not fine and size > until:
             cur, lv = finer(cur, C), fine
         key = (id(stage), size)

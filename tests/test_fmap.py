@@ -70,7 +70,10 @@ def test_nested_terms_equal_terms_of_sliced_operators():
 
         direct = fmap_terms(la[:k], lb[:k], Pa[:k], Pb[:k], c(Xa), c(Xb), c(Qa), c(Qb), -1.0)
         for name in direct:
-            np.testing.assert_allclose(terms[name][0], direct[name][0], rtol=1e-12, atol=1e-12)
+            got, want = terms[name][0], direct[name][0]
+            if name in ("commutativity", "orientation"):
+                got, want = got.dense(), want.dense()
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(
             solve_fmap(terms, {"orientation": 2.0}), solve_fmap(direct, {"orientation": 2.0}), rtol=1e-10
         )
@@ -88,5 +91,6 @@ def test_solve_fmap_minimises_the_dense_energy():
     w = {"descriptor": 1.0, "laplacian": 0.5, "commutativity": 0.7, "orientation": 0}
     terms = fmap_terms(la, lb, Pa, Pb, Xa, Xb)
     B, g = terms["descriptor"]
-    H = np.kron(np.eye(ka), B) + 0.5 * np.diag(terms["laplacian"][0]) + 0.7 * terms["commutativity"][0]
+    Hc = terms["commutativity"][0].dense()
+    H = np.kron(np.eye(ka), B) + 0.5 * np.diag(terms["laplacian"][0]) + 0.7 * Hc
     np.testing.assert_allclose(solve_fmap(terms, w), np.linalg.solve(H, g), rtol=1e-7)

@@ -158,7 +158,7 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
     assert q_truth.dirichlet < pipeline.SUSPECT_DIRICHLET and q_truth.coverage < pipeline.SUSPECT_COVERAGE
     calls = []
 
-    def fake_refine(X, Y, p2p, run, samples=None, flips=True):
+    def fake_refine(X, Y, p2p, run, samples=None, flips=True, **kw):
         # the refinement of the a -> b hypothesis "lands" on the torn map; the b -> a
         # hypothesis (turned into a start a -> b) is returned as it starts
         assert X is A and Y is B
@@ -235,13 +235,15 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     monkeypatch.setattr(pipeline, "SUSPECT_DIRICHLET", 0.0)
     calls, real = [], pipeline.refine
 
-    def spy(*args, samples=None, coarse=None, **kw):
-        calls.append("sampled" if samples is not None else "coarse" if coarse is not None else "dense")
-        return real(*args, samples=samples, coarse=coarse, **kw)
+    def spy(*args, samples=None, coarse=None, resume=None, **kw):
+        kind = "sampled" if samples is not None else "coarse" if coarse is not None else "dense"
+        calls.append(kind + (" resumed" if resume is not None else ""))
+        return real(*args, samples=samples, coarse=coarse, resume=resume, **kw)
 
     monkeypatch.setattr(pipeline, "refine", spy)
     res = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
-    assert calls == ["sampled", "sampled", "coarse", "coarse", "dense", "dense"]
+    # coarse to fine goes on from the contest's refinement on the same samples
+    assert calls == ["sampled", "sampled", "coarse resumed", "coarse resumed", "dense", "dense"]
     assert [h.samples for h in res.hypotheses] == [0, 0]
     assert any("torn or folded" in u for u in res.unsure)
 
@@ -287,6 +289,29 @@ def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
     dense = geodesic_error(refine(start, A.spectrum, B.spectrum, sched)[0], Vb, Fb, *gt).mean
     cf = refine(start, A.spectrum, B.spectrum, sched, coarse=(A.fps(400), B.fps(400)))[0]
     assert geodesic_error(cf, Vb, Fb, *gt).mean < max(1.2 * dense, dense + 0.005)
+
+
+def test_coarse_to_fine_resumes_from_a_checkpoint(example_paths):
+    # a refinement on the coarse samples checkpointed before its largest size, then
+    # resumed coarse to fine, gives the map of coarse to fine from the same start
+    from sfop.refine import Checkpoint
+
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    start = sfop.match(A, B, contest_samples=0, unflip=False).p2p_init
+    sched = sfop.get_schedule("default")
+    coarse = (A.fps(400), B.fps(400))
+    ck = Checkpoint()
+    refine(start, A.spectrum, B.spectrum, sched, samples=coarse, checkpoint=ck)
+    top = min(sched.k_max, A.spectrum.k, B.spectrum.k)
+    below = max(min(sz, top) for _, sz in sched.steps() if min(sz, top) < top)
+    assert ck.cur.shape == (400,) and ck.C.shape == (below, below)
+    assert np.isin(ck.cur, coarse[1]).all()
+    whole = refine(start, A.spectrum, B.spectrum, sched, coarse=coarse)
+    resumed = refine(None, A.spectrum, B.spectrum, sched, coarse=coarse, resume=ck)
+    np.testing.assert_array_equal(resumed[0], whole[0])
+    np.testing.assert_allclose(resumed[1], whole[1])
+    with pytest.raises(ValueError, match="other samples"):
+        refine(None, A.spectrum, B.spectrum, sched, coarse=(A.fps(300), B.fps(300)), resume=ck)
 
 
 def test_contest_on_samples_matches_a_shuffled_copy_back(mesh_a):
