@@ -246,13 +246,38 @@ def solve_fmap(terms, weights=None, shape=None):
     if w.get("laplacian"):
         H[np.diag_indices(n)] += w["laplacian"] * lap
     H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
-    # Cholesky solve by LAPACK directly (half the time of scipy.linalg.solve, which also
-    # estimates the condition number); H is symmetric, so its transpose is the
-    # Fortran-ordered matrix LAPACK wants, without a copy
-    _, c, info = scipy.linalg.lapack.dposv(H.T, rhs, lower=0, overwrite_a=1, overwrite_b=0)
+    c = _spd_solve(H, rhs)
+    return c.reshape(shape) if shape else c
+
+
+def _spd_solve(H, rhs, rtol=1e-12, rounds=5):
+    """x with H x = rhs, H (n, n) symmetric positive definite (C-ordered, overwritten).
+
+    Cholesky in single precision (half the time of double), then iterative
+    refinement with residuals in double precision until a correction is below
+    ``rtol`` of x (each round shrinks the error by about cond(H) times single
+    precision's epsilon); a matrix too ill-conditioned for that is solved in double
+    precision. LAPACK is called directly (scipy.linalg.solve also estimates the
+    condition number); H is symmetric, so its transpose is the Fortran-ordered
+    matrix LAPACK wants, without a copy.
+    """
+    lapack = scipy.linalg.lapack
+    L32, info = lapack.spotrf(H.T.astype(np.float32, order="F"), lower=0, overwrite_a=1, clean=0)
+    if info == 0:
+        x = np.zeros_like(rhs)
+        r = rhs
+        for _ in range(rounds):
+            dx, info = lapack.spotrs(L32, r.astype(np.float32), lower=0)
+            if info != 0 or not np.isfinite(dx).all():
+                break
+            x += dx
+            if np.linalg.norm(dx) <= rtol * np.linalg.norm(x):
+                return x
+            r = rhs - H @ x
+    _, x, info = lapack.dposv(H.T, rhs, lower=0, overwrite_a=1, overwrite_b=0)
     if info != 0:
         raise np.linalg.LinAlgError(f"functional-map energy not positive definite (LAPACK info {info})")
-    return c.reshape(shape) if shape else c
+    return x
 
 
 def descriptor_fmap(

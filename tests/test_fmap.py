@@ -94,3 +94,22 @@ def test_solve_fmap_minimises_the_dense_energy():
     Hc = terms["commutativity"][0].dense()
     H = np.kron(np.eye(ka), B) + 0.5 * np.diag(terms["laplacian"][0]) + 0.7 * Hc
     np.testing.assert_allclose(solve_fmap(terms, w), np.linalg.solve(H, g), rtol=1e-7)
+
+
+@pytest.mark.parametrize("cond", [1e3, 1e6, 1e12])
+def test_mixed_precision_solve_matches_double(cond):
+    # single-precision Cholesky with refinement, or the double solve where single
+    # precision cannot reach it (cond 1e12): the double-precision answer either way
+    from sfop.fmap import _spd_solve
+
+    rng = np.random.default_rng(8)
+    n = 300
+    Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    H = (Q * np.geomspace(1.0, 1.0 / cond, n)) @ Q.T
+    H = 0.5 * (H + H.T)
+    rhs = rng.normal(size=n)
+    got = _spd_solve(H.copy(), rhs)
+    # backward error of a double-precision solve (a single-precision one is ~1e-7)
+    assert np.linalg.norm(H @ got - rhs) <= 1e-12 * np.linalg.norm(H, 2) * np.linalg.norm(got)
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        _spd_solve(-H.copy(), rhs)
