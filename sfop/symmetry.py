@@ -209,12 +209,6 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             best_share, out.p2p, out.C, out.corrected_with = s, q, C, side
         if out.corrected_with == side and s <= FLIP_CLEAN * share:
             break  # clean enough: the other side's symmetry is not needed
-        if s > FLIP_KEEP * base and abs(trial.ratio - 1.0) < 1.0 - FLIP_DIRICHLET:
-            # refined back towards the input (still mirrored beyond the share test, as
-            # smooth): the part is mirrored in place, and the other side's candidate,
-            # which differs on the same part only, ends there too (FAUST_r: every such
-            # pair of trials recorded)
-            break
     if out.corrected_with == "none":
         log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
                  "helps (mirrored %s, Dirichlet ratio %s of the input's)", 100 * base,

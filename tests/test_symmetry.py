@@ -115,26 +115,6 @@ def test_correct_flips_undoes_a_partial_flip(pair):
     assert same.p2p is truth and same.C is None and same.corrected_with == "none" and not same.trials
 
 
-def test_a_part_mirrored_in_place_is_tried_once(pair, monkeypatch):
-    # every refinement brings the candidate back to the input map (a part mirrored in
-    # place): the second side's candidate is not tried, nothing is corrected
-    from sfop import symmetry
-
-    A, B, truth, S, V = pair
-    part = V[:, 2] > 0.3
-    bad = truth.copy()
-    bad[part] = truth[S[part]]
-    sched = sfop.get_schedule(
-        {"stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 60, "step": 10}}]}
-    )
-    real = symmetry.refine
-    monkeypatch.setattr(symmetry, "refine", lambda q, *a, **k: (bad, real(bad, *a, **k)[1]))
-    fix = correct_flips(A, B, bad, sched)
-    assert [t.side for t in fix.trials] == ["b"] and not fix.trials[0].stopped
-    assert fix.corrected_with == "none" and fix.p2p is bad
-    assert fix.trials[0].ratio == pytest.approx(1.0)
-
-
 @pytest.mark.slow
 def test_faust_partial_flip_is_undone(faust_shape):
     """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
