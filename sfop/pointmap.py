@@ -32,9 +32,21 @@ def nearest_neighbors(X, Y, method="auto"):
         return cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
     if method != "blas":
         raise ValueError(f"unknown nearest-neighbour method {method!r}")
-    # single precision halves the cost; distances are only compared, never returned.
-    # |x - y|^2 - |x|^2 = [x, 1] . [-2y, |y|^2]: one matrix product per block, no
-    # elementwise passes over the block before the argmin
+    Xa, Ya = _augmented(X, Y)
+    YaT = np.ascontiguousarray(Ya.T)
+    out = np.empty(len(X), dtype=np.int64)
+    rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
+    for start in range(0, len(X), rows):
+        out[start : start + rows] = np.argmin(Xa[start : start + rows] @ YaT, axis=1)
+    return out
+
+
+def _augmented(X, Y):
+    """Rows ``[x, 1]`` of X and ``[-2y, |y|^2]`` of Y in single precision: their
+    products are ``|x - y|^2 - |x|^2``, so one matrix product ranks the distances.
+
+    Single precision halves the cost; distances are only compared, never returned.
+    """
     X = np.asarray(X, dtype=np.float32)
     Y = np.asarray(Y, dtype=np.float32)
     Xa = np.empty((len(X), X.shape[1] + 1), dtype=np.float32)
@@ -43,12 +55,7 @@ def nearest_neighbors(X, Y, method="auto"):
     Ya = np.empty((len(Y), Y.shape[1] + 1), dtype=np.float32)
     np.multiply(Y, -2.0, out=Ya[:, :-1])
     Ya[:, -1] = np.einsum("ij,ij->i", Y, Y)
-    YaT = np.ascontiguousarray(Ya.T)
-    out = np.empty(len(X), dtype=np.int64)
-    rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
-    for start in range(0, len(X), rows):
-        out[start : start + rows] = np.argmin(Xa[start : start + rows] @ YaT, axis=1)
-    return out
+    return Xa, Ya
 
 
 def pointmap_from_fmap(C, evecs_a, evecs_b, method="auto"):
@@ -132,14 +139,14 @@ def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
     cand = ((Aa @ T) @ Ab) @ member  # (Sa, n_b): candidate vertices of b per cell of a
     cand = cand.tocsr()
     cand.sort_indices()
-    Xa = spec_a.evecs[:, :ka].astype(np.float32)
-    Yb = (spec_b.evecs[:, :kb] @ C.T).astype(np.float32)
+    # the rows of nearest_neighbors's blas search, [x, 1] and [-2y, |y|^2], made once
+    Xa, Ya = _augmented(spec_a.evecs[:, :ka], spec_b.evecs[:, :kb] @ C.T)
     order = np.argsort(cell_a, kind="stable")
     bounds = np.searchsorted(cell_a[order], np.arange(Sa + 1))
     out = np.empty(len(cell_a), dtype=np.int64)
-    for c in range(Sa):  # one small search per cell (samples, not vertices)
+    ptr, idx = cand.indptr, cand.indices
+    for c in np.flatnonzero(bounds[1:] > bounds[:-1]):  # one small search per cell
         rows = order[bounds[c] : bounds[c + 1]]
-        if len(rows):
-            js = cand.indices[cand.indptr[c] : cand.indptr[c + 1]]
-            out[rows] = js[nearest_neighbors(Xa[rows], Yb[js], method="blas")]
+        js = idx[ptr[c] : ptr[c + 1]]
+        out[rows] = js[np.argmin(Xa[rows] @ Ya[js].T, axis=1)]
     return out
