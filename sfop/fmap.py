@@ -214,14 +214,13 @@ def nested_fmap_terms(
 
 def _combine(terms, n):
     """sum_t w_t coef_t cross_t, (n, n), in row blocks that stay in cache (no n x n temporaries)."""
-    H = np.empty((n, n))
     if not terms:
-        H.fill(0.0)
-        return H
+        return np.zeros((n, n))
+    H = np.empty((n, n))
+    (w0, t0), rest = terms[0], terms[1:]
     step = max(1, 2**15 // n)
     for r in range(0, n, step):
         block = H[r : r + step]
-        (w0, t0), rest = terms[0], terms[1:]
         np.multiply(t0.cross[r : r + step], w0 * t0.coef, out=block)
         for w, t in rest:
             block += (w * t.coef) * t.cross[r : r + step]
@@ -251,7 +250,7 @@ def solve_fmap(terms, weights=None, shape=None):
 
 
 def _spd_solve(H, rhs, rtol=1e-12, rounds=5):
-    """x with H x = rhs, H (n, n) symmetric positive definite (C-ordered, overwritten).
+    """x with H x = rhs, H (n, n) symmetric positive definite (C-ordered; may be overwritten).
 
     Cholesky in single precision (half the time of double), then iterative
     refinement with residuals in double precision until a correction is below

@@ -210,8 +210,7 @@ def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=N
     t = time.perf_counter()
     coarse = run.coarse if samples is run.subset else None
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                    samples=samples, coarse=coarse, checkpoint=checkpoint,
-                    resume=resume if coarse is not None else None)  # fmt: skip
+                    samples=samples, coarse=coarse, checkpoint=checkpoint, resume=resume)  # fmt: skip
     run.timings.refine += time.perf_counter() - t
     if run.unflip and flips:
         t = time.perf_counter()
