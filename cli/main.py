@@ -88,6 +88,22 @@ _laplacian_option = click.option(
 _one_based_option = click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
 
 
+def _jobs(ctx, param, value):
+    """'auto' or an integer >= 1, as given on the command line."""
+    if value == "auto":
+        return value
+    if not value.isdigit() or int(value) < 1:
+        raise click.BadParameter(f"expected 'auto' or an integer >= 1, got {value!r}")
+    return int(value)
+
+
+_prepare_jobs_option = click.option(
+    "-j", "--jobs", default="auto", show_default=True, callback=_jobs,
+    help="Shapes to prepare (spectrum, descriptors) at once, in processes that share the "
+         "BLAS threads (auto: one per BLAS thread allowed, $OMP_NUM_THREADS or the cores).",
+)  # fmt: skip
+
+
 def _match_options(fn):
     """Every option that changes the map, declared once for `sfop match` and `sfop batch`.
 
@@ -182,6 +198,7 @@ def main():
 )
 @_one_based_option
 @_cache_option
+@_prepare_jobs_option
 @click.option(
     "--colored",
     "colored_dir",
@@ -214,6 +231,7 @@ def match_cmd(
     output,
     one_based,
     cache_dir,
+    jobs,
     colored_dir,
     fmap_out,
     as_json,
@@ -244,7 +262,7 @@ def match_cmd(
     _check_output(output, force)
     if fmap_out:
         _check_output(fmap_out, force)
-    res = sfop.match(source, target, cache_dir=cache_dir, **options.kwargs())
+    res = sfop.match(source, target, cache_dir=cache_dir, jobs=jobs, **options.kwargs())
     t = time.perf_counter()
     io.write_map(output, res.p2p, one_based=one_based)
     if fmap_out:
@@ -428,22 +446,28 @@ def eval_cmd(
 )
 @_k_option
 @_laplacian_option
+@_prepare_jobs_option
 @_user_errors
 @_verbosity
-def prepare_cmd(meshes, cache_dir, k, laplacian, verbose, quiet):
+def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
     """Compute and cache the spectrum and descriptors of each mesh once.
 
     \b
     Examples:
       sfop prepare shapes/*.off --cache spectra/
+      sfop prepare shapes/*.off --cache spectra/ --jobs 4
       SFOP_CACHE=spectra/ sfop match shapes/a.off shapes/b.off -o map.txt
     """
-    import sfop
+    from sfop.parallel import jobs_count
+    from sfop.shape import load_surface, prepare_timed
 
-    for path in meshes:
-        t = time.perf_counter()
-        sfop.prepare(path, k=k, cache_dir=cache_dir, laplacian=laplacian)
-        log.info("%s: %.2f s", path, time.perf_counter() - t)
+    step = jobs_count(jobs, len(meshes))
+    for i in range(0, len(meshes), step):  # a few at a time: only those are held in memory
+        chunk = meshes[i : i + step]
+        prepared = prepare_timed([load_surface(p) for p in chunk], step, k=k, cache_dir=cache_dir,
+                                 laplacian=laplacian)  # fmt: skip
+        for path, (_, sec) in zip(chunk, prepared):
+            log.info("%s: %.2f s", path, sec)
 
 
 @main.command("batch")

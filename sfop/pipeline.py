@@ -25,9 +25,10 @@ from .constants import (
 from .errors import InputError
 from .filters import get_schedule
 from .init import InitSettings, fmap_operators, initial_fmap, orientation_ratio, point_map, rank_initial_maps
+from .parallel import jobs_count
 from .refine import Checkpoint, refine
 from .score import MapScore, map_score
-from .shape import Shape, load_surface, prepare_arrays
+from .shape import Shape, load_surface, prepare_timed
 from .spectrum import check_laplacian
 from .symmetry import flip_region, map_stretch, orientation_field, unflip
 
@@ -428,7 +429,7 @@ def _samples_count(samples, n_a, n_b, name="samples"):
 
 def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_dir=None,
           samples="auto", p2p_init=None, laplacian="auto", unflip=True,
-          contest_samples="auto"):  # fmt: skip
+          contest_samples="auto", jobs=1):  # fmt: skip
     """Match mesh a to mesh b.
 
     Parameters
@@ -460,6 +461,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     laplacian : "auto" (cotangent, robust where it is not valid), "cotan", "robust".
     unflip : look for a partly mirrored map after refinement and correct it
         (:func:`sfop.symmetry.correct_flips`); costs nothing when the map is consistent.
+    jobs : prepare the two shapes (spectra, descriptors) in up to this many
+        processes at once: an int >= 1 or "auto" (see :func:`sfop.shape.prepare_all`).
 
     Every argument and both meshes are read and checked before any spectrum is
     computed. Meshes with repairable defects (see :func:`sfop.repair.repair_mesh`)
@@ -477,6 +480,7 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     check_laplacian(laplacian)
     _samples_count(samples, 0, 0)  # checked now, counted once the working meshes are known
     _contest_count(contest_samples, (0, 0))
+    jobs_count(jobs, 2)
     if k is not None and (not isinstance(k, (int, np.integer)) or isinstance(k, bool) or k < 2):
         raise InputError(f"k must be an integer >= 2, got {k!r}")
     # read and check both meshes first: a bad second mesh fails before any spectrum
@@ -491,14 +495,13 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
                              f"per vertex of a ({n_input[0]})")  # fmt: skip
     timings.read = time.perf_counter() - t0
     need, k0 = spectral_sizes(schedule, settings)
-    shapes = []
-    for label, mesh in (("a", meshes[0]), ("b", meshes[1])):
-        t = time.perf_counter()
-        if not isinstance(mesh, Shape):
-            mesh = prepare_arrays(mesh, k=k, k_default=need, k_min=k0, cache_dir=cache_dir,
-                                  laplacian=laplacian)  # fmt: skip
-        shapes.append(mesh)
-        setattr(timings, f"spectrum_{label}", time.perf_counter() - t)
+    todo = [i for i, m in enumerate(meshes) if not isinstance(m, Shape)]
+    shapes = list(meshes)
+    prepared = prepare_timed([meshes[i] for i in todo], jobs, k=k, k_default=need, k_min=k0,
+                              cache_dir=cache_dir, laplacian=laplacian)  # fmt: skip
+    for i, (shape, sec) in zip(todo, prepared):
+        shapes[i] = shape
+        setattr(timings, f"spectrum_{'ab'[i]}", sec)
     sa, sb = shapes
     kk = min(sa.spectrum.k, sb.spectrum.k)
     if schedule.k_max > kk:

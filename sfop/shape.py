@@ -10,6 +10,7 @@ cache (:mod:`sfop.cache`), so that a shape matched many times is prepared once.
 import dataclasses
 import logging
 import os
+import time
 
 import numpy as np
 
@@ -20,6 +21,7 @@ from .descriptors import wks
 from .errors import InputError
 from .geometry import first_copies
 from .init import InitSettings, Operators, fmap_operators
+from .parallel import jobs_count, parallel_map
 from .repair import Repair, identity_repair, repair_mesh
 from .sampling import farthest_point_sampling
 from .spectrum import Spectrum, check_laplacian, spectrum
@@ -196,40 +198,113 @@ def prepare_arrays(surface, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, 
     first copy's map) with the point-cloud Laplacian (:mod:`sfop.cloud`); the
     ``laplacian`` option is for meshes.
     """
+    work, hit = _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian)
+    return hit if hit is not None else _build(work)
+
+
+def prepare_all(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
+                cache_dir=None, laplacian="auto"):  # fmt: skip
+    """:func:`prepare_arrays` for each :class:`Surface`, up to ``jobs`` at once.
+
+    jobs : an int >= 1, or "auto": as many as the BLAS threads allowed
+        (``OMP_NUM_THREADS``, else the cores), at most one per shape. Shapes are
+        prepared in forked processes that share the BLAS threads between them;
+        the results are those of :func:`prepare_arrays` up to rounding. Cache hits
+        are read here, without a process. Where processes cannot be forked (no
+        ``fork`` start method, or inside a daemonic worker) they are prepared one
+        after the other.
+
+    Returns a list of :class:`Shape`, in the order of ``surfaces``.
+    """
+    return [shape for shape, _ in prepare_timed(surfaces, jobs, k=k, n_energies=n_energies,
+                                                 k_default=k_default, k_min=k_min,
+                                                 cache_dir=cache_dir, laplacian=laplacian)]  # fmt: skip
+
+
+@dataclasses.dataclass
+class _Work:
+    """A surface's working copy, ready for :func:`_build`."""
+
+    surface: Surface
+    vertices: np.ndarray
+    faces: np.ndarray
+    repair: Repair
+    k: int
+    n_energies: int
+    laplacian: str
+    cache_dir: str = None
+    key: str = None
+
+
+def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
+    """(:class:`_Work`, the cached Shape or None): the working copy and the cache lookup."""
     V, F, name = surface.vertices, surface.faces, surface.name
     if surface.is_cloud:
         Vw, rep = _distinct_points(V, name)
+        Fw = None
     else:
         Vw, Fw, rep = repair_mesh(V, F, name=name)
     if k is None:
         k = max(min(k_default, len(Vw) - 1), k_min)
-    key = None
-    if cache_dir is not None:
-        N = surface.normals if surface.normals is not None else np.zeros((0, 3))
-        key = cache.shape_key(V, N if surface.is_cloud else F, k, n_energies,
-                              "cloud" if surface.is_cloud else laplacian)  # fmt: skip
-        hit = cache.load(cache_dir, key, Shape.from_arrays)
-        if hit is not None:
-            log.info("%s: spectrum from cache %s", name, key)
-            hit.name = name
-            return hit
+    work = _Work(surface, Vw, Fw, rep, k, n_energies, laplacian, cache_dir)
+    if cache_dir is None:
+        return work, None
+    N = surface.normals if surface.normals is not None else np.zeros((0, 3))
+    work.key = cache.shape_key(V, N if surface.is_cloud else F, k, n_energies,
+                               "cloud" if surface.is_cloud else laplacian)  # fmt: skip
+    hit = cache.load(cache_dir, work.key, Shape.from_arrays)
+    if hit is not None:
+        log.info("%s: spectrum from cache %s", name, work.key)
+        hit.name = name
+    return work, hit
+
+
+def _build(work):
+    """The :class:`Shape` of a working copy (spectrum, descriptors, samples, operators),
+    stored in the cache when there is one."""
+    surface, name, k = work.surface, work.surface.name, work.k
     if surface.is_cloud:
-        N = None if surface.normals is None else surface.normals[rep.original]
-        spec = cloud_spectrum(Vw, N, k=k, name=name)
+        N = None if surface.normals is None else surface.normals[work.repair.original]
+        spec = cloud_spectrum(work.vertices, N, k=k, name=name)
     else:
-        spec = spectrum(Vw, Fw, k=k, name=name, laplacian_kind=laplacian)
+        spec = spectrum(work.vertices, work.faces, k=k, name=name, laplacian_kind=work.laplacian)
     n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else PROBE_SAMPLES
-    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, n_energies),
-                  name=name, repair=rep, samples=farthest_point_sampling(spec.vertices, n_fps))  # fmt: skip
+    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, work.n_energies),
+                  name=name, repair=work.repair,
+                  samples=farthest_point_sampling(spec.vertices, n_fps))  # fmt: skip
     # the initial map's per-shape operators, at the largest default candidate size
     init = InitSettings()
     fmap_operators(shape, max(c.k for c in init.candidates), init.descriptor_step)
-    if key is not None:
+    if work.key is not None:
         try:
-            cache.store(cache_dir, key, shape.to_arrays())
+            cache.store(work.cache_dir, work.key, shape.to_arrays())
         except OSError as exc:
-            log.warning("%s: cannot write cache entry in %s (%s)", name, cache_dir, exc.strerror)
+            log.warning("%s: cannot write cache entry in %s (%s)", name, work.cache_dir, exc.strerror)
     return shape
+
+
+def _timed_build(work):
+    t = time.perf_counter()
+    shape = _build(work)
+    return shape, time.perf_counter() - t
+
+
+def prepare_timed(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
+                   cache_dir=None, laplacian="auto"):  # fmt: skip
+    """[(Shape, seconds its preparation took)] of :func:`prepare_all`."""
+    jobs_count(jobs, 1)  # checked before any work
+    out, todo = [], []
+    for surface in surfaces:
+        t = time.perf_counter()
+        work, hit = _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian)
+        out.append([hit, time.perf_counter() - t])
+        if hit is None:
+            todo.append((len(out) - 1, work))
+    built = parallel_map(_timed_build, [w for _, w in todo], jobs_count(jobs, len(todo)),
+                         what=[w.surface.name for _, w in todo])  # fmt: skip
+    for (i, _), (shape, sec) in zip(todo, built):
+        out[i] = [shape, out[i][1] + sec]
+    return [tuple(o) for o in out]
 
 
 def _distinct_points(V, name):

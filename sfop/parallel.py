@@ -1,0 +1,89 @@
+"""Independent work items in forked processes that share the BLAS threads.
+
+Used for the per-shape preparation (:func:`sfop.shape.prepare_all`): the
+eigensolver's sparse solves run on one core, so two shapes prepared at once
+take about as long as one. Each process gets ``threads // jobs`` BLAS threads,
+so that the cores are shared, not oversubscribed.
+"""
+
+import logging
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+from threadpoolctl import threadpool_info, threadpool_limits
+
+from .errors import InputError, SpectrumError
+
+log = logging.getLogger("sfop")
+
+_LIMITS = []  # a worker's BLAS limit, kept alive for the worker's life
+
+
+def blas_threads():
+    """The BLAS threads this process may use (``OMP_NUM_THREADS`` and the like, else its cores)."""
+    counts = [p["num_threads"] for p in threadpool_info() if p.get("user_api") == "blas"]
+    if counts:
+        return max(1, min(counts))
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def can_fork():
+    """Whether work can go to forked processes here."""
+    return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
+
+
+def jobs_count(jobs, n_items):
+    """Processes to use for ``n_items`` items: ``jobs`` (an int >= 1 or "auto") capped
+    by the items and, for "auto", by :func:`blas_threads`."""
+    if isinstance(jobs, str) and jobs == "auto":
+        jobs = blas_threads()
+    elif not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise InputError(f"jobs must be 'auto' or an integer >= 1, got {jobs!r}")
+    return max(1, min(jobs, n_items))
+
+
+def _limit(threads):
+    _LIMITS.append(threadpool_limits(limits=threads, user_api="blas"))
+
+
+def parallel_map(fn, items, jobs, what=None):
+    """``[fn(x) for x in items]``, up to ``jobs`` at once.
+
+    With two or more jobs the items go to forked worker processes (the first one
+    runs here when there are no more items than jobs), each limited to
+    ``blas_threads() // jobs`` BLAS threads; ``fn``, the items and the results
+    must pickle. An exception raised by ``fn`` is raised here, the first item's
+    first; a worker that dies (killed, out of memory) raises
+    :class:`sfop.SpectrumError` naming its item (``what[i]``).
+    """
+    items = list(items)
+    jobs = min(int(jobs), len(items))
+    if jobs < 2 or not can_fork():
+        return [fn(x) for x in items]
+    what = what or [f"item {i}" for i in range(len(items))]
+    threads = max(1, blas_threads() // jobs)
+    here = len(items) <= jobs  # the first item in this process, the others one worker each
+    workers = jobs - 1 if here else jobs
+    log.debug("%d items in %d processes, %d BLAS thread(s) each", len(items), jobs, threads)
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
+                             initializer=_limit, initargs=(threads,)) as pool:  # fmt: skip
+        futures = [pool.submit(fn, x) for x in items[1 if here else 0 :]]
+        results = []
+        if here:
+            with threadpool_limits(limits=threads, user_api="blas"):
+                results.append(fn(items[0]))
+        for i, f in enumerate(futures, start=1 if here else 0):
+            try:
+                results.append(f.result())
+            except BrokenProcessPool:
+                raise SpectrumError(
+                    f"{what[i]}: the process preparing it ended unexpectedly (out of memory?)"
+                ) from None
+    import resource  # POSIX, as fork is
+
+    # the largest peak of any process this one has waited for (KB on Linux)
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    log.info("%d items in %d processes; peak memory of the largest worker %.0f MB", len(items), jobs, peak)
+    return results
