@@ -11,8 +11,14 @@ initial map that a schedule may override (its ``init`` block) are in
 DEFAULT_K = 200  # eigenpairs per shape: the default schedule refines up to size 200
 SLICE_VERTICES = 10000  # above this many vertices the eigenpairs are computed in slices (an 80K
 #                        body: 40 s -> 26 s, 20K: 6.6 -> 4.2 s; at 5K only 1.5 -> 1.25 s, not worth a change)
-SLICE_PAIRS = 50  # eigenpairs per slice (4 slices for k = 200: 4.2 s at 20K against 5.0 with 2)
+SLICE_PAIRS = 65  # eigenpairs per slice: 3 slices for k = 200 (block Lanczos, one thread: 80K 24.7 s
+#                 against 27.3 with 50 and 31.8 with 90; 20K 4.3 s against 7.1 with 50)
 SLICE_OVERLAP = 10  # each slice asks for this many more, so that consecutive slices overlap
+BLOCK_SIZE = 8  # vectors per block of the slices' block Lanczos (an 80K slice: 4 -> 6.7 s, 8 -> 5.3 s,
+#                16 -> 7.7 s; more vectors per solve, but a lower Krylov degree for the same count)
+BLOCK_BASIS = 8  # the block Lanczos gives a slice up (to ARPACK) at this many vectors per eigenpair
+#                 (80K slices converge at 4-4.5)
+BLOCK_TOL = 1e-10  # converged: Lanczos residual ||T x - mu x||_A below this times |mu|
 N_ENERGIES = 100  # WKS energies (the usual choice of the WKS and pyFM codes)
 
 # --- mesh repair ----------------------------------------------------------------------

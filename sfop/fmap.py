@@ -37,21 +37,28 @@ def face_gradients(V, F, U):
     return grad, normals, areas
 
 
-def orientation_operators(V, F, evecs, D):
+def orientation_operators(V, F, evecs, D, block=2048):
     """Reduced orientation operators Q_f = Phi^T Fv O_f Phi, one per descriptor.
 
     V (n, 3), F (m, 3), evecs (n, k0), D (n, d) -> (d, k0, k0). The vertex
-    averaging of O_f by face areas cancels the mass matrix of Phi^+.
+    averaging of O_f by face areas cancels the mass matrix of Phi^+. Faces are
+    taken ``block`` at a time (what a block needs stays in cache): per face the
+    (d, 3) rotated descriptor gradients times the (3, k0) basis gradients, then
+    one product with the block's averaging rows for all descriptors at once.
     """
     grad_phi, normals, areas = face_gradients(V, F, evecs)  # (m, 3, k0)
     grad_d, _, _ = face_gradients(V, F, D)  # (m, 3, d)
-    rot = np.cross(normals[:, :, None], grad_d, axis=1)  # n x grad f, (m, 3, d)
-    B = (areas / 3.0)[:, None] * (evecs[F[:, 0]] + evecs[F[:, 1]] + evecs[F[:, 2]])  # (m, k0)
-    Q = np.empty((D.shape[1], evecs.shape[1], evecs.shape[1]))
-    for f in range(D.shape[1]):
-        E = np.einsum("tc,tck->tk", rot[:, :, f], grad_phi)
-        Q[f] = B.T @ E
-    return Q
+    rot = np.cross(normals[:, :, None], grad_d, axis=1).transpose(0, 2, 1).copy()  # n x grad f, (m, d, 3)
+    m, d, k0 = len(F), D.shape[1], evecs.shape[1]
+    Q = np.zeros((k0, d * k0))
+    E = np.empty((min(block, m), d, k0))
+    for s in range(0, m, block):
+        t = slice(s, min(s + block, m))
+        Ft = F[t]
+        B = (areas[t] / 3.0)[:, None] * (evecs[Ft[:, 0]] + evecs[Ft[:, 1]] + evecs[Ft[:, 2]])  # (b, k0)
+        Et = np.matmul(rot[t], grad_phi[t], out=E[: t.stop - s])  # <n x grad f, grad phi_k>, (b, d, k0)
+        Q += B.T @ Et.reshape(len(Et), d * k0)
+    return Q.reshape(k0, d, k0).transpose(1, 0, 2).copy()
 
 
 def multiplication_operators(evecs, mass, D):

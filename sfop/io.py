@@ -209,8 +209,39 @@ def _content_lines(text):
             yield no, tokens
 
 
+def _off_blocks(text):
+    """``(V, F)`` of a plain OFF text read block by block by numpy's C reader, or None.
+
+    Plain: the header and the counts each on their own line, then exactly the
+    vertex lines (3 coordinates, extra columns ignored) and the triangle lines,
+    with no comment or blank line among them. Anything else is None, and the
+    line-by-line reader (:func:`_parse_off`) reads the file, naming the line of
+    any error; the two agree on every plain file.
+    """
+    lines = text.splitlines()
+    if len(lines) < 2:
+        return None
+    head, counts = lines[0].split(), lines[1].split()
+    if len(head) != 1 or not head[0].upper().endswith("OFF") or len(counts) < 2:
+        return None
+    try:
+        nv, nf = int(counts[0]), int(counts[1])
+        if not (0 < nv and 0 < nf and 2 + nv + nf <= len(lines)):
+            return None
+        V = np.loadtxt(lines[2 : 2 + nv], dtype=np.float64, comments=None, ndmin=2)
+        F = np.loadtxt(lines[2 + nv : 2 + nv + nf], dtype=np.int64, comments=None, ndmin=2)
+    except (ValueError, OverflowError):
+        return None
+    if V.shape[0] != nv or V.shape[1] < 3 or F.shape[0] != nf or F.shape[1] < 4 or (F[:, 0] != 3).any():
+        return None
+    return np.ascontiguousarray(V[:, :3]), np.ascontiguousarray(F[:, 1:4])
+
+
 def _parse_off(raw, path):
     text = _decode(raw, path)
+    fast = _off_blocks(text)
+    if fast is not None:
+        return fast
     lines = _content_lines(text)
     try:
         no, tokens = next(lines)

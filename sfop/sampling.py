@@ -1,6 +1,7 @@
 """Well-spread vertex samples, for refinement on a subset of vertices."""
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 def farthest_point_sampling(V, n_samples, start=None):
@@ -8,6 +9,11 @@ def farthest_point_sampling(V, n_samples, start=None):
 
     V (n, 3). The first sample is the vertex farthest from the centroid unless
     ``start`` is given, so the result is deterministic. Returns (n_samples,) int64.
+
+    Each new sample can only bring closer the vertices within the current largest
+    distance of it (every vertex is at most that far from the samples so far), so
+    only those, found in a k-d tree, are updated: the greedy result is exactly that
+    of updating every vertex, at a fraction of the work once the samples are dense.
     """
     V = np.asarray(V, dtype=np.float64)
     n = len(V)
@@ -15,22 +21,22 @@ def farthest_point_sampling(V, n_samples, start=None):
     if start is None:
         start = int(np.argmax(((V - V.mean(axis=0)) ** 2).sum(axis=1)))
     idx = np.empty(n_samples, dtype=np.int64)
+    if not n_samples:
+        return idx
     idx[0] = start
+    tree = cKDTree(V)
     x, y, z = (np.ascontiguousarray(V[:, c]) for c in range(3))
     dist = np.full(n, np.inf)
-    d, t = np.empty(n), np.empty(n)
+    near = slice(None)  # the vertices the new sample may bring closer
     for i in range(n_samples):
         if i:
-            idx[i] = int(np.argmax(dist))
+            idx[i] = j = int(np.argmax(dist))
+            # a hair above the largest distance: the tree's rounding never drops a vertex
+            near = np.asarray(tree.query_ball_point(V[j], np.sqrt(dist[j]) * (1 + 1e-9)), dtype=np.int64)
         px, py, pz = V[idx[i]]
-        # squared distance to the new sample, in place (no (n, 3) temporaries)
-        np.subtract(x, px, out=d)
-        np.multiply(d, d, out=d)
-        np.subtract(y, py, out=t)
-        np.multiply(t, t, out=t)
-        d += t
-        np.subtract(z, pz, out=t)
-        np.multiply(t, t, out=t)
-        d += t
-        np.minimum(dist, d, out=dist)
+        # squared distances to the new sample, summed as (x, y, z) always
+        d = (x[near] - px) ** 2
+        d += (y[near] - py) ** 2
+        d += (z[near] - pz) ** 2
+        dist[near] = np.minimum(dist[near], d)
     return idx

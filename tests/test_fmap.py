@@ -44,6 +44,26 @@ def test_orientation_operator_flips_under_mirror(mesh_a):
     assert np.abs(Q[:, :, 0]).max() < 1e-8 * np.abs(Q).max()
 
 
+def test_orientation_operators_in_blocks_equal_the_definition(mesh_a):
+    import scipy.sparse
+
+    from sfop.fmap import face_gradients
+
+    V, F = mesh_a
+    rng = np.random.default_rng(2)
+    E, D = rng.standard_normal((len(V), 12)), rng.standard_normal((len(V), 5))
+    grad_phi, normals, areas = face_gradients(V, F, E)
+    grad_d, _, _ = face_gradients(V, F, D)
+    # per face and descriptor f: <n x grad f, grad phi_k>, averaged to the face's vertices
+    rot = np.cross(normals[:, :, None], grad_d, axis=1)
+    Fv = scipy.sparse.coo_matrix((np.repeat(areas / 3, 3), (F.ravel(), np.repeat(np.arange(len(F)), 3))),
+                                 shape=(len(V), len(F))).tocsr()  # fmt: skip
+    ref = np.stack([E.T @ (Fv @ np.einsum("tc,tck->tk", rot[:, :, f], grad_phi)) for f in range(5)])
+    for block in (7, 1000, 10**6):  # a remainder block, several, one
+        Q = orientation_operators(V, F, E, D, block=block)
+        np.testing.assert_allclose(Q, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+
+
 @pytest.mark.parametrize("dim", [3, 40])
 def test_nearest_neighbors_methods_agree(dim):
     rng = np.random.default_rng(dim)

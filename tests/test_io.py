@@ -35,6 +35,51 @@ def test_off_comments_colours_header_counts_quads(tmp_path):
     np.testing.assert_array_equal(F, [[0, 1, 2], [0, 2, 3], [0, 1, 4]])
 
 
+@pytest.mark.parametrize(
+    "body, plain",
+    [
+        ("OFF\n4 4 0\n{v}{f}", True),
+        ("COFF\n4 4 0\n{vc}{f}", True),  # vertex colours: extra columns
+        ("OFF\n4 4 0\n{v}{fc}", True),  # face colours as integers
+        ("OFF\n4 4 0\n{v}{f}trailing words\n", True),  # after the faces: ignored
+        ("OFF\n4 4 0\n{v}\n{f}", False),  # a blank line
+        ("OFF\n4 4 0\n{v}3 0 2 1 # c\n3 0 1 3\n3 0 3 2\n3 1 2 3\n", False),  # a comment
+        ("OFF 4 4 0\n{v}{f}", False),  # counts on the header line
+        ("OFF\n4 3 0\n{v}4 0 1 2 3\n3 0 1 3\n3 0 3 2\n", False),  # a quad
+        ("OFF\n4 4 0\n0 0\n1 0 0\n0 1 0\n0 0 1\n{f}", False),  # 2 coordinates
+        ("OFF\n4 4 0\n{v}3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 x\n", False),  # a bad index
+        ("OFF\n5 4 0\n{v}{f}", False),  # more vertices than lines
+    ],
+)
+def test_off_block_reader_agrees_with_line_reader(tmp_path, monkeypatch, body, plain):
+    """The block reader takes plain files only, and reads them as the line-by-line reader does."""
+    from sfop import io
+
+    v = "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in TET_V)
+    vc = "".join(f"{x:g} {y:g} {z:g} 255 0 0 255\n" for x, y, z in TET_V)
+    f = "".join(f"3 {i} {j} {k}\n" for i, j, k in TET_F)
+    fc = "".join(f"3 {i} {j} {k} 10 20 30\n" for i, j, k in TET_F)
+    p = tmp_path / "m.off"
+    p.write_text(body.format(v=v, vc=vc, f=f, fc=fc))
+    assert (io._off_blocks(p.read_text()) is not None) == plain
+
+    def read():
+        try:
+            return sfop.read_mesh(str(p))
+        except MeshError as exc:
+            return str(exc)
+
+    fast = read()
+    monkeypatch.setattr(io, "_off_blocks", lambda text: None)
+    slow = read()
+    if isinstance(slow, str):
+        assert fast == slow
+    else:
+        np.testing.assert_array_equal(fast[0], slow[0])
+        np.testing.assert_array_equal(fast[1], slow[1])
+        assert fast[0].dtype == slow[0].dtype and fast[1].dtype == slow[1].dtype
+
+
 def test_obj_with_texture_and_normal_indices(tmp_path):
     p = tmp_path / "t.obj"
     lines = [

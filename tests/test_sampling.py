@@ -27,3 +27,27 @@ def test_farthest_point_sampling_start_and_size_clipped():
     idx = farthest_point_sampling(V, 80, start=7)
     assert idx[0] == 7 and len(idx) == 50
     assert sorted(idx.tolist()) == list(range(50))
+
+
+def _full_update(V, n, start):
+    """Every vertex's distance updated at every sample (what the k-d tree prunes)."""
+    dist = np.full(len(V), np.inf)
+    idx = [start]
+    for i in range(n):
+        if i:
+            idx.append(int(np.argmax(dist)))
+        p = V[idx[-1]]
+        d = (V[:, 0] - p[0]) ** 2
+        d += (V[:, 1] - p[1]) ** 2
+        d += (V[:, 2] - p[2]) ** 2
+        dist = np.minimum(dist, d)
+    return np.array(idx)
+
+
+def test_farthest_point_sampling_dense_on_a_mesh_with_ties(mesh_a):
+    V = mesh_a[0]
+    # repeated vertices and a regular grid: many exactly equal distances
+    grid = np.stack(np.meshgrid(*[np.arange(6.0)] * 3), axis=-1).reshape(-1, 3) * 0.1
+    for pts in (V, np.vstack([V, V[:300]]), grid):
+        idx = farthest_point_sampling(pts, len(pts) // 2, start=5)
+        assert np.array_equal(idx, _full_update(pts, len(pts) // 2, 5))

@@ -113,17 +113,42 @@ def test_spectrum_in_slices_equals_one_lanczos_run(mesh_a, spec, monkeypatch):
     monkeypatch.setattr(S, "SLICE_VERTICES", 0)
     monkeypatch.setattr(S, "SLICE_PAIRS", 10)
     monkeypatch.setattr(S, "SLICE_OVERLAP", 4)
-    runs = []
-    real = S._lanczos
-    monkeypatch.setattr(S, "_lanczos", lambda *a: runs.append(a[2]) or real(*a))
+    runs, arpack = [], []
+    real, real_arpack = S._slice, S._lanczos
+    monkeypatch.setattr(S, "_slice", lambda *a: runs.append(a[3]) or real(*a))
+    monkeypatch.setattr(S, "_lanczos", lambda *a: arpack.append(a[2]) or real_arpack(*a))
     sliced = spectrum(*mesh_a, k=60)
     assert len(runs) >= 6 and runs[0] == 14  # sliced, not one run of 60
+    assert arpack == []  # every slice by block Lanczos
     np.testing.assert_allclose(sliced.evals[1:], spec.evals[1:], rtol=1e-9)
     G = sliced.evecs.T @ (sliced.mass[:, None] * sliced.evecs)
     np.testing.assert_allclose(G, np.eye(60), atol=1e-8)
     # each eigenvector of one run lies in the span of the slices' (distinct eigenvalues)
     P = spec.evecs.T @ (spec.mass[:, None] * sliced.evecs)
     np.testing.assert_allclose(np.linalg.norm(P, axis=1), 1.0, atol=1e-6)
+
+
+def test_block_lanczos_equals_arpack_and_gives_up_at_its_basis_limit(mesh_a, spec, monkeypatch):
+    import scipy.sparse as sp
+
+    from sfop import spectrum as S
+
+    W, A = S.laplacian(spec.vertices, spec.faces)
+    v0 = np.random.default_rng(0).standard_normal(len(A))
+    for sigma in (-0.01, 400.0):  # the bottom (the constant) and a middle slice
+        e, X = S._block_lanczos(W, A, 20, sigma, np.random.default_rng(1))
+        e2, X2 = S._lanczos(W, sp.diags(A).tocsc(), 20, sigma, v0)
+        np.testing.assert_allclose(np.sort(e), np.sort(e2), rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(X.T @ (A[:, None] * X), np.eye(20), atol=1e-8)
+        # the same invariant subspace: X2 lies in the span of X
+        P = X.T @ (A[:, None] * X2)
+        np.testing.assert_allclose(np.linalg.norm(P, axis=0), 1.0, atol=1e-8)
+    # too small a basis: None, and the slice goes to ARPACK
+    monkeypatch.setattr(S, "BLOCK_BASIS", 0)
+    assert S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1)) is None
+    calls = []
+    monkeypatch.setattr(S, "_lanczos", lambda *a: calls.append(a[2]) or (e2, X2))
+    assert S._slice(W, A, None, 20, 400.0, v0, np.random.default_rng(1))[0] is e2 and calls == [20]
 
 
 def test_spectrum_slices_with_a_gap_fall_back_to_one_run(mesh_a, spec, monkeypatch):
@@ -133,14 +158,16 @@ def test_spectrum_slices_with_a_gap_fall_back_to_one_run(mesh_a, spec, monkeypat
 
     monkeypatch.setattr(S, "SLICE_VERTICES", 0)
     monkeypatch.setattr(S, "SLICE_PAIRS", 10)
+    monkeypatch.setattr(S, "SLICE_OVERLAP", 4)
     runs = []
-    real = S._lanczos
+    real_slice, real = S._slice, S._lanczos
 
-    def gap(W, M, k, sigma, v0):
+    def gap(W, A, M, k, sigma, v0, rng):
         runs.append(k)
-        return real(W, M, k, sigma * 3 if sigma > 0 else sigma, v0)  # the second slice far too high
+        return real_slice(W, A, M, k, sigma * 3 if sigma > 0 else sigma, v0, rng)  # the second far too high
 
-    monkeypatch.setattr(S, "_lanczos", gap)
+    monkeypatch.setattr(S, "_slice", gap)
+    monkeypatch.setattr(S, "_lanczos", lambda *a: runs.append(a[2]) or real(*a))
     out = spectrum(*mesh_a, k=60)
-    assert runs[-1] == 60 and len(runs) == 3  # two slices, then one run of 60
+    assert runs == [14, 14, 60]  # two slices, then one run of 60
     np.testing.assert_allclose(out.evals[1:], spec.evals[1:], rtol=1e-9)
