@@ -21,6 +21,7 @@ import logging
 import numpy as np
 
 from .constants import (
+    DEFAULT_SAMPLES,
     FIELD_K,
     FLIP_CLEAN,
     FLIP_COVERAGE,
@@ -30,10 +31,12 @@ from .constants import (
     FLIP_ROUNDS,
     FLIP_SHARE,
     PROBE_SAMPLES,
+    SAMPLE_THRESHOLD,
     SYMMETRY_CANDIDATES,
 )
 from .geometry import edge_table, vertex_normals
 from .init import point_map, rank_initial_maps
+from .pointmap import guided_pointmap
 from .refine import refine
 from .score import MapScore, map_score
 
@@ -104,7 +107,15 @@ def symmetry_map(shape, nn_method="auto"):
     if shape.symmetry is None:
         best = rank_initial_maps(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method,
                                  reversing=True)[0]  # fmt: skip
-        shape.symmetry = point_map(best.C, shape, shape, nn_method=nn_method)
+        if shape.spectrum.n_vertices > SAMPLE_THRESHOLD:
+            # as the refinement's last step does above this size: the map of the
+            # samples, then each vertex searched where its cell's samples went (an
+            # 80K body: 1.6 s against 26 s for the search over all vertices)
+            s = shape.fps(DEFAULT_SAMPLES)
+            on_samples = point_map(best.C, shape, shape, targets=(s, s), nn_method=nn_method)
+            shape.symmetry = guided_pointmap(best.C, shape.spectrum, shape.spectrum, (s, s), on_samples)
+        else:
+            shape.symmetry = point_map(best.C, shape, shape, nn_method=nn_method)
     return shape.symmetry
 
 

@@ -93,6 +93,24 @@ def test_symmetry_map_is_the_mirror(pair):
     assert A.symmetry is found  # memoised
 
 
+def test_symmetry_map_of_a_large_shape_through_its_samples(pair, monkeypatch):
+    import dataclasses
+
+    from sfop import symmetry as sym
+
+    A, _, _, S, V = pair
+    dense = symmetry_map(A)
+    monkeypatch.setattr(sym, "SAMPLE_THRESHOLD", 0)
+    monkeypatch.setattr(sym, "DEFAULT_SAMPLES", 500)
+    searched = []
+    real = sym.guided_pointmap
+    monkeypatch.setattr(sym, "guided_pointmap", lambda *a: searched.append(len(a[3][0])) or real(*a))
+    found = symmetry_map(dataclasses.replace(A, symmetry=None))
+    assert searched == [500]
+    assert np.linalg.norm(V[found] - V[S], axis=1).mean() < 0.05 * np.ptp(V[:, 0])
+    assert (found == dense).mean() > 0.98
+
+
 def test_correct_flips_undoes_a_partial_flip(pair):
     A, B, truth, S, V = pair
     part = V[:, 2] > 0.3
