@@ -466,8 +466,8 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
         chunk = meshes[i : i + step]
         prepared = prepare_timed([load_surface(p) for p in chunk], step, k=k, cache_dir=cache_dir,
                                  laplacian=laplacian)  # fmt: skip
-        for path, (_, sec) in zip(chunk, prepared):
-            log.info("%s: %.2f s", path, sec)
+        for path, p in zip(chunk, prepared):
+            log.info("%s: %.2f s", path, p.seconds)
 
 
 @main.command("batch")

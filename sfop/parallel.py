@@ -9,6 +9,7 @@ so that the cores are shared, not oversubscribed.
 import logging
 import multiprocessing
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 
@@ -30,8 +31,10 @@ def blas_threads():
 
 
 def can_fork():
-    """Whether work can go to forked processes here."""
-    return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
+    """Whether work can go to forked processes here: on Linux (elsewhere forking a
+    process that has loaded the system's BLAS is not safe), outside daemonic workers."""
+    return (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
+            and not multiprocessing.current_process().daemon)  # fmt: skip
 
 
 def jobs_count(jobs, n_items):

@@ -499,9 +499,9 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     shapes = list(meshes)
     prepared = prepare_timed([meshes[i] for i in todo], jobs, k=k, k_default=need, k_min=k0,
                               cache_dir=cache_dir, laplacian=laplacian)  # fmt: skip
-    for i, (shape, sec) in zip(todo, prepared):
-        shapes[i] = shape
-        setattr(timings, f"spectrum_{'ab'[i]}", sec)
+    for i, p in zip(todo, prepared):
+        shapes[i] = p.shape
+        setattr(timings, f"spectrum_{'ab'[i]}", p.seconds)
     sa, sb = shapes
     kk = min(sa.spectrum.k, sb.spectrum.k)
     if schedule.k_max > kk:

@@ -210,15 +210,24 @@ def prepare_all(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAU
         (``OMP_NUM_THREADS``, else the cores), at most one per shape. Shapes are
         prepared in forked processes that share the BLAS threads between them;
         the results are those of :func:`prepare_arrays` up to rounding. Cache hits
-        are read here, without a process. Where processes cannot be forked (no
-        ``fork`` start method, or inside a daemonic worker) they are prepared one
-        after the other.
+        are read here, without a process. Where processes cannot be forked
+        (:func:`sfop.parallel.can_fork`: not Linux, or inside a daemonic worker) they
+        are prepared one after the other.
 
     Returns a list of :class:`Shape`, in the order of ``surfaces``.
     """
-    return [shape for shape, _ in prepare_timed(surfaces, jobs, k=k, n_energies=n_energies,
-                                                 k_default=k_default, k_min=k_min,
-                                                 cache_dir=cache_dir, laplacian=laplacian)]  # fmt: skip
+    return [p.shape for p in prepare_timed(surfaces, jobs, k=k, n_energies=n_energies,
+                                            k_default=k_default, k_min=k_min, cache_dir=cache_dir,
+                                            laplacian=laplacian)]  # fmt: skip
+
+
+@dataclasses.dataclass
+class Prepared:
+    """A prepared :class:`Shape` and the seconds its preparation took (read from the
+    cache, or computed; in its worker process when there was one)."""
+
+    shape: Shape
+    seconds: float
 
 
 @dataclasses.dataclass
@@ -286,25 +295,25 @@ def _build(work):
 def _timed_build(work):
     t = time.perf_counter()
     shape = _build(work)
-    return shape, time.perf_counter() - t
+    return Prepared(shape, time.perf_counter() - t)
 
 
 def prepare_timed(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
                    cache_dir=None, laplacian="auto"):  # fmt: skip
-    """[(Shape, seconds its preparation took)] of :func:`prepare_all`."""
+    """:func:`prepare_all`, each shape with its time: a list of :class:`Prepared`."""
     jobs_count(jobs, 1)  # checked before any work
     out, todo = [], []
     for surface in surfaces:
         t = time.perf_counter()
         work, hit = _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian)
-        out.append([hit, time.perf_counter() - t])
+        out.append(Prepared(hit, time.perf_counter() - t))
         if hit is None:
             todo.append((len(out) - 1, work))
     built = parallel_map(_timed_build, [w for _, w in todo], jobs_count(jobs, len(todo)),
                          what=[w.surface.name for _, w in todo])  # fmt: skip
-    for (i, _), (shape, sec) in zip(todo, built):
-        out[i] = [shape, out[i][1] + sec]
-    return [tuple(o) for o in out]
+    for (i, _), b in zip(todo, built):
+        out[i] = Prepared(b.shape, out[i].seconds + b.seconds)
+    return out
 
 
 def _distinct_points(V, name):
