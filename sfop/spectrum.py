@@ -30,7 +30,8 @@ class Spectrum:
     vertices : (n, 3) float64, vertex positions scaled to unit area (and centred).
     faces : (m, 3) int64.
     evals : (k,) float64, ascending, first one ~0.
-    evecs : (n, k) float64, A-orthonormal.
+    evecs : (n, k) float64, A-orthonormal, C-contiguous (each vertex's row in one
+        piece: the refinement gathers rows at every step).
     mass : (n,) float64, the lumped mass (diagonal of A); sums to 1.
     scale : float, the factor the input vertices were multiplied by.
     """
@@ -41,6 +42,11 @@ class Spectrum:
     evecs: np.ndarray
     mass: np.ndarray
     scale: float
+
+    def __post_init__(self):
+        # the eigensolvers return column-major vectors; row-major ones give the same
+        # maps, an 80K pair's matching 11.3 s -> 10.7 s (FAUST_r 190: no change, 4.7 s)
+        self.evecs = np.ascontiguousarray(self.evecs)
 
     @property
     def n_vertices(self):

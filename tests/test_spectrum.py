@@ -171,3 +171,15 @@ def test_spectrum_slices_with_a_gap_fall_back_to_one_run(mesh_a, spec, monkeypat
     out = spectrum(*mesh_a, k=60)
     assert runs == [14, 14, 60]  # two slices, then one run of 60
     np.testing.assert_allclose(out.evals[1:], spec.evals[1:], rtol=1e-9)
+
+
+def test_eigenvectors_row_major_computed_and_from_cache(spec):
+    from sfop.shape import Shape
+
+    assert spec.evecs.flags["C_CONTIGUOUS"]
+    shape = Shape(spectrum=spec, descriptors=np.zeros((spec.n_vertices, 1)))
+    z = shape.to_arrays()
+    z["evecs"] = np.asfortranarray(z["evecs"])  # an entry written column-major
+    back = Shape.from_arrays(z)
+    assert back.spectrum.evecs.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(back.spectrum.evecs, spec.evecs)
