@@ -176,13 +176,20 @@ def _lanczos(W, M, k, sigma, v0):
     return eigsh(W, k=int(k), M=M, sigma=sigma, which="LM", tol=0, v0=v0)
 
 
-def _a_orthonormal(Y, A, drop=1e-14):
-    """An A-orthonormal basis of the columns of Y (n, b), and the Gram matrix's
-    eigenpairs ``(s, U)``: ``Y U diag(s)^-1/2`` over the columns of s above ``drop`` times the largest."""
-    G = Y.T @ (A[:, None] * Y)
+def _gram_basis(G, drop):
+    """Coefficients ``B = U diag(s)^-1/2`` with ``B^T G B = I``, over the eigenpairs
+    ``(s, U)`` of the Gram matrix G (symmetrised) above ``drop`` times the largest;
+    also ``(s, U)``. A basis whose Gram matrix is G times B is orthonormal."""
     s, U = np.linalg.eigh(0.5 * (G + G.T))
     keep = s > drop * max(s.max(), 0.0)
-    return Y @ (U[:, keep] / np.sqrt(s[keep])), s, U
+    return U[:, keep] / np.sqrt(s[keep]), s, U
+
+
+def _a_orthonormal(Y, A, drop=1e-14):
+    """An A-orthonormal basis of the columns of Y (n, b), and the Gram matrix's
+    eigenpairs ``(s, U)`` (:func:`_gram_basis`)."""
+    B, s, U = _gram_basis(Y.T @ (A[:, None] * Y), drop)
+    return Y @ B, s, U
 
 
 def _block_lanczos(W, A, k, sigma, rng):
@@ -285,9 +292,7 @@ def _sliced(W, A, M, k, v0):
     Wq = Q.T @ (W @ Q)
     Aq = Q.T @ (A[:, None] * Q)
     # an A-orthonormal basis of the union (the overlaps make it dependent), then its Ritz pairs
-    s, U = np.linalg.eigh(0.5 * (Aq + Aq.T))
-    keep = s > 1e-10 * s.max()
-    B = U[:, keep] / np.sqrt(s[keep])
+    B = _gram_basis(Aq, 1e-10)[0]
     ritz, Z = np.linalg.eigh(B.T @ (0.5 * (Wq + Wq.T)) @ B)
     if len(ritz) < k or ritz[k - 1] > top * (1 + 1e-9):
         return None
