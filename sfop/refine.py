@@ -163,10 +163,15 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         cur, C = _onto(p2p, lv, spec_a, spec_b), None
 
     def finer(cur, C):
-        # from the coarse samples to the finer resolution, through a dense map searched
-        # near the samples' matches (before any step: the initial map)
-        dense_map = p2p if C is None else guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
-        return _onto(dense_map, fine, spec_a, spec_b)
+        # from the coarse samples to the finer resolution (before any step: the initial
+        # map): onto finer samples, the last C's map among them, searched in full (an 80K
+        # pair, 5,000 samples: 0.3 s, against 1.6 s for a dense map searched near the
+        # coarse samples' matches, then read on the samples); onto every vertex, that dense map
+        if C is None:
+            return _onto(p2p, fine, spec_a, spec_b)
+        if fine.ia is not None:
+            return fine.ib[pointmap_from_fmap(C, fine.nn_a, fine.nn_b, method=nn_method)]
+        return guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
 
     masks = {}
     fixed = None  # (stage, size) at which the map stopped changing

@@ -36,7 +36,7 @@ from .constants import (
 )
 from .geometry import edge_table, vertex_normals
 from .init import point_map, rank_initial_maps
-from .pointmap import guided_pointmap
+from .pointmap import guided_pointmap, nearest_neighbors
 from .refine import refine
 from .score import MapScore, map_score
 
@@ -199,14 +199,22 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     # refinement may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00
     # on samples, 0.77 dense), so only a large rise stops a candidate
     few = (shape_a.fps(PROBE_SAMPLES), shape_b.fps(PROBE_SAMPLES))
-    probe_base = map_score(sa, sb, refine(p2p, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
+    # scored as the map of the samples, each vertex taking its nearest sample's image:
+    # no dense search (an 80K pair: 2 s each), and a score of the samples' map alone
+    cells = nearest_neighbors(sa.vertices, sa.vertices[few[0]], "kdtree")
+
+    def probe_score(q):
+        q = refine(q, sa, sb, schedule, nn_method=nn_method, samples=few, dense=False)[0]
+        return map_score(sa, sb, q[cells])
+
+    probe_base = probe_score(p2p)
     for side in ("b", "a"):
         q = p2p.copy()
         if side == "b":
             q[R] = symmetry_map(shape_b, nn_method)[p2p[R]]
         else:
             q[R] = p2p[symmetry_map(shape_a, nn_method)[R]]
-        probe = map_score(sa, sb, refine(q, sa, sb, schedule, nn_method=nn_method, samples=few)[0])
+        probe = probe_score(q)
         if probe.dirichlet > FLIP_PROBE_STOP * probe_base.dirichlet:
             ratio = probe.dirichlet / probe_base.dirichlet
             out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True, ratio=ratio))

@@ -291,6 +291,37 @@ def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
     assert geodesic_error(cf, Vb, Fb, *gt).mean < max(1.2 * dense, dense + 0.005)
 
 
+def test_coarse_to_finer_samples_by_an_exact_search_among_them(mesh_a, monkeypatch):
+    # coarse samples, then finer samples, then every vertex: the map passes to the
+    # finer samples by the last coarse C's nearest neighbours among them (no dense map);
+    # the guided search runs once, for the dense map at the end. An isometric copy with
+    # shuffled vertices is matched back exactly.
+    from scipy.spatial import cKDTree
+
+    from sfop import refine as rf
+    from sfop.sampling import farthest_point_sampling
+
+    V, F = mesh_a
+    perm = np.random.default_rng(7).permutation(len(V))
+    inv = np.argsort(perm)
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    sizes = {"start": 10, "stop": 60, "step": 10}
+    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    fine = (farthest_point_sampling(V, 1200), farthest_point_sampling(V[perm], 1200))
+    coarse = (fine[0][:300], fine[1][:300])
+    near = cKDTree(V).query(V, k=8)[1]
+    start = inv[near[np.arange(len(V)), np.random.default_rng(8).integers(0, 8, len(V))]]
+    guided, searched = rf.guided_pointmap, []
+    monkeypatch.setattr(rf, "guided_pointmap", lambda *a: searched.append(len(a[3][0])) or guided(*a))
+    p2p, C = refine(start, A.spectrum, B.spectrum, sched, samples=fine, coarse=coarse)
+    assert searched == [1200]
+    np.testing.assert_array_equal(p2p, inv)
+    # on the fine samples alone, the map of the samples: only samples of b
+    on_fine, _ = refine(start, A.spectrum, B.spectrum, sched, samples=fine, coarse=coarse, dense=False)
+    assert searched == [1200] and np.isin(on_fine, fine[1]).all()
+    np.testing.assert_array_equal(on_fine, inv[fine[0]])
+
+
 def test_coarse_to_fine_resumes_from_a_checkpoint(example_paths):
     # a refinement on the coarse samples checkpointed before its largest size, then
     # resumed coarse to fine, gives the map of coarse to fine from the same start

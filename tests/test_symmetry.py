@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import sfop
 from sfop.geometry import icosphere
@@ -131,6 +132,41 @@ def test_correct_flips_undoes_a_partial_flip(pair):
     # a consistent map is returned as it is, with no work
     same = correct_flips(A, B, truth, sched)
     assert same.p2p is truth and same.C is None and same.corrected_with == "none" and not same.trials
+
+
+def test_flip_probes_score_the_samples_map(pair, monkeypatch):
+    # the probes refine on PROBE_SAMPLES samples and are scored as the samples' map
+    # (each vertex with its nearest sample's image): no dense search for them; the
+    # candidates refined in full are then searched densely
+    from sfop import symmetry as sym
+
+    A, B, truth, S, V = pair
+    bad = truth.copy()
+    part = V[:, 2] > 0.3
+    bad[part] = truth[S[part]]
+    sizes = {"start": 20, "stop": 60, "step": 10}
+    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    monkeypatch.setattr(sym, "PROBE_SAMPLES", 300)
+    calls, scored = [], []
+    real_refine, real_score = sym.refine, sym.map_score
+
+    def spy(*a, **kw):
+        calls.append((kw.get("samples"), kw.get("dense", True)))
+        return real_refine(*a, **kw)
+
+    monkeypatch.setattr(sym, "refine", spy)
+    monkeypatch.setattr(sym, "map_score", lambda sa, sb, p: scored.append(p) or real_score(sa, sb, p))
+    fix = correct_flips(A, B, bad, sched)
+    probes = [c for c in calls if c[0] is not None]
+    assert probes and all(len(s[0]) == 300 and not dense for s, dense in probes)
+    assert len(calls) - len(probes) == sum(not t.stopped for t in fix.trials)
+    few, Va = A.fps(300), A.spectrum.vertices
+    cell = cKDTree(Va[few]).query(Va)[1]
+    # scored: the input, the probe of the input, the first side's probe: the probes'
+    # maps are constant on the samples' cells, the input's is not
+    assert all(np.array_equal(p, p[few][cell]) for p in scored[1:3])
+    assert not np.array_equal(scored[0], scored[0][few][cell])
+    assert fix.corrected_with in ("a", "b")
 
 
 @pytest.mark.slow
