@@ -198,8 +198,9 @@ def _block_lanczos(W, A, k, sigma, rng):
     The operator ``T = (W - sigma A)^-1 A`` is self-adjoint in the A inner product;
     its Krylov space is grown :data:`sfop.constants.BLOCK_SIZE` vectors at a time
     (one sparse solve with that many right-hand sides, a third of the cost per
-    vector of single solves), each block A-orthogonalised against all before it by
-    matrix products (twice where a column loses most of its norm). Ritz pairs of
+    vector of single solves), each block A-orthogonalised against the two blocks
+    before it (the Lanczos recurrence), then against all before it by matrix
+    products (twice where that still takes most of a column's norm). Ritz pairs of
     ``H = Q^T A T Q`` are tested each block with the Lanczos residual
     ``||T x - mu x||_A``; the k of largest ``|mu|`` are returned once each is below
     :data:`sfop.constants.BLOCK_TOL` times ``|mu|``. None when the basis reaches
@@ -215,9 +216,18 @@ def _block_lanczos(W, A, k, sigma, rng):
     while m + b <= cap:
         basis = Q[:, :m]
         Y = lu.solve(A[:, None] * Q[:, m - b : m])
+        # the block three-term recurrence first (against the last two blocks), then one
+        # pass against the whole basis, and a second one where that pass still took most
+        # of a column's norm (an 80K slice: the second pass on 0 of 39 blocks, against
+        # 39 of 39 without the recurrence first; 7.7 -> 5.6 s)
+        lo = max(0, m - 2 * b)
+        C = np.zeros((m, b))
+        C[lo:] = Q[:, lo:m].T @ (A[:, None] * Y)
+        Y -= Q[:, lo:m] @ C[lo:]
         before = np.einsum("ij,i,ij->j", Y, A, Y)
-        C = basis.T @ (A[:, None] * Y)
-        Y -= basis @ C
+        C1 = basis.T @ (A[:, None] * Y)
+        Y -= basis @ C1
+        C += C1
         if (np.einsum("ij,i,ij->j", Y, A, Y) < 0.25 * before).any():
             C2 = basis.T @ (A[:, None] * Y)
             Y -= basis @ C2
