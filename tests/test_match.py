@@ -260,23 +260,36 @@ def test_contest_and_refinement_both_on_samples(example_paths, example_gt):
     assert geodesic_error(res.p2p, Vb, Fb, *gt).mean < max(1.2 * plain, plain + 0.005)
 
 
+_ZOOMOUT_10_60 = sfop.get_schedule(
+    {"stages": [{"family": "zoomout", "sizes": {"start": 10, "stop": 60, "step": 10}}]}
+)
+
+
+def _shuffled_copy(mesh, perm_seed, start_seed):
+    """(A, B, perm, inv, start): the mesh and its copy with vertices shuffled by ``perm``
+    (prepared, k = 60), ``inv`` the true map A -> B, and ``start`` that map with each
+    vertex moved to one of its 8 nearest neighbours."""
+    from scipy.spatial import cKDTree
+
+    V, F = mesh
+    perm = np.random.default_rng(perm_seed).permutation(len(V))
+    inv = np.argsort(perm)
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    near = cKDTree(V).query(V, k=8)[1]
+    start = inv[near[np.arange(len(V)), np.random.default_rng(start_seed).integers(0, 8, len(V))]]
+    return A, B, perm, inv, start
+
+
 def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
     # the steps below the largest size on samples, the last ones dense: an isometric
     # copy with shuffled vertices is matched back exactly, and on the example pair the
     # map is as accurate as the dense refinement's
     from sfop.sampling import farthest_point_sampling
 
-    V, F = mesh_a
-    perm = np.random.default_rng(5).permutation(len(V))
-    inv = np.argsort(perm)
-    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
-    sizes = {"start": 10, "stop": 60, "step": 10}
-    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    V, _ = mesh_a
+    A, B, perm, inv, start = _shuffled_copy(mesh_a, 5, 6)
+    sched = _ZOOMOUT_10_60
     coarse = (farthest_point_sampling(V, 300), farthest_point_sampling(V[perm], 300))
-    from scipy.spatial import cKDTree
-
-    near = cKDTree(V).query(V, k=8)[1]  # the truth, each vertex moved to one of its neighbours
-    start = inv[near[np.arange(len(V)), np.random.default_rng(6).integers(0, 8, len(V))]]
     assert (start == inv).mean() < 0.2
     p2p, C = refine(start, A.spectrum, B.spectrum, sched, coarse=coarse)
     np.testing.assert_array_equal(p2p, inv)
@@ -296,21 +309,14 @@ def test_coarse_to_finer_samples_by_an_exact_search_among_them(mesh_a, monkeypat
     # finer samples by the last coarse C's nearest neighbours among them (no dense map);
     # the guided search runs once, for the dense map at the end. An isometric copy with
     # shuffled vertices is matched back exactly.
-    from scipy.spatial import cKDTree
-
     from sfop import refine as rf
     from sfop.sampling import farthest_point_sampling
 
-    V, F = mesh_a
-    perm = np.random.default_rng(7).permutation(len(V))
-    inv = np.argsort(perm)
-    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
-    sizes = {"start": 10, "stop": 60, "step": 10}
-    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    V, _ = mesh_a
+    A, B, perm, inv, start = _shuffled_copy(mesh_a, 7, 8)
+    sched = _ZOOMOUT_10_60
     fine = (farthest_point_sampling(V, 1200), farthest_point_sampling(V[perm], 1200))
     coarse = (fine[0][:300], fine[1][:300])
-    near = cKDTree(V).query(V, k=8)[1]
-    start = inv[near[np.arange(len(V)), np.random.default_rng(8).integers(0, 8, len(V))]]
     guided, searched = rf.guided_pointmap, []
     monkeypatch.setattr(rf, "guided_pointmap", lambda *a: searched.append(len(a[3][0])) or guided(*a))
     p2p, C = refine(start, A.spectrum, B.spectrum, sched, samples=fine, coarse=coarse)
