@@ -65,11 +65,9 @@ def orientation_field(spec_a, spec_b, p2p, k=FIELD_K):
     """
     Fa = spec_a.faces
     s = face_orientation(spec_a.vertices, Fa, spec_b.vertices, spec_b.faces, np.asarray(p2p, dtype=np.int64))
-    total = np.zeros(spec_a.n_vertices)
-    count = np.zeros(spec_a.n_vertices)
-    for j in range(3):
-        np.add.at(total, Fa[:, j], s)
-        np.add.at(count, Fa[:, j], np.abs(s))
+    idx = Fa.T.ravel()  # the faces' corners 0, then 1, then 2
+    total = np.bincount(idx, np.tile(s, 3), minlength=spec_a.n_vertices)
+    count = np.bincount(idx, np.tile(np.abs(s), 3), minlength=spec_a.n_vertices)
     v = total / np.maximum(count, 1.0)
     E = spec_a.evecs[:, : min(k, spec_a.k)]
     return E @ (E.T @ (spec_a.mass * v))
@@ -108,12 +106,13 @@ def symmetry_map(shape, nn_method="auto"):
         best = rank_initial_maps(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method,
                                  reversing=True)[0]  # fmt: skip
         if shape.spectrum.n_vertices > SAMPLE_THRESHOLD:
-            # as the refinement's last step does above this size: the map of the
-            # samples, then each vertex searched where its cell's samples went (an
-            # 80K body: 1.6 s against 26 s for the search over all vertices)
+            # the map of the samples, each vertex taking its nearest sample's image: it
+            # only starts refinements, which work on samples at this size (an 80K body:
+            # 0.3 s, against 1.6 s for a dense map searched near the samples' images)
             s = shape.fps(DEFAULT_SAMPLES)
             on_samples = point_map(best.C, shape, shape, targets=(s, s), nn_method=nn_method)
-            shape.symmetry = guided_pointmap(best.C, shape.spectrum, shape.spectrum, (s, s), on_samples)
+            V = shape.spectrum.vertices
+            shape.symmetry = on_samples[nearest_neighbors(V, V[s], "kdtree")]
         else:
             shape.symmetry = point_map(best.C, shape, shape, nn_method=nn_method)
     return shape.symmetry
@@ -124,7 +123,9 @@ class FlipTrial:
     """One tried correction: the side whose symmetry was used, and what it gave.
 
     mirrored_share : share of a's area the refined candidate still mirrors.
-    score : its :class:`sfop.score.MapScore`. p2p : (n_a,) the refined candidate.
+    score : its :class:`sfop.score.MapScore`. p2p : (n_a,) the refined candidate as
+        measured (refined on samples: the samples' map, each vertex taking its
+        nearest sample's image; :attr:`FlipCorrection.p2p` is then searched densely).
     stopped : the candidate lost on samples and was not refined in full (its
         ``score`` is then the sampled one's, ``mirrored_share`` nan, ``p2p`` None).
     ratio : its Dirichlet ratio over the input's (both sampled when ``stopped``).
@@ -150,7 +151,8 @@ class FlipCorrection:
     """What :func:`correct_flips` measured and did.
 
     mirrored_share : share of a's area the input map mirrors.
-    score : the input map's :class:`sfop.score.MapScore` (None when nothing was tried).
+    score : the input map's :class:`sfop.score.MapScore`, measured as the trials are
+        (None when nothing was tried).
     corrected_with : "a", "b" (whose self-symmetry undid the flip) or "none".
     trials : the corrections tried, in order.
     p2p : (n_a,) the map kept. C : its functional map, or None when it is the input.
@@ -185,6 +187,11 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     energy of the map (:mod:`sfop.score`); "correcting" a part mirrored in place
     sends it to the other side and opens such a seam.
 
+    With ``samples`` (the refinement's, ``coarse`` its coarse part) the candidates
+    are refined on them and measured, like the input, as the samples' maps with
+    every vertex taking its nearest sample's image; the one kept is then searched
+    densely (:func:`sfop.pointmap.guided_pointmap`).
+
     Returns a :class:`FlipCorrection`.
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
@@ -193,7 +200,23 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     if base <= share:
         return out
     best_share = FLIP_KEEP * base
-    out.score = map_score(sa, sb, p2p)
+    if samples is None:
+
+        def scored(q):  # a refined candidate's map, its mirrored share and score
+            return q, flip_region(orientation_field(sa, sb, q), sa.mass)[1], map_score(sa, sb, q)
+
+        out.score = map_score(sa, sb, p2p)
+    else:
+        # with samples the candidates refined in full stay maps of the samples, measured
+        # with every vertex taking its nearest sample's image, and so is the input: only
+        # a kept candidate is searched densely (an 80K pair: 1.4 s per candidate)
+        cell = nearest_neighbors(sa.vertices, sa.vertices[samples[0]], "kdtree")
+
+        def scored(q):
+            q = q[cell]
+            return q, flip_region(orientation_field(sa, sb, q), sa.mass)[1], map_score(sa, sb, q)
+
+        out.score = map_score(sa, sb, p2p[samples[0]][cell])
     # each candidate is refined first on a few samples (a tenth of the cost), where a
     # candidate that opens a clear seam stops. Samples can only say "worse": a sampled
     # refinement may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00
@@ -219,13 +242,14 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             ratio = probe.dirichlet / probe_base.dirichlet
             out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True, ratio=ratio))
             continue
-        q, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse)
-        _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
-        score = map_score(sa, sb, q)
+        q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
+                          dense=samples is None)  # fmt: skip
+        q, s, score = scored(q_run)
         trial = FlipTrial(side, s, score, q, ratio=score.dirichlet / out.score.dirichlet)
         out.trials.append(trial)
         if s <= best_share and trial.removes_seam(out.score):
-            best_share, out.p2p, out.C, out.corrected_with = s, q, C, side
+            best_share, out.C, out.corrected_with = s, C, side
+            out.p2p = q if samples is None else guided_pointmap(C, sa, sb, samples, q_run)
         if out.corrected_with == side and s <= FLIP_CLEAN * share:
             break  # clean enough: the other side's symmetry is not needed
     if out.corrected_with == "none":

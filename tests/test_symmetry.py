@@ -95,21 +95,22 @@ def test_symmetry_map_is_the_mirror(pair):
 
 
 def test_symmetry_map_of_a_large_shape_through_its_samples(pair, monkeypatch):
+    # above SAMPLE_THRESHOLD: the samples' self map, each vertex taking its nearest
+    # sample's image (no dense search); still the mirror up to the samples' spacing
     import dataclasses
 
     from sfop import symmetry as sym
 
     A, _, _, S, V = pair
-    dense = symmetry_map(A)
     monkeypatch.setattr(sym, "SAMPLE_THRESHOLD", 0)
     monkeypatch.setattr(sym, "DEFAULT_SAMPLES", 500)
-    searched = []
-    real = sym.guided_pointmap
-    monkeypatch.setattr(sym, "guided_pointmap", lambda *a: searched.append(len(a[3][0])) or real(*a))
+    monkeypatch.setattr(sym, "guided_pointmap", lambda *a: pytest.fail("dense search"))
     found = symmetry_map(dataclasses.replace(A, symmetry=None))
-    assert searched == [500]
-    assert np.linalg.norm(V[found] - V[S], axis=1).mean() < 0.05 * np.ptp(V[:, 0])
-    assert (found == dense).mean() > 0.98
+    s = A.fps(500)
+    cell = cKDTree(V[s]).query(V)[1]
+    assert np.array_equal(found, found[s][cell]) and np.isin(found, s).all()
+    spacing = np.median(cKDTree(V[s]).query(V[s], k=2)[0][:, 1])
+    assert np.linalg.norm(V[found] - V[S], axis=1).mean() < spacing
 
 
 def test_correct_flips_undoes_a_partial_flip(pair):
@@ -167,6 +168,41 @@ def test_flip_probes_score_the_samples_map(pair, monkeypatch):
     assert all(np.array_equal(p, p[few][cell]) for p in scored[1:3])
     assert not np.array_equal(scored[0], scored[0][few][cell])
     assert fix.corrected_with in ("a", "b")
+
+
+def test_flip_trials_on_samples_search_densely_only_the_kept_one(pair, monkeypatch):
+    # a refinement on samples: the candidates refined in full stay maps of the samples
+    # (measured with every vertex taking its nearest sample's image), and only the
+    # candidate kept is searched densely, once
+    from sfop import symmetry as sym
+
+    A, B, truth, S, V = pair
+    bad = truth.copy()
+    part = V[:, 2] > 0.3
+    bad[part] = truth[S[part]]
+    sizes = {"start": 20, "stop": 60, "step": 10}
+    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    samples = (A.fps(800), B.fps(800))
+    refined, searched = [], []
+    real_refine, real_guided = sym.refine, sym.guided_pointmap
+
+    def spy(*a, **kw):
+        if kw.get("samples") is samples:
+            refined.append(kw.get("dense", True))
+        return real_refine(*a, **kw)
+
+    monkeypatch.setattr(sym, "refine", spy)
+    monkeypatch.setattr(sym, "guided_pointmap", lambda *a: searched.append(a) or real_guided(*a))
+    fix = correct_flips(A, B, bad, sched, samples=samples)
+    full = [t for t in fix.trials if not t.stopped]
+    assert full and refined == [False] * len(full)
+    cell = cKDTree(V[samples[0]]).query(V)[1]
+    assert all(np.array_equal(t.p2p, t.p2p[samples[0]][cell]) for t in full)
+    assert fix.corrected_with in ("a", "b") and len(searched) == 1
+    assert searched[0][0] is fix.C and searched[0][3] is samples
+    Vb = B.spectrum.vertices
+    err = [np.linalg.norm(Vb[p] - Vb[truth], axis=1).mean() for p in (fix.p2p, bad)]
+    assert err[0] < 0.1 * err[1]
 
 
 @pytest.mark.slow
