@@ -192,7 +192,7 @@ def _a_orthonormal(Y, A, drop=1e-14):
     return Y @ B, s, U
 
 
-def _block_lanczos(W, A, k, sigma, rng):
+def _block_lanczos(W, A, k, sigma, rng, work=None):
     """The k eigenpairs nearest ``sigma`` by block shift-invert Lanczos, or None.
 
     The operator ``T = (W - sigma A)^-1 A`` is self-adjoint in the A inner product;
@@ -205,11 +205,17 @@ def _block_lanczos(W, A, k, sigma, rng):
     ``||T x - mu x||_A``; the k of largest ``|mu|`` are returned once each is below
     :data:`sfop.constants.BLOCK_TOL` times ``|mu|``. None when the basis reaches
     :data:`sfop.constants.BLOCK_BASIS` times k (plus 8 blocks) first. Returns (evals (k,), evecs (n, k)).
+
+    ``work``: an (n, c) column-major array to hold the basis (c >= :func:`_basis_columns`
+    of k), shared by the slices of one spectrum: its memory is then written for the
+    first time once, not once per slice (an 80K slice: 0.6 s of page faults -> 0.1 s).
     """
     n, b = len(A), BLOCK_SIZE
-    cap = BLOCK_BASIS * k + 8 * b
+    cap = _basis_columns(k) - b
     lu = splu((W - sigma * sp.diags(A)).tocsc())
-    Q = np.empty((n, cap + b), order="F")  # columns contiguous: Q[:, :m] goes to BLAS as it is
+    if work is None or work.shape[0] != n or work.shape[1] < cap + b or not work.flags.f_contiguous:
+        work = np.empty((n, cap + b), order="F")
+    Q = work  # columns contiguous: Q[:, :m] goes to BLAS as it is
     H = np.zeros((cap + b, cap + b))
     Q[:, :b] = _a_orthonormal(rng.standard_normal((n, b)), A)[0]
     m = b
@@ -254,7 +260,12 @@ def _block_lanczos(W, A, k, sigma, rng):
     return None
 
 
-def _slice(W, A, M, k, sigma, v0, rng):
+def _basis_columns(k):
+    """Columns of the largest block Lanczos basis for k eigenpairs (see :func:`_block_lanczos`)."""
+    return BLOCK_BASIS * k + 9 * BLOCK_SIZE
+
+
+def _slice(W, A, M, k, sigma, v0, rng, work=None):
     """The k eigenpairs nearest sigma: block Lanczos, or ARPACK where it does not converge.
 
     The block Lanczos runs on one BLAS thread: its products are thin (a few vectors
@@ -262,7 +273,7 @@ def _slice(W, A, M, k, sigma, v0, rng):
     thread only adds synchronisation (an 80K body, two threads: 39.1 s against 28.0).
     """
     with threadpool_limits(limits=1, user_api="blas"):
-        out = _block_lanczos(W, A, k, sigma, rng)
+        out = _block_lanczos(W, A, k, sigma, rng, work)
     if out is None:
         log.info("block Lanczos did not converge near %.4g; ARPACK for this slice", sigma)
         out = _lanczos(W, M, k, sigma, v0)
@@ -283,8 +294,9 @@ def _sliced(W, A, M, k, v0):
     evals, blocks = [], []
     sigma, top = -0.01, -np.inf
     rng = np.random.default_rng(0)  # fixed: the same basis on every run
+    work = np.empty((len(A), _basis_columns(per)), order="F")  # every slice's Lanczos basis
     while True:
-        e, X = _slice(W, A, M, per, sigma, v0, rng)
+        e, X = _slice(W, A, M, per, sigma, v0, rng, work)
         if blocks and e.min() >= top:
             return None
         evals.append(e)
