@@ -115,10 +115,12 @@ def test_spectrum_in_slices_equals_one_lanczos_run(mesh_a, spec, monkeypatch):
     monkeypatch.setattr(S, "SLICE_OVERLAP", 4)
     runs, arpack = [], []
     real, real_arpack = S._slice, S._lanczos
-    monkeypatch.setattr(S, "_slice", lambda *a: runs.append(a[3]) or real(*a))
+    works = []
+    monkeypatch.setattr(S, "_slice", lambda *a: runs.append(a[3]) or works.append(a[7]) or real(*a))
     monkeypatch.setattr(S, "_lanczos", lambda *a: arpack.append(a[2]) or real_arpack(*a))
     sliced = spectrum(*mesh_a, k=60)
     assert len(runs) >= 6 and runs[0] == 14  # sliced, not one run of 60
+    assert all(w is works[0] for w in works)  # one basis array for every slice
     assert arpack == []  # every slice by block Lanczos
     np.testing.assert_allclose(sliced.evals[1:], spec.evals[1:], rtol=1e-9)
     G = sliced.evecs.T @ (sliced.mass[:, None] * sliced.evecs)
@@ -143,6 +145,11 @@ def test_block_lanczos_equals_arpack_and_gives_up_at_its_basis_limit(mesh_a, spe
         # the same invariant subspace: X2 lies in the span of X
         P = X.T @ (A[:, None] * X2)
         np.testing.assert_allclose(np.linalg.norm(P, axis=0), 1.0, atol=1e-8)
+    # a basis array left over from another slice (here: garbage) changes nothing
+    work = np.full((len(A), S._basis_columns(20)), np.nan, order="F")
+    again = S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1), work)
+    fresh = S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1))
+    assert all(np.array_equal(x, y) for x, y in zip(again, fresh))
     # too small a basis: None, and the slice goes to ARPACK
     monkeypatch.setattr(S, "BLOCK_BASIS", 0)
     assert S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1)) is None
@@ -162,9 +169,9 @@ def test_spectrum_slices_with_a_gap_fall_back_to_one_run(mesh_a, spec, monkeypat
     runs = []
     real_slice, real = S._slice, S._lanczos
 
-    def gap(W, A, M, k, sigma, v0, rng):
-        runs.append(k)
-        return real_slice(W, A, M, k, sigma * 3 if sigma > 0 else sigma, v0, rng)  # the second far too high
+    def gap(W, A, M, k, sigma, v0, rng, work):
+        runs.append(k)  # the second slice far too high
+        return real_slice(W, A, M, k, sigma * 3 if sigma > 0 else sigma, v0, rng, work)
 
     monkeypatch.setattr(S, "_slice", gap)
     monkeypatch.setattr(S, "_lanczos", lambda *a: runs.append(a[2]) or real(*a))
