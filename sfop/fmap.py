@@ -104,17 +104,29 @@ class Commutator:
     H = coef * cross + kron(I_{k_a}, left) + kron(right, I_{k_b}). ``cross`` is
     ``_cross(Oa, Ob)``, shared between terms and sizes and never written; keeping it
     apart from its coefficient saves a pass over (and a copy of) the n x n matrix
-    per term. ``left`` (k_b, k_b), ``right`` (k_a, k_a).
+    per term. ``left`` (k_b, k_b), ``right`` (k_a, k_a). ``Oa`` (d, k_a, k_a), ``Ob``
+    (d, k_b, k_b): the operators ``cross`` is made of, to apply it without reading it.
     """
 
     cross: np.ndarray
     coef: float
     left: np.ndarray
     right: np.ndarray
+    Oa: np.ndarray = None
+    Ob: np.ndarray = None
 
     def scaled(self, s):
         """The same term times s."""
-        return Commutator(self.cross, self.coef * s, self.left * s, self.right * s)
+        return Commutator(self.cross, self.coef * s, self.left * s, self.right * s, self.Oa, self.Ob)
+
+    def apply_cross(self, X):
+        """``cross @ vec(X)`` as a (k_a, k_b) matrix, from the operators:
+        sum_f Oa_f X Ob_f^T + Oa_f^T X Ob_f (a few small products, not a pass over
+        the n x n matrix)."""
+        if self.Oa is None:
+            return (self.cross @ X.ravel()).reshape(X.shape)
+        Oa, Ob = self.Oa, self.Ob
+        return (Oa @ X @ Ob.transpose(0, 2, 1) + Oa.transpose(0, 2, 1) @ X @ Ob).sum(axis=0)
 
     def trace(self):
         k_a, k_b = len(self.right), len(self.left)
@@ -139,6 +151,8 @@ def commutator_term(Ob, Oa, sign=1.0, cross=None):
         -float(sign),
         np.einsum("fij,fkj->ik", Ob, Ob),
         np.einsum("fji,fjk->ik", Oa, Oa),
+        Oa,
+        Ob,
     )
 
 
@@ -219,11 +233,12 @@ def nested_fmap_terms(
     return out
 
 
-def _combine(terms, n):
-    """sum_t w_t coef_t cross_t, (n, n), in row blocks that stay in cache (no n x n temporaries)."""
+def _combine(terms, n, dtype=np.float64):
+    """sum_t w_t coef_t cross_t, (n, n) of ``dtype``, in row blocks that stay in cache
+    (no n x n temporaries)."""
     if not terms:
-        return np.zeros((n, n))
-    H = np.empty((n, n))
+        return np.zeros((n, n), dtype=dtype)
+    H = np.empty((n, n), dtype=dtype)
     (w0, t0), rest = terms[0], terms[1:]
     step = max(1, 2**15 // n)
     for r in range(0, n, step):
@@ -242,21 +257,36 @@ def solve_fmap(terms, weights=None, shape=None):
     n, k_b = len(g), B.shape[0]
     k_a = n // k_b
     used = [(w[name], t) for name, (t, _) in terms.items() if isinstance(t, Commutator) and w.get(name)]
-    H = _combine(used, n)
     left = w["descriptor"] * B + sum(wt * t.left for wt, t in used)
-    _add_eye_kron(H, left, k_a)
-    if used:
-        _add_kron_eye(H, sum(wt * t.right for wt, t in used), k_b)
-    rhs = w["descriptor"] * g
-    lap = terms["laplacian"][0]
-    if w.get("laplacian"):
-        H[np.diag_indices(n)] += w["laplacian"] * lap
-    H[np.diag_indices(n)] += 1e-10 * np.trace(H) / n
-    c = _spd_solve(H, rhs)
+    right = sum(wt * t.right for wt, t in used) if used else None
+    diag = w["laplacian"] * terms["laplacian"][0] if w.get("laplacian") else np.zeros(n)
+    trace = k_a * np.trace(w["descriptor"] * B) + diag.sum() + sum(wt * t.trace() for wt, t in used)
+    diag = diag + 1e-10 * trace / n  # a tiny ridge: positive definite whatever the weights
+
+    def dense(dtype):
+        H = _combine(used, n, dtype)
+        _add_eye_kron(H, left, k_a)
+        if right is not None:
+            _add_kron_eye(H, right, k_b)
+        H[np.diag_indices(n)] += diag
+        return H
+
+    def matvec(x):  # H x in double precision, from the terms' factors
+        X = x.reshape(k_a, k_b)
+        Y = X @ left.T
+        if right is not None:
+            Y += right @ X
+        for wt, t in used:
+            Y += (wt * t.coef) * t.apply_cross(X)
+        return Y.ravel() + diag * x
+
+    # the single-precision matrix the Cholesky needs, built as such (the double one
+    # only if single precision does not reach the answer); residuals from the factors
+    c = _spd_solve(dense(np.float32), w["descriptor"] * g, matvec=matvec, dense=lambda: dense(np.float64))
     return c.reshape(shape) if shape else c
 
 
-def _spd_solve(H, rhs, rtol=1e-12, rounds=5):
+def _spd_solve(H, rhs, rtol=1e-12, rounds=5, matvec=None, dense=None):
     """x with H x = rhs, H (n, n) symmetric positive definite (C-ordered; may be overwritten).
 
     Cholesky in single precision (half the time of double), then iterative
@@ -266,9 +296,21 @@ def _spd_solve(H, rhs, rtol=1e-12, rounds=5):
     precision. LAPACK is called directly (scipy.linalg.solve also estimates the
     condition number); H is symmetric, so its transpose is the Fortran-ordered
     matrix LAPACK wants, without a copy.
+
+    H may be single precision (it is then factorised in place) when ``matvec``
+    (x -> H x in double precision) and ``dense`` (() -> H in double precision, for
+    the double solve) give the exact matrix; by default both are H itself.
     """
     lapack = scipy.linalg.lapack
-    L32, info = lapack.spotrf(H.T.astype(np.float32, order="F"), lower=0, overwrite_a=1, clean=0)
+    if H.dtype != np.float64 and (matvec is None or dense is None):
+        raise ValueError("a single-precision H needs matvec and dense")
+    if dense is None:
+
+        def dense():
+            return H
+
+    matvec = matvec or H.__matmul__
+    L32, info = lapack.spotrf(np.asarray(H.T, dtype=np.float32, order="F"), lower=0, overwrite_a=1, clean=0)
     if info == 0:
         x = np.zeros_like(rhs)
         r = rhs
@@ -279,8 +321,8 @@ def _spd_solve(H, rhs, rtol=1e-12, rounds=5):
             x += dx
             if np.linalg.norm(dx) <= rtol * np.linalg.norm(x):
                 return x
-            r = rhs - H @ x
-    _, x, info = lapack.dposv(H.T, rhs, lower=0, overwrite_a=1, overwrite_b=0)
+            r = rhs - matvec(x)
+    _, x, info = lapack.dposv(dense().T, rhs, lower=0, overwrite_a=1, overwrite_b=0)
     if info != 0:
         raise np.linalg.LinAlgError(f"functional-map energy not positive definite (LAPACK info {info})")
     return x

@@ -17,6 +17,21 @@ def test_commutator_hessian_matches_energy(sign):
     assert C.ravel() @ H @ C.ravel() == pytest.approx(direct)
 
 
+def test_commutator_applied_from_its_operators_equals_its_matrix():
+    # the residuals of the initial map's solve apply the term from its operators,
+    # never reading the n x n matrix: the same product (k_a != k_b)
+    from sfop.fmap import commutator_term
+
+    rng = np.random.default_rng(13)
+    Oa, Ob = rng.normal(size=(3, 5, 5)), rng.normal(size=(3, 4, 4))
+    X = rng.normal(size=(5, 4))
+    term = commutator_term(Ob, Oa, -1.0).scaled(0.7)
+    np.testing.assert_allclose(term.apply_cross(X).ravel(), term.cross @ X.ravel(), rtol=1e-12)
+    H = term.dense()
+    Hx = term.coef * term.apply_cross(X) + X @ term.left.T + term.right @ X
+    np.testing.assert_allclose(Hx.ravel(), H @ X.ravel(), rtol=1e-12)
+
+
 def test_descriptor_laplacian_solve_matches_row_formula():
     rng = np.random.default_rng(4)
     k, d = 8, 12
@@ -133,3 +148,9 @@ def test_mixed_precision_solve_matches_double(cond):
     assert np.linalg.norm(H @ got - rhs) <= 1e-12 * np.linalg.norm(H, 2) * np.linalg.norm(got)
     with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
         _spd_solve(-H.copy(), rhs)
+    # a single-precision matrix with the exact product and matrix given: the same answer
+    # (at cond 1e12 through the double matrix), and refused without them
+    single = _spd_solve(H.astype(np.float32), rhs, matvec=H.__matmul__, dense=H.copy)
+    assert np.linalg.norm(H @ single - rhs) <= 1e-12 * np.linalg.norm(H, 2) * np.linalg.norm(single)
+    with pytest.raises(ValueError, match="needs matvec and dense"):
+        _spd_solve(H.astype(np.float32), rhs)
