@@ -200,23 +200,11 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     if base <= share:
         return out
     best_share = FLIP_KEEP * base
-    if samples is None:
-
-        def scored(q):  # a refined candidate's map, its mirrored share and score
-            return q, flip_region(orientation_field(sa, sb, q), sa.mass)[1], map_score(sa, sb, q)
-
-        out.score = map_score(sa, sb, p2p)
-    else:
-        # with samples the candidates refined in full stay maps of the samples, measured
-        # with every vertex taking its nearest sample's image, and so is the input: only
-        # a kept candidate is searched densely (an 80K pair: 1.4 s per candidate)
-        cell = nearest_neighbors(sa.vertices, sa.vertices[samples[0]], "kdtree")
-
-        def scored(q):
-            q = q[cell]
-            return q, flip_region(orientation_field(sa, sb, q), sa.mass)[1], map_score(sa, sb, q)
-
-        out.score = map_score(sa, sb, p2p[samples[0]][cell])
+    # with samples the candidates refined in full stay maps of the samples, measured with
+    # every vertex taking its nearest sample's image, and so is the input: only a kept
+    # candidate is searched densely (an 80K pair: 1.4 s per candidate)
+    cell = None if samples is None else nearest_neighbors(sa.vertices, sa.vertices[samples[0]], "kdtree")
+    out.score = map_score(sa, sb, p2p if cell is None else p2p[samples[0]][cell])
     # each candidate is refined first on a few samples (a tenth of the cost), where a
     # candidate that opens a clear seam stops. Samples can only say "worse": a sampled
     # refinement may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00
@@ -244,7 +232,9 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             continue
         q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
                           dense=samples is None)  # fmt: skip
-        q, s, score = scored(q_run)
+        q = q_run if cell is None else q_run[cell]
+        _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
+        score = map_score(sa, sb, q)
         trial = FlipTrial(side, s, score, q, ratio=score.dirichlet / out.score.dirichlet)
         out.trials.append(trial)
         if s <= best_share and trial.removes_seam(out.score):
