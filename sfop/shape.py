@@ -16,7 +16,14 @@ import numpy as np
 
 from . import cache, io
 from .cloud import cloud_spectrum, validate_cloud
-from .constants import DEFAULT_K, DEFAULT_SAMPLES, N_ENERGIES, PROBE_SAMPLES, SAMPLE_THRESHOLD
+from .constants import (
+    CONTEST_SAMPLES,
+    DEFAULT_K,
+    DEFAULT_SAMPLES,
+    N_ENERGIES,
+    PROBE_SAMPLES,
+    SAMPLE_THRESHOLD,
+)
 from .descriptors import wks
 from .errors import InputError
 from .geometry import first_copies
@@ -63,9 +70,11 @@ class Shape:
         serves every smaller request.
         """
         n = min(int(n), self.spectrum.n_vertices)
-        if self.samples is not None and len(self.samples) >= n:
-            return self.samples[:n]
-        return farthest_point_sampling(self.spectrum.vertices, n)
+        if self.samples is None or len(self.samples) < n:
+            # kept: every later request up to n is served from it (a collection's
+            # shapes are asked for the contest's samples once per pair)
+            self.samples = farthest_point_sampling(self.spectrum.vertices, n)
+        return self.samples[:n]
 
     @property
     def n_input(self):
@@ -277,7 +286,9 @@ def _build(work):
         spec = cloud_spectrum(work.vertices, N, k=k, name=name)
     else:
         spec = spectrum(work.vertices, work.faces, k=k, name=name, laplacian_kind=work.laplacian)
-    n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else PROBE_SAMPLES
+    # the most a default match asks for: the refinement's samples above the threshold,
+    # else the contest's (whose first PROBE_SAMPLES are the probes')
+    n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else max(CONTEST_SAMPLES, PROBE_SAMPLES)
     shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, work.n_energies),
                   name=name, repair=work.repair,
                   samples=farthest_point_sampling(spec.vertices, n_fps))  # fmt: skip

@@ -51,3 +51,21 @@ def test_farthest_point_sampling_dense_on_a_mesh_with_ties(mesh_a):
     for pts in (V, np.vstack([V, V[:300]]), grid):
         idx = farthest_point_sampling(pts, len(pts) // 2, start=5)
         assert np.array_equal(idx, _full_update(pts, len(pts) // 2, 5))
+
+
+def test_shape_samples_serve_every_smaller_request_and_keep_a_longer_one(mesh_a):
+    # prepare stores the contest's samples (the probes' are their first ones); a longer
+    # request is sampled once and kept, and every answer is the greedy result itself
+    import sfop
+    from sfop.constants import CONTEST_SAMPLES
+
+    shape = sfop.prepare(mesh_a, k=20)
+    V = shape.spectrum.vertices
+    n = min(CONTEST_SAMPLES, len(V) - 1)
+    assert len(shape.samples) >= n
+    np.testing.assert_array_equal(shape.fps(n), farthest_point_sampling(V, n))
+    shape.samples = shape.samples[:100]
+    longer = shape.fps(300)
+    assert len(shape.samples) == 300 and np.array_equal(shape.samples, longer)  # kept
+    np.testing.assert_array_equal(longer, farthest_point_sampling(V, 300))
+    np.testing.assert_array_equal(shape.fps(250), longer[:250])
