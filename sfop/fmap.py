@@ -112,8 +112,8 @@ class Commutator:
     coef: float
     left: np.ndarray
     right: np.ndarray
-    Oa: np.ndarray = None
-    Ob: np.ndarray = None
+    Oa: np.ndarray
+    Ob: np.ndarray
 
     def scaled(self, s):
         """The same term times s."""
@@ -123,8 +123,6 @@ class Commutator:
         """``cross @ vec(X)`` as a (k_a, k_b) matrix, from the operators:
         sum_f Oa_f X Ob_f^T + Oa_f^T X Ob_f (a few small products, not a pass over
         the n x n matrix)."""
-        if self.Oa is None:
-            return (self.cross @ X.ravel()).reshape(X.shape)
         Oa, Ob = self.Oa, self.Ob
         return (Oa @ X @ Ob.transpose(0, 2, 1) + Oa.transpose(0, 2, 1) @ X @ Ob).sum(axis=0)
 

@@ -113,14 +113,19 @@ def test_symmetry_map_of_a_large_shape_through_its_samples(pair, monkeypatch):
     assert np.linalg.norm(V[found] - V[S], axis=1).mean() < spacing
 
 
+def _partial_flip(truth, S, V):
+    """The true map with its top part (z > 0.3) sent to the mirror side, and the
+    short ZoomOut schedule the flip tests refine with."""
+    bad = truth.copy()
+    part = V[:, 2] > 0.3
+    bad[part] = truth[S[part]]
+    sizes = {"start": 20, "stop": 60, "step": 10}
+    return bad, sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+
+
 def test_correct_flips_undoes_a_partial_flip(pair):
     A, B, truth, S, V = pair
-    part = V[:, 2] > 0.3
-    bad = truth.copy()
-    bad[part] = truth[S[part]]
-    sched = sfop.get_schedule(
-        {"stages": [{"family": "zoomout", "sizes": {"start": 20, "stop": 60, "step": 10}}]}
-    )
+    bad, sched = _partial_flip(truth, S, V)
     Vb = B.spectrum.vertices
 
     def err(p):
@@ -142,11 +147,7 @@ def test_flip_probes_score_the_samples_map(pair, monkeypatch):
     from sfop import symmetry as sym
 
     A, B, truth, S, V = pair
-    bad = truth.copy()
-    part = V[:, 2] > 0.3
-    bad[part] = truth[S[part]]
-    sizes = {"start": 20, "stop": 60, "step": 10}
-    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    bad, sched = _partial_flip(truth, S, V)
     monkeypatch.setattr(sym, "PROBE_SAMPLES", 300)
     calls, scored = [], []
     real_refine, real_score = sym.refine, sym.map_score
@@ -177,11 +178,7 @@ def test_flip_trials_on_samples_search_densely_only_the_kept_one(pair, monkeypat
     from sfop import symmetry as sym
 
     A, B, truth, S, V = pair
-    bad = truth.copy()
-    part = V[:, 2] > 0.3
-    bad[part] = truth[S[part]]
-    sizes = {"start": 20, "stop": 60, "step": 10}
-    sched = sfop.get_schedule({"stages": [{"family": "zoomout", "sizes": sizes}]})
+    bad, sched = _partial_flip(truth, S, V)
     samples = (A.fps(800), B.fps(800))
     refined, searched = [], []
     real_refine, real_guided = sym.refine, sym.guided_pointmap
