@@ -215,8 +215,11 @@ def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=N
     run.timings.refine += time.perf_counter() - t
     if run.unflip and flips:
         t = time.perf_counter()
+        # at every vertex, the flip candidates are refined and measured on the contest's
+        # samples; only the kept one at every vertex
+        trials = run.contest if samples is None else None
         p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples,
-                        coarse=coarse)  # fmt: skip
+                        coarse=coarse, trial_samples=trials)  # fmt: skip
         run.timings.unflip += time.perf_counter() - t
     return p2p, C
 

@@ -48,6 +48,8 @@ class Shape:
         (:func:`sfop.symmetry.symmetry_map`).
     operators : descriptor step -> :class:`sfop.init.Operators` at the largest
         size asked for so far (see :func:`sfop.init.fmap_operators`).
+    cache_entry : (folder, key) of the shape's entry in a cache (None: not cached);
+        what is computed later for the shape (its self-symmetry) is kept beside it.
     """
 
     spectrum: Spectrum
@@ -57,6 +59,7 @@ class Shape:
     samples: np.ndarray = None
     symmetry: np.ndarray = None
     operators: dict = None
+    cache_entry: tuple = None
 
     def __post_init__(self):
         if self.repair is None:
@@ -84,7 +87,8 @@ class Shape:
     def to_arrays(self):
         """The shape as a flat dict of arrays and strings (what the cache stores).
 
-        The self-symmetry is not stored; of the operators, the first descriptor
+        The self-symmetry is not among them (it has an entry of its own, see
+        :func:`sfop.symmetry.symmetry_map`); of the operators, the first descriptor
         step's.
         """
         s = self.spectrum
@@ -273,7 +277,7 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)
     if hit is not None:
         log.info("%s: spectrum from cache %s", name, work.key)
-        hit.name = name
+        hit.name, hit.cache_entry = name, (cache_dir, work.key)
     return work, hit
 
 
@@ -296,6 +300,7 @@ def _build(work):
     init = InitSettings()
     fmap_operators(shape, max(c.k for c in init.candidates), init.descriptor_step)
     if work.key is not None:
+        shape.cache_entry = (work.cache_dir, work.key)
         try:
             cache.store(work.cache_dir, work.key, shape.to_arrays())
         except OSError as exc:

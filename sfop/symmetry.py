@@ -20,8 +20,10 @@ import logging
 
 import numpy as np
 
+from . import cache
 from .constants import (
     DEFAULT_SAMPLES,
+    DEFAULT_WEIGHTS,
     FIELD_K,
     FLIP_CLEAN,
     FLIP_COVERAGE,
@@ -31,13 +33,14 @@ from .constants import (
     FLIP_ROUNDS,
     FLIP_SHARE,
     PROBE_SAMPLES,
+    PROBE_SCHEDULE,
     SAMPLE_THRESHOLD,
     SYMMETRY_CANDIDATES,
 )
 from .geometry import edge_table, vertex_normals
 from .init import point_map, rank_initial_maps
 from .pointmap import guided_pointmap, nearest_neighbors
-from .refine import refine
+from .refine import Checkpoint, refine
 from .score import MapScore, map_score
 
 log = logging.getLogger("sfop")
@@ -94,14 +97,44 @@ def map_stretch(spec_a, spec_b, p2p):
     return float(image / edge)
 
 
+SYMMETRY_ENTRY = "-symmetry"  # a cached shape's self-symmetry: its own entry, beside the shape's
+
+
+def _symmetry_settings():
+    """What a self-symmetry depends on besides the shape: a cached one is used only
+    when it was computed with the same."""
+    return repr((SYMMETRY_CANDIDATES, PROBE_SAMPLES, PROBE_SCHEDULE, DEFAULT_WEIGHTS, SAMPLE_THRESHOLD,
+                 DEFAULT_SAMPLES))  # fmt: skip
+
+
+def _cached_symmetry(shape):
+    """The self-symmetry stored beside the shape's cache entry, or None."""
+    folder, key = shape.cache_entry
+
+    def build(z):
+        q = z["symmetry"]
+        if str(z["settings"]) != _symmetry_settings():
+            return None  # computed with other settings: computed again (and replaced)
+        n = shape.spectrum.n_vertices
+        if q.shape != (n,) or not np.issubdtype(q.dtype, np.integer) or not 0 <= q.min() <= q.max() < n:
+            raise ValueError("not a map of this shape's vertices")
+        return q.astype(np.int64)
+
+    return cache.load(folder, key + SYMMETRY_ENTRY, build)
+
+
 def symmetry_map(shape, nn_method="auto"):
     """Intrinsic self-symmetry of a shape (n,) (left/right for a body), memoised on it.
 
     The best orientation-reversing self map of :func:`sfop.init.rank_initial_maps`
     among :data:`sfop.constants.SYMMETRY_CANDIDATES`. On a shape with no such
     symmetry it is just the least bad reversing map; callers must check what
-    they gain from it.
+    they gain from it. A shape from a cache (``shape.cache_entry``) keeps its
+    symmetry in an entry of its own (key + ``"-symmetry"``) when first computed,
+    and reads it from there later (a FAUST_r shape: 0.5 s computed).
     """
+    if shape.symmetry is None and shape.cache_entry is not None:
+        shape.symmetry = _cached_symmetry(shape)
     if shape.symmetry is None:
         best = rank_initial_maps(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method,
                                  reversing=True)[0]  # fmt: skip
@@ -115,6 +148,13 @@ def symmetry_map(shape, nn_method="auto"):
             shape.symmetry = on_samples[nearest_neighbors(V, V[s], "kdtree")]
         else:
             shape.symmetry = point_map(best.C, shape, shape, nn_method=nn_method)
+        if shape.cache_entry is not None:
+            folder, key = shape.cache_entry
+            try:
+                cache.store(folder, key + SYMMETRY_ENTRY, {"symmetry": shape.symmetry,
+                                                           "settings": _symmetry_settings()})  # fmt: skip
+            except OSError as exc:
+                log.warning("%s: cannot write cache entry in %s (%s)", shape.name, folder, exc.strerror)
     return shape.symmetry
 
 
@@ -167,7 +207,7 @@ class FlipCorrection:
 
 
 def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None, share=FLIP_SHARE,
-                  coarse=None):  # fmt: skip
+                  coarse=None, trial_samples=None):  # fmt: skip
     """Undo a partial left/right flip of a refined map (working-mesh indices).
 
     Where the :func:`orientation_field` of ``p2p`` is negative on more than
@@ -192,6 +232,13 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     every vertex taking its nearest sample's image; the one kept is then searched
     densely (:func:`sfop.pointmap.guided_pointmap`).
 
+    With ``trial_samples`` (fewer samples than the refinement's resolution, e.g.
+    the contest's) every candidate is refined with the whole schedule on them and
+    measured there (the input too), as above; only the kept one is refined at the
+    refinement's resolution, going on from its state before the schedule's largest
+    size when ``trial_samples`` is ``coarse`` (a rejected candidate costs a
+    refinement on the samples instead of one to the vertex).
+
     Returns a :class:`FlipCorrection`.
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
@@ -203,8 +250,9 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     # with samples the candidates refined in full stay maps of the samples, measured with
     # every vertex taking its nearest sample's image, and so is the input: only a kept
     # candidate is searched densely (an 80K pair: 1.4 s per candidate)
-    cell = None if samples is None else nearest_neighbors(sa.vertices, sa.vertices[samples[0]], "kdtree")
-    out.score = map_score(sa, sb, p2p if cell is None else p2p[samples[0]][cell])
+    measure = samples if trial_samples is None else trial_samples
+    cell = None if measure is None else nearest_neighbors(sa.vertices, sa.vertices[measure[0]], "kdtree")
+    out.score = map_score(sa, sb, p2p if cell is None else p2p[measure[0]][cell])
     # each candidate is refined first on a few samples (a tenth of the cost), where a
     # candidate that opens a clear seam stops. Samples can only say "worse": a sampled
     # refinement may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00
@@ -230,8 +278,14 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             ratio = probe.dirichlet / probe_base.dirichlet
             out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True, ratio=ratio))
             continue
-        q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
-                          dense=samples is None)  # fmt: skip
+        start, keep = q, None
+        if trial_samples is None:
+            q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
+                              dense=samples is None)  # fmt: skip
+        else:
+            keep = Checkpoint() if trial_samples is coarse else None
+            q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=trial_samples,
+                              dense=False, checkpoint=keep)  # fmt: skip
         q = q_run if cell is None else q_run[cell]
         _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
         score = map_score(sa, sb, q)
@@ -239,7 +293,11 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         out.trials.append(trial)
         if s <= best_share and trial.removes_seam(out.score):
             best_share, out.C, out.corrected_with = s, C, side
-            out.p2p = q if samples is None else guided_pointmap(C, sa, sb, samples, q_run)
+            if trial_samples is not None:  # the kept candidate at the refinement's resolution
+                resume = keep if keep is not None and keep.C is not None else None
+                q_run, out.C = refine(start, sa, sb, schedule, nn_method=nn_method, samples=samples,
+                                      coarse=coarse, dense=samples is None, resume=resume)  # fmt: skip
+            out.p2p = q_run if samples is None else guided_pointmap(out.C, sa, sb, samples, q_run)
         if out.corrected_with == side and s <= FLIP_CLEAN * share:
             break  # clean enough: the other side's symmetry is not needed
     if out.corrected_with == "none":
@@ -254,11 +312,12 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     return out
 
 
-def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None, coarse=None):
+def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None, coarse=None,
+           trial_samples=None):  # fmt: skip
     """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
     for _ in range(FLIP_ROUNDS):
         fix = correct_flips(shape_a, shape_b, p2p, schedule, nn_method=nn_method, samples=samples,
-                            coarse=coarse)  # fmt: skip
+                            coarse=coarse, trial_samples=trial_samples)  # fmt: skip
         if fix.C is None:
             break
         p2p, C = fix.p2p, fix.C

@@ -1,6 +1,7 @@
 import os
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 import sfop
@@ -51,7 +52,8 @@ def test_cli_prepare_then_match_uses_cache(tmp_path, example_paths):
     )
     assert r.exit_code == 0, r.output
     assert r.output.count("spectrum from cache") == 2
-    assert len(os.listdir(d)) == 2
+    # no spectrum computed again (a self-symmetry entry may have been added)
+    assert len([f for f in os.listdir(d) if "-symmetry" not in f]) == 2
 
 
 def test_initial_map_operators_cached_and_checked(tmp_path, example_paths, caplog, monkeypatch):
@@ -82,3 +84,40 @@ def test_initial_map_operators_cached_and_checked(tmp_path, example_paths, caplo
     s3 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
     assert "unreadable (inconsistent operators)" in caplog.text
     assert s3.operators[5].Q.shape == s1.operators[5].Q.shape
+
+
+def test_self_symmetry_kept_beside_the_cached_shape(tmp_path, example_paths, caplog, monkeypatch):
+    import logging
+
+    from sfop import symmetry as sym
+
+    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
+    caplog.set_level(logging.WARNING, logger="sfop")
+    d = str(tmp_path / "c")
+    s1 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
+    assert s1.cache_entry[0] == d and len(os.listdir(d)) == 1
+    q1 = sym.symmetry_map(s1)
+    entry = os.path.join(d, s1.cache_entry[1] + sym.SYMMETRY_ENTRY + ".npz")
+    assert os.path.exists(entry) and len(os.listdir(d)) == 2
+    # a shape read from the cache reads its symmetry there: none is computed
+    real = sym.rank_initial_maps
+    monkeypatch.setattr(sym, "rank_initial_maps", lambda *a, **kw: pytest.fail("computed again"))
+    s2 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
+    assert s2.symmetry is None and np.array_equal(sym.symmetry_map(s2), q1)
+    # one computed with other settings is computed again, silently, and replaced
+    monkeypatch.setattr(sym, "rank_initial_maps", real)
+    monkeypatch.setattr(sym, "SYMMETRY_CANDIDATES", sym.SYMMETRY_CANDIDATES[:4])
+    s3 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
+    q3 = sym.symmetry_map(s3)
+    assert "unreadable" not in caplog.text
+    with np.load(entry) as z:
+        assert str(z["settings"]) == sym._symmetry_settings() and np.array_equal(z["symmetry"], q3)
+    # an entry that is not a map of the shape's vertices: reported and computed again
+    np.savez(entry, format=cache.FORMAT, key=s1.cache_entry[1] + sym.SYMMETRY_ENTRY,
+             symmetry=q1[:10], settings=sym._symmetry_settings())  # fmt: skip
+    s4 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
+    assert np.array_equal(sym.symmetry_map(s4), q3)
+    assert "unreadable (not a map of this shape's vertices)" in caplog.text
+    # a shape prepared without a cache keeps its symmetry in memory only
+    s5 = sfop.prepare(example_paths[0], k=60)
+    assert s5.cache_entry is None and np.array_equal(sym.symmetry_map(s5), q3)
