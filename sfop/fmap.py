@@ -81,17 +81,18 @@ def _add_kron_eye(H, M, k):
         H4[:, j, :, j] += M
 
 
-def _cross(Oa, Ob):
+def _cross(Oa, Ob, dtype=np.float64):
     """sum_f kron(Oa_f, Ob_f) plus its transpose, (k_a k_b, k_a k_b), in row-major vec(C).
 
     Entry ((i,j),(k,l)) is sum_f Oa_f[i,k] Ob_f[j,l] + Oa_f[k,i] Ob_f[l,j]: one
     matrix product per row block i of the stacked operators and their transposes,
-    written in place (no pass over the whole matrix to transpose or symmetrise it).
+    written in place (no pass over the whole matrix to transpose or symmetrise it),
+    computed in ``dtype``.
     """
     k_a, k_b = Oa.shape[1], Ob.shape[1]
-    A = np.concatenate([Oa, Oa.transpose(0, 2, 1)])  # (2d, k_a, k_a)
-    B = np.concatenate([Ob, Ob.transpose(0, 2, 1)]).reshape(len(A), -1)  # (2d, k_b k_b)
-    out = np.empty((k_a, k_b, k_a, k_b))
+    A = np.concatenate([Oa, Oa.transpose(0, 2, 1)]).astype(dtype, copy=False)  # (2d, k_a, k_a)
+    B = np.concatenate([Ob, Ob.transpose(0, 2, 1)]).reshape(len(A), -1).astype(dtype, copy=False)
+    out = np.empty((k_a, k_b, k_a, k_b), dtype=dtype)
     for i in range(k_a):
         out[i] = (A[:, i, :].T @ B).reshape(k_a, k_b, k_b).transpose(1, 0, 2)
     return out.reshape(k_a * k_b, k_a * k_b)
@@ -102,10 +103,12 @@ class Commutator:
     """A commutator term's Hessian in factored form, (n, n) with n = k_a k_b, row-major vec(C).
 
     H = coef * cross + kron(I_{k_a}, left) + kron(right, I_{k_b}). ``cross`` is
-    ``_cross(Oa, Ob)``, shared between terms and sizes and never written; keeping it
-    apart from its coefficient saves a pass over (and a copy of) the n x n matrix
-    per term. ``left`` (k_b, k_b), ``right`` (k_a, k_a). ``Oa`` (d, k_a, k_a), ``Ob``
-    (d, k_b, k_b): the operators ``cross`` is made of, to apply it without reading it.
+    ``_cross(Oa, Ob)`` in single precision, what the Cholesky's single-precision
+    matrix is assembled from (the solve's residuals and a double-precision matrix
+    come from the operators), shared between terms and sizes and never written;
+    keeping it apart from its coefficient saves a pass over (and a copy of) the n x n
+    matrix per term. ``left`` (k_b, k_b), ``right`` (k_a, k_a). ``Oa`` (d, k_a, k_a),
+    ``Ob`` (d, k_b, k_b): the operators ``cross`` is made of.
     """
 
     cross: np.ndarray
@@ -126,13 +129,21 @@ class Commutator:
         Oa, Ob = self.Oa, self.Ob
         return (Oa @ X @ Ob.transpose(0, 2, 1) + Oa.transpose(0, 2, 1) @ X @ Ob).sum(axis=0)
 
+    def cross_matrix(self, dtype):
+        """``cross`` in ``dtype``: the stored single-precision one, or computed again
+        from the operators in double precision."""
+        return self.cross if dtype == self.cross.dtype else _cross(self.Oa, self.Ob, dtype)
+
     def trace(self):
+        """The trace of H in double precision (the cross term's diagonal is
+        2 sum_f Oa_f[i,i] Ob_f[j,j])."""
         k_a, k_b = len(self.right), len(self.left)
-        return self.coef * np.trace(self.cross) + k_a * np.trace(self.left) + k_b * np.trace(self.right)
+        cross = 2.0 * float(np.einsum("fii->f", self.Oa) @ np.einsum("fjj->f", self.Ob))
+        return self.coef * cross + k_a * np.trace(self.left) + k_b * np.trace(self.right)
 
     def dense(self):
-        """H as an (n, n) array."""
-        H = self.coef * self.cross
+        """H as an (n, n) double-precision array."""
+        H = self.coef * self.cross_matrix(np.float64)
         _add_eye_kron(H, self.left, len(self.right))
         _add_kron_eye(H, self.right, len(self.left))
         return H
@@ -141,11 +152,11 @@ class Commutator:
 def commutator_term(Ob, Oa, sign=1.0, cross=None):
     """The Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 as a :class:`Commutator`.
 
-    ``cross``: ``_cross(Oa, Ob)`` when already known (it is the leading block of
-    the same matrix for larger operators, see :func:`nested_fmap_terms`).
+    ``cross``: ``_cross(Oa, Ob, np.float32)`` when already known (it is the leading
+    block of the same matrix for larger operators, see :func:`nested_fmap_terms`).
     """
     return Commutator(
-        _cross(Oa, Ob) if cross is None else cross,
+        _cross(Oa, Ob, np.float32) if cross is None else cross,
         -float(sign),
         np.einsum("fij,fkj->ik", Ob, Ob),
         np.einsum("fji,fjk->ik", Oa, Oa),
@@ -208,7 +219,7 @@ def nested_fmap_terms(
     crosses = {}
     for name, Oa, Ob in (("commutativity", Xa, Xb), ("orientation", Qa, Qb)):
         if Oa is not None:
-            crosses[name] = _cross(Oa[:, :K, :K], Ob[:, :K, :K])
+            crosses[name] = _cross(Oa[:, :K, :K], Ob[:, :K, :K], np.float32)
     out = {}
     for k0 in sorted(set(sizes), reverse=True):
 
@@ -237,13 +248,14 @@ def _combine(terms, n, dtype=np.float64):
     if not terms:
         return np.zeros((n, n), dtype=dtype)
     H = np.empty((n, n), dtype=dtype)
-    (w0, t0), rest = terms[0], terms[1:]
+    crosses = [(w * t.coef, t.cross_matrix(dtype)) for w, t in terms]
+    (c0, X0), rest = crosses[0], crosses[1:]
     step = max(1, 2**15 // n)
     for r in range(0, n, step):
         block = H[r : r + step]
-        np.multiply(t0.cross[r : r + step], w0 * t0.coef, out=block)
-        for w, t in rest:
-            block += (w * t.coef) * t.cross[r : r + step]
+        np.multiply(X0[r : r + step], c0, out=block)
+        for c, X in rest:
+            block += c * X[r : r + step]
     return H
 
 

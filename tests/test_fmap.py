@@ -26,10 +26,15 @@ def test_commutator_applied_from_its_operators_equals_its_matrix():
     Oa, Ob = rng.normal(size=(3, 5, 5)), rng.normal(size=(3, 4, 4))
     X = rng.normal(size=(5, 4))
     term = commutator_term(Ob, Oa, -1.0).scaled(0.7)
-    np.testing.assert_allclose(term.apply_cross(X).ravel(), term.cross @ X.ravel(), rtol=1e-12)
+    cross = term.cross_matrix(np.float64)
+    np.testing.assert_allclose(term.apply_cross(X).ravel(), cross @ X.ravel(), rtol=1e-12)
     H = term.dense()
     Hx = term.coef * term.apply_cross(X) + X @ term.left.T + term.right @ X
     np.testing.assert_allclose(Hx.ravel(), H @ X.ravel(), rtol=1e-12)
+    # the stored matrix is the same in single precision; the trace, from the operators
+    assert term.cross.dtype == np.float32
+    np.testing.assert_allclose(term.cross, cross, rtol=0, atol=1e-6 * np.abs(cross).max())
+    assert term.trace() == pytest.approx(np.trace(H), rel=1e-13)
 
 
 def test_descriptor_laplacian_solve_matches_row_formula():
@@ -154,3 +159,30 @@ def test_mixed_precision_solve_matches_double(cond):
     assert np.linalg.norm(H @ single - rhs) <= 1e-12 * np.linalg.norm(H, 2) * np.linalg.norm(single)
     with pytest.raises(ValueError, match="needs matvec and dense"):
         _spd_solve(H.astype(np.float32), rhs)
+
+
+def test_energy_solved_in_double_precision_from_the_operators(monkeypatch):
+    # where the single-precision Cholesky fails, the double-precision matrix is built
+    # again from the operators (the stored cross terms are single precision): the
+    # same functional map, and the minimiser of the energy (zero gradient)
+    import scipy.linalg.lapack
+
+    from sfop.fmap import fmap_terms, solve_fmap
+
+    rng = np.random.default_rng(21)
+    k, d = 6, 9
+    la, lb = np.sort(rng.uniform(0, 30, k)), np.sort(rng.uniform(0, 30, k))
+    Pa, Pb = rng.normal(size=(k, d)), rng.normal(size=(k, d))
+    Xa, Xb, Qa, Qb = (rng.normal(size=(4, k, k)) for _ in range(4))
+    terms = fmap_terms(la, lb, Pa, Pb, Xa, Xb, Qa, Qb)
+    w = {"descriptor": 1.0, "laplacian": 0.1, "commutativity": 0.5, "orientation": 2.0}
+    single = solve_fmap(terms, w)
+    monkeypatch.setattr(scipy.linalg.lapack, "spotrf", lambda a, **kw: (a, 1))
+    double = solve_fmap(terms, w)
+    np.testing.assert_allclose(single, double, rtol=1e-10, atol=1e-12)
+    H = w["descriptor"] * np.kron(np.eye(k), terms["descriptor"][0])
+    H += np.diag(w["laplacian"] * terms["laplacian"][0])
+    for name in ("commutativity", "orientation"):
+        H += w[name] * terms[name][0].dense()
+    g = w["descriptor"] * terms["descriptor"][1]
+    assert np.linalg.norm(H @ double - g) <= 1e-8 * np.linalg.norm(g)
