@@ -249,13 +249,13 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
                                    ops[0].Q if use_o else None, ops[1].Q if use_o else None,
                                    sizes=sizes, orientation_sign=sign)  # fmt: skip
         cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
-    ranked = []
+    ranked, masks = [], {}  # the probes share their steps' masks
     for c in candidates:
         C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
                           operators=ops, terms_cache=cache)  # fmt: skip
         ia, ib = samples
         p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
-        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False)
+        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False, masks=masks)
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing

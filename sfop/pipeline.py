@@ -202,6 +202,7 @@ class _Run:
     contest: tuple = None  # the samples the contest refines on (None: as subset)
     coarse: tuple = None  # refinements at the run's resolution run their steps below the
     #                       largest size on these samples (None: no coarse part; see refine)
+    masks: dict = dataclasses.field(default_factory=dict)  # the steps' SFOP masks (see refine)
 
 
 def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=None):
@@ -211,7 +212,8 @@ def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=N
     t = time.perf_counter()
     coarse = run.coarse if samples is run.subset else None
     p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                    samples=samples, coarse=coarse, checkpoint=checkpoint, resume=resume)  # fmt: skip
+                    samples=samples, coarse=coarse, checkpoint=checkpoint, resume=resume,
+                    masks=run.masks)  # fmt: skip
     run.timings.refine += time.perf_counter() - t
     if run.unflip and flips:
         t = time.perf_counter()
@@ -219,7 +221,7 @@ def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=N
         # samples; only the kept one at every vertex
         trials = run.contest if samples is None else None
         p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples,
-                        coarse=coarse, trial_samples=trials)  # fmt: skip
+                        coarse=coarse, trial_samples=trials, masks=run.masks)  # fmt: skip
         run.timings.unflip += time.perf_counter() - t
     return p2p, C
 

@@ -109,7 +109,7 @@ def _onto(cur, level, spec_a, spec_b):
 
 
 def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True,
-           coarse=None, checkpoint=None, resume=None):  # fmt: skip
+           coarse=None, checkpoint=None, resume=None, masks=None):  # fmt: skip
     """Run a refinement schedule from an initial point map.
 
     Parameters
@@ -137,6 +137,9 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
     resume : optional filled :class:`Checkpoint` of a refinement on ``coarse``
         with the same schedule: the steps below the largest size are skipped and
         the refinement goes on from its state.
+    masks : optional dict that keeps the SFOP masks of the steps for the next
+        refinement with the same schedule between the same two spectra (a match
+        runs a dozen; each mask evaluates the filter banks, ~0.5 ms); filled in here.
 
     Returns
     -------
@@ -173,7 +176,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             return fine.ib[pointmap_from_fmap(C, fine.nn_a, fine.nn_b, method=nn_method)]
         return guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
 
-    masks = {}
+    masks = {} if masks is None else masks
     fixed = None  # (stage, size) at which the map stopped changing
     back = None  # the reverse map b -> a, for bidirectional stages
     for stage, size in schedule.steps():
@@ -187,9 +190,10 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         key = (id(stage), size)
         if key == fixed:
             continue
-        if key not in masks:
+        mkey = (id(stage), size, id(spec_a), id(spec_b))
+        if mkey not in masks:
             idx = schedule.stages.index(stage)
-            masks[key] = stage_mask(
+            masks[mkey] = stage_mask(
                 stage, spec_a.evals, spec_b.evals, size, where=f"{schedule.name}: stages[{idx}]"
             )
         if lv.ia is None and stage.params.get("bidirectional"):
@@ -198,16 +202,16 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             if back is None:
                 back = pointmap_from_fmap(C_ab.T, lv.nn_b, lv.nn_a, method=nn_method)
             C_pi = 0.5 * (C_ab + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
-            C = C_pi * masks[key]
+            C = C_pi * masks[mkey]
             new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)
             back = pointmap_from_fmap(C.T, lv.nn_b, lv.nn_a, method=nn_method)
         elif lv.ia is None:
             C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
-            C = C_pi * masks[key]
+            C = C_pi * masks[mkey]
             new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)
         else:
             C_pi = np.linalg.solve(lv.Gs[:size, :size], lv.Es[:, :size].T @ Eb[cur, :size])
-            C = C_pi * masks[key]
+            C = C_pi * masks[mkey]
             new = lv.ib[pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)]
         if np.array_equal(new, cur):
             fixed = key

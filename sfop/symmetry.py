@@ -207,7 +207,7 @@ class FlipCorrection:
 
 
 def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None, share=FLIP_SHARE,
-                  coarse=None, trial_samples=None):  # fmt: skip
+                  coarse=None, trial_samples=None, masks=None):  # fmt: skip
     """Undo a partial left/right flip of a refined map (working-mesh indices).
 
     Where the :func:`orientation_field` of ``p2p`` is negative on more than
@@ -239,9 +239,12 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     size when ``trial_samples`` is ``coarse`` (a rejected candidate costs a
     refinement on the samples instead of one to the vertex).
 
+    ``masks``: as in :func:`sfop.refine.refine`, shared by every refinement here.
+
     Returns a :class:`FlipCorrection`.
     """
     sa, sb = shape_a.spectrum, shape_b.spectrum
+    masks = {} if masks is None else masks
     R, base = flip_region(orientation_field(sa, sb, p2p), sa.mass)
     out = FlipCorrection(mirrored_share=base, p2p=p2p)
     if base <= share:
@@ -263,7 +266,7 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
     cells = nearest_neighbors(sa.vertices, sa.vertices[few[0]], "kdtree")
 
     def probe_score(q):
-        q = refine(q, sa, sb, schedule, nn_method=nn_method, samples=few, dense=False)[0]
+        q = refine(q, sa, sb, schedule, nn_method=nn_method, samples=few, dense=False, masks=masks)[0]
         return map_score(sa, sb, q[cells])
 
     probe_base = probe_score(p2p)
@@ -281,11 +284,11 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         start, keep = q, None
         if trial_samples is None:
             q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
-                              dense=samples is None)  # fmt: skip
+                              dense=samples is None, masks=masks)  # fmt: skip
         else:
             keep = Checkpoint() if trial_samples is coarse else None
             q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=trial_samples,
-                              dense=False, checkpoint=keep)  # fmt: skip
+                              dense=False, checkpoint=keep, masks=masks)  # fmt: skip
         q = q_run if cell is None else q_run[cell]
         _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
         score = map_score(sa, sb, q)
@@ -296,7 +299,8 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             if trial_samples is not None:  # the kept candidate at the refinement's resolution
                 resume = keep if keep is not None and keep.C is not None else None
                 q_run, out.C = refine(start, sa, sb, schedule, nn_method=nn_method, samples=samples,
-                                      coarse=coarse, dense=samples is None, resume=resume)  # fmt: skip
+                                      coarse=coarse, dense=samples is None, resume=resume,
+                                      masks=masks)  # fmt: skip
             out.p2p = q_run if samples is None else guided_pointmap(out.C, sa, sb, samples, q_run)
         if out.corrected_with == side and s <= FLIP_CLEAN * share:
             break  # clean enough: the other side's symmetry is not needed
@@ -313,11 +317,11 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
 
 
 def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None, coarse=None,
-           trial_samples=None):  # fmt: skip
+           trial_samples=None, masks=None):  # fmt: skip
     """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
     for _ in range(FLIP_ROUNDS):
         fix = correct_flips(shape_a, shape_b, p2p, schedule, nn_method=nn_method, samples=samples,
-                            coarse=coarse, trial_samples=trial_samples)  # fmt: skip
+                            coarse=coarse, trial_samples=trial_samples, masks=masks)  # fmt: skip
         if fix.C is None:
             break
         p2p, C = fix.p2p, fix.C

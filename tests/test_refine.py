@@ -68,3 +68,30 @@ def test_refine_fixed_point_of_identity(mesh_a):
     np.testing.assert_allclose(
         C, np.eye(40) * stage_mask(sched.stages[0], spec.evals, spec.evals, 40), atol=1e-8
     )
+
+
+def test_refinements_sharing_masks_evaluate_each_once(mesh_a, monkeypatch):
+    # a masks dict passed to several refinements between the same spectra keeps each
+    # step's mask: the filter banks are evaluated once per (stage, size), the maps are
+    # those of refinements with their own masks, and other spectra get masks of their own
+    import sfop.refine as R
+
+    spec = spectrum(*mesh_a, k=40)
+    other = spectrum(mesh_a[0] * np.array([1.0, 1.2, 0.9]), mesh_a[1], k=40)
+    zoomout = {"family": "zoomout", "sizes": {"start": 10, "stop": 30, "step": 10}}
+    meyer = {"family": "meyer", "filters": 4, "sizes": 40, "iterations": 2}
+    sched = parse_schedule({"stages": [zoomout, meyer]})
+    rng = np.random.default_rng(5)
+    n = spec.n_vertices
+    starts = [np.where(rng.random(n) < 0.05, rng.integers(0, n, n), np.arange(n)) for _ in range(2)]
+    alone = [refine(p, spec, other, sched) for p in starts]
+    calls = []
+    real = R.stage_mask
+    monkeypatch.setattr(R, "stage_mask", lambda *a, **kw: calls.append(a[3]) or real(*a, **kw))
+    masks = {}
+    shared = [refine(p, spec, other, sched, masks=masks) for p in starts]
+    assert sorted(calls) == [10, 20, 30, 40] and len(masks) == 4
+    for (p1, C1), (p2, C2) in zip(alone, shared):
+        assert np.array_equal(p1, p2) and np.array_equal(C1, C2)
+    refine(starts[0], other, spec, sched, masks=masks)  # the other direction: its own masks
+    assert len(calls) == 8 and len(masks) == 8
