@@ -34,42 +34,64 @@ def nearest_neighbors(X, Y, method="auto"):
         return cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
     if method != "blas":
         raise ValueError(f"unknown nearest-neighbour method {method!r}")
-    Xa, Ya = _augmented(X, Y)
-    YaT = np.ascontiguousarray(Ya.T)
-    out = np.empty(len(X), dtype=np.int64)
-    rows = max(1, _BLOCK_ELEMENTS // max(1, len(Y)))
-    for start in range(0, len(X), rows):
-        out[start : start + rows] = np.argmin(Xa[start : start + rows] @ YaT, axis=1)
+    return _nearest_augmented(_queries(X), _targets(Y))
+
+
+def _queries(X):
+    """Rows ``[1, x]`` of X in single precision: the queries of the blas search.
+
+    With the constant first, the queries of a size k are the first k + 1 columns
+    of those of a larger size (a refinement keeps one array for all its sizes).
+    """
+    Xa = np.empty((len(X), np.shape(X)[1] + 1), dtype=np.float32)
+    Xa[:, 0] = 1.0
+    Xa[:, 1:] = X
+    return Xa
+
+
+def _targets(E, Ct=None):
+    """Rows ``[|y|^2, -2y]`` in single precision of Y = E (or E @ Ct): their products
+    with the queries are ``|x - y|^2 - |x|^2``, so one matrix product ranks the
+    distances. Single precision halves the cost; distances are only compared.
+    The product E @ (-2 Ct) is written in place (the scaling by -2 is exact).
+    """
+    k = np.shape(E)[1] if Ct is None else Ct.shape[1]
+    Ya = np.empty((len(E), k + 1), dtype=np.float32)
+    if Ct is None:
+        np.multiply(E, -2.0, out=Ya[:, 1:], casting="same_kind")
+    else:
+        # in E's precision, as Y was (float32 eigenvectors: a float32 product)
+        np.matmul(E, np.asarray(-2.0 * Ct, dtype=E.dtype), out=Ya[:, 1:], casting="same_kind")
+    Ya[:, 0] = 0.25 * np.einsum("ij,ij->i", Ya[:, 1:], Ya[:, 1:])
+    return Ya
+
+
+def _nearest_augmented(Xa, Ya):
+    """argmin over the rows of Ya for each row of Xa of ``Xa @ Ya.T``, in row blocks."""
+    out = np.empty(len(Xa), dtype=np.int64)
+    rows = max(1, _BLOCK_ELEMENTS // max(1, len(Ya)))
+    for start in range(0, len(Xa), rows):
+        out[start : start + rows] = np.argmin(Xa[start : start + rows] @ Ya.T, axis=1)
     return out
 
 
-def _augmented(X, Y):
-    """Rows ``[x, 1]`` of X and ``[-2y, |y|^2]`` of Y in single precision: their
-    products are ``|x - y|^2 - |x|^2``, so one matrix product ranks the distances.
-
-    Single precision halves the cost; distances are only compared, never returned.
-    """
-    X = np.asarray(X, dtype=np.float32)
-    Y = np.asarray(Y, dtype=np.float32)
-    Xa = np.empty((len(X), X.shape[1] + 1), dtype=np.float32)
-    Xa[:, :-1] = X
-    Xa[:, -1] = 1.0
-    Ya = np.empty((len(Y), Y.shape[1] + 1), dtype=np.float32)
-    np.multiply(Y, -2.0, out=Ya[:, :-1])
-    Ya[:, -1] = np.einsum("ij,ij->i", Y, Y)
-    return Xa, Ya
-
-
-def pointmap_from_fmap(C, evecs_a, evecs_b, method="auto"):
+def pointmap_from_fmap(C, evecs_a, evecs_b, method="auto", queries=None):
     """Point map a -> b from a functional map ``C`` (k_a, k_b).
 
     Each vertex x of a gets the vertex y of b whose row of ``Phi_b C^T`` is nearest
     to the row x of ``Phi_a`` (ZoomOut convention). float32 eigenvectors are used
-    as they are (the search runs in single precision anyway).
+    as they are (the search runs in single precision anyway). ``queries``: the
+    blas search's queries of ``evecs_a`` (:func:`_queries`, at least k_a + 1
+    columns), when the caller keeps them.
     """
     ka, kb = C.shape
-    Y = evecs_b[:, :kb] @ np.asarray(C.T, dtype=evecs_b.dtype)
-    return nearest_neighbors(evecs_a[:, :ka], Y, method=method)
+    if method == "auto":
+        method = "kdtree" if ka <= KDTREE_MAX_DIM else "blas"
+    if method != "blas":
+        Y = evecs_b[:, :kb] @ np.asarray(C.T, dtype=evecs_b.dtype)
+        return nearest_neighbors(evecs_a[:, :ka], Y, method=method)
+    Xa = _queries(evecs_a[:, :ka]) if queries is None else queries[:, : ka + 1]
+    return _nearest_augmented(Xa, _targets(evecs_b[:, :kb], C.T))
 
 
 def fmap_from_pointmap(p2p, evecs_a, mass_a, evecs_b, k_a=None, k_b=None):
@@ -141,8 +163,8 @@ def guided_pointmap(C, spec_a, spec_b, samples, p2p_samples):
     cand = ((Aa @ T) @ Ab) @ member  # (Sa, n_b): candidate vertices of b per cell of a
     cand = cand.tocsr()
     cand.sort_indices()
-    # the rows of nearest_neighbors's blas search, [x, 1] and [-2y, |y|^2], made once
-    Xa, Ya = _augmented(spec_a.evecs[:, :ka], spec_b.evecs[:, :kb] @ C.T)
+    # the rows of nearest_neighbors's blas search, [1, x] and [|y|^2, -2y], made once
+    Xa, Ya = _queries(spec_a.evecs[:, :ka]), _targets(spec_b.evecs[:, :kb], C.T)
     order = np.argsort(cell_a, kind="stable")
     bounds = np.searchsorted(cell_a[order], np.arange(Sa + 1))
     out = np.empty(len(cell_a), dtype=np.int64)

@@ -15,7 +15,7 @@ import logging
 import numpy as np
 
 from .errors import FilterBankError
-from .pointmap import fmap_from_pointmap, guided_pointmap, nearest_neighbors, pointmap_from_fmap
+from .pointmap import _queries, fmap_from_pointmap, guided_pointmap, nearest_neighbors, pointmap_from_fmap
 
 log = logging.getLogger("sfop")
 
@@ -61,10 +61,19 @@ class _Level:
 
     ia: np.ndarray
     ib: np.ndarray
-    nn_a: np.ndarray
-    nn_b: np.ndarray
+    qa: np.ndarray  # the blas search's queries [1, phi] of a's rows, float32, every size
+    qb: np.ndarray  # and of b's (for the reverse maps)
     Es: np.ndarray = None
     Gs: np.ndarray = None
+
+    @property
+    def nn_a(self):
+        """a's rows of the basis in single precision (a view of the queries)."""
+        return self.qa[:, 1:]
+
+    @property
+    def nn_b(self):
+        return self.qb[:, 1:]
 
 
 @dataclasses.dataclass
@@ -85,12 +94,12 @@ class Checkpoint:
 def _level(spec_a, spec_b, samples, k_top):
     Ea, Eb = spec_a.evecs, spec_b.evecs
     if samples is None:
-        return _Level(None, None, Ea.astype(np.float32), Eb.astype(np.float32))
+        return _Level(None, None, _queries(Ea), _queries(Eb))
     ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
     # least squares on the sampled rows at every size from one Gram matrix (the samples
     # are well spread, so it is well conditioned): leading blocks serve every smaller size
     Es = Ea[ia, :k_top]
-    return _Level(ia, ib, Ea[ia].astype(np.float32), Eb[ib].astype(np.float32), Es, Es.T @ Es)
+    return _Level(ia, ib, _queries(Ea[ia]), _queries(Eb[ib]), Es, Es.T @ Es)
 
 
 def _onto(cur, level, spec_a, spec_b):
@@ -173,7 +182,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         if C is None:
             return _onto(p2p, fine, spec_a, spec_b)
         if fine.ia is not None:
-            return fine.ib[pointmap_from_fmap(C, fine.nn_a, fine.nn_b, method=nn_method)]
+            return fine.ib[pointmap_from_fmap(C, fine.nn_a, fine.nn_b, method=nn_method, queries=fine.qa)]
         return guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
 
     masks = {} if masks is None else masks
@@ -200,19 +209,19 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             # average the map's functional map with the transpose of the reverse map's
             C_ab = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             if back is None:
-                back = pointmap_from_fmap(C_ab.T, lv.nn_b, lv.nn_a, method=nn_method)
+                back = pointmap_from_fmap(C_ab.T, lv.nn_b, lv.nn_a, method=nn_method, queries=lv.qb)
             C_pi = 0.5 * (C_ab + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
             C = C_pi * masks[mkey]
-            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)
-            back = pointmap_from_fmap(C.T, lv.nn_b, lv.nn_a, method=nn_method)
+            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method, queries=lv.qa)
+            back = pointmap_from_fmap(C.T, lv.nn_b, lv.nn_a, method=nn_method, queries=lv.qb)
         elif lv.ia is None:
             C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             C = C_pi * masks[mkey]
-            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)
+            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method, queries=lv.qa)
         else:
             C_pi = np.linalg.solve(lv.Gs[:size, :size], lv.Es[:, :size].T @ Eb[cur, :size])
             C = C_pi * masks[mkey]
-            new = lv.ib[pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method)]
+            new = lv.ib[pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method, queries=lv.qa)]
         if np.array_equal(new, cur):
             fixed = key
         cur = new

@@ -93,6 +93,23 @@ def test_nearest_neighbors_methods_agree(dim):
         np.testing.assert_array_equal(nearest_neighbors(X, Y, method), ref)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_point_map_from_kept_queries_is_the_nearest_row(dtype):
+    # the blas search with the caller's queries of a larger size (their first k + 1
+    # columns) gives the point map of the definition: the nearest row of Phi_b C^T
+    from sfop.pointmap import _queries, pointmap_from_fmap
+
+    rng = np.random.default_rng(11)
+    Ea, Eb = rng.normal(size=(400, 60)).astype(dtype), rng.normal(size=(350, 60)).astype(dtype)
+    C = rng.normal(size=(30, 30))
+    Y = Eb[:, :30] @ C.T
+    ref = np.argmin(((Ea[:, None, :30] - Y[None]) ** 2).sum(-1), axis=1)
+    q = _queries(Ea)
+    for got in (pointmap_from_fmap(C, Ea, Eb), pointmap_from_fmap(C, Ea, Eb, queries=q),
+                pointmap_from_fmap(C, Ea, Eb, method="kdtree")):  # fmt: skip
+        np.testing.assert_array_equal(got, ref)
+
+
 def test_nested_terms_equal_terms_of_sliced_operators():
     from sfop.fmap import fmap_terms, nested_fmap_terms, solve_fmap
 
