@@ -45,9 +45,16 @@ def test_example_pair_accuracy(example_paths, example_gt):
     t = res.timings
     assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
     assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
-    # the contest: the two best candidates refined a -> b, the winner has the best score
+    # the contest: the two best candidates refined a -> b; the winner has the best score,
+    # or, within UNSURE_MARGIN of it with the same orientation, the shortest image edges
+    from sfop.constants import UNSURE_MARGIN
+
     assert [h.direction for h in res.hypotheses] == ["a->b", "a->b"]
-    best = min(res.hypotheses, key=lambda h: h.score)
+    top = min(res.hypotheses, key=lambda h: h.score)
+    limit = top.quality.value + UNSURE_MARGIN
+    close = [h for h in res.hypotheses if h.flipped == top.flipped and h.quality.value <= limit]
+    best = min(close, key=lambda h: h.stretch)
+    assert res.hypotheses[res.chosen] is best
     assert np.array_equal(best.p2p, res.p2p) and best.C0 is res.fmap_init
 
 
