@@ -75,6 +75,14 @@ class _Level:
     def nn_b(self):
         return self.qb[:, 1:]
 
+    def forward(self, C, nn_method):
+        """The map of the level's rows of a among its rows of b from C (row indices)."""
+        return pointmap_from_fmap(C, self.nn_a, self.nn_b, method=nn_method, queries=self.qa)
+
+    def backward(self, Ct, nn_method):
+        """The map of its rows of b among its rows of a from Ct (k_b, k_a)."""
+        return pointmap_from_fmap(Ct, self.nn_b, self.nn_a, method=nn_method, queries=self.qb)
+
 
 @dataclasses.dataclass
 class Checkpoint:
@@ -182,7 +190,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         if C is None:
             return _onto(p2p, fine, spec_a, spec_b)
         if fine.ia is not None:
-            return fine.ib[pointmap_from_fmap(C, fine.nn_a, fine.nn_b, method=nn_method, queries=fine.qa)]
+            return fine.ib[fine.forward(C, nn_method)]
         return guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
 
     masks = {} if masks is None else masks
@@ -209,19 +217,19 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
             # average the map's functional map with the transpose of the reverse map's
             C_ab = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             if back is None:
-                back = pointmap_from_fmap(C_ab.T, lv.nn_b, lv.nn_a, method=nn_method, queries=lv.qb)
+                back = lv.backward(C_ab.T, nn_method)
             C_pi = 0.5 * (C_ab + fmap_from_pointmap(back, Eb, spec_b.mass, Ea, size, size).T)
             C = C_pi * masks[mkey]
-            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method, queries=lv.qa)
-            back = pointmap_from_fmap(C.T, lv.nn_b, lv.nn_a, method=nn_method, queries=lv.qb)
+            new = lv.forward(C, nn_method)
+            back = lv.backward(C.T, nn_method)
         elif lv.ia is None:
             C_pi = fmap_from_pointmap(cur, Ea, spec_a.mass, Eb, size, size)
             C = C_pi * masks[mkey]
-            new = pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method, queries=lv.qa)
+            new = lv.forward(C, nn_method)
         else:
             C_pi = np.linalg.solve(lv.Gs[:size, :size], lv.Es[:, :size].T @ Eb[cur, :size])
             C = C_pi * masks[mkey]
-            new = lv.ib[pointmap_from_fmap(C, lv.nn_a, lv.nn_b, method=nn_method, queries=lv.qa)]
+            new = lv.ib[lv.forward(C, nn_method)]
         if np.array_equal(new, cur):
             fixed = key
         cur = new
