@@ -270,6 +270,7 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         return map_score(sa, sb, q[cells])
 
     probe_base = probe_score(p2p)
+    kept = None  # the best candidate so far: (its start, its refined map and C, its checkpoint)
     for side in ("b", "a"):
         q = p2p.copy()
         if side == "b":
@@ -295,15 +296,19 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         trial = FlipTrial(side, s, score, q, ratio=score.dirichlet / out.score.dirichlet)
         out.trials.append(trial)
         if s <= best_share and trial.removes_seam(out.score):
-            best_share, out.C, out.corrected_with = s, C, side
-            if trial_samples is not None:  # the kept candidate at the refinement's resolution
-                resume = keep if keep is not None and keep.C is not None else None
-                q_run, out.C = refine(start, sa, sb, schedule, nn_method=nn_method, samples=samples,
-                                      coarse=coarse, dense=samples is None, resume=resume,
-                                      masks=masks)  # fmt: skip
-            out.p2p = q_run if samples is None else guided_pointmap(out.C, sa, sb, samples, q_run)
+            best_share, out.corrected_with, kept = s, side, (start, q_run, C, keep)
         if out.corrected_with == side and s <= FLIP_CLEAN * share:
             break  # clean enough: the other side's symmetry is not needed
+    if kept is not None:
+        # only the candidate kept in the end is taken to the refinement's resolution (the
+        # choice between the two sides rests on the trials alone)
+        start, q_run, out.C, keep = kept
+        if trial_samples is not None:
+            resume = keep if keep is not None and keep.C is not None else None
+            q_run, out.C = refine(start, sa, sb, schedule, nn_method=nn_method, samples=samples,
+                                  coarse=coarse, dense=samples is None, resume=resume,
+                                  masks=masks)  # fmt: skip
+        out.p2p = q_run if samples is None else guided_pointmap(out.C, sa, sb, samples, q_run)
     if out.corrected_with == "none":
         log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
                  "helps (mirrored %s, Dirichlet ratio %s of the input's)", 100 * base,

@@ -243,6 +243,39 @@ def test_flip_trials_measured_on_fewer_samples_refine_only_the_kept_one_fully(pa
     assert err[0] < 0.1 * err[1]
 
 
+def test_both_sides_kept_only_the_last_is_refined_at_the_resolution(pair, monkeypatch):
+    # with no "clean enough" stop both sides' candidates are tried; when both pass, the
+    # better one (a's, as mirrored as b's on this symmetric pair) is kept, and it alone is
+    # refined at the refinement's resolution: the choice rests on the trials only
+    from sfop import symmetry as sym
+    from sfop.refine import refine
+
+    A, B, truth, S, V = pair
+    bad, sched = _partial_flip(truth, S, V)
+    trial = (A.fps(800), B.fps(800))
+    calls = []
+    real_refine = sym.refine
+
+    def spy(*a, **kw):
+        calls.append((a[0].copy(), kw))
+        return real_refine(*a, **kw)
+
+    monkeypatch.setattr(sym, "FLIP_CLEAN", -1.0)  # never clean enough
+    monkeypatch.setattr(sym, "refine", spy)
+    fix = correct_flips(A, B, bad, sched, coarse=trial, trial_samples=trial)
+    assert [t.side for t in fix.trials] == ["b", "a"] and not any(t.stopped for t in fix.trials)
+    assert all(t.mirrored_share <= 0.5 * fix.mirrored_share and t.removes_seam(fix.score) for t in fix.trials)
+    assert fix.corrected_with == "a"
+    kept = [(q, kw) for q, kw in calls if kw.get("samples") is None]
+    assert len(kept) == 1 and kept[0][1]["resume"] is not None
+    R = flip_region(orientation_field(A.spectrum, B.spectrum, bad), A.spectrum.mass)[0]
+    start = bad.copy()
+    start[R] = bad[symmetry_map(A)[R]]
+    assert np.array_equal(kept[0][0], start)
+    direct = refine(start, A.spectrum, B.spectrum, sched, coarse=trial)
+    assert np.array_equal(fix.p2p, direct[0]) and np.allclose(fix.C, direct[1])
+
+
 @pytest.mark.slow
 def test_faust_partial_flip_is_undone(faust_shape):
     """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
