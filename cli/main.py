@@ -219,7 +219,8 @@ def main():
     "as_json",
     is_flag=True,
     help="Print a JSON report on stdout: the hypotheses with their scores, the one chosen, "
-    "'unsure' (why the map may be wrong, empty when nothing is suspicious) and the timings.",
+    "'unsure' (why the map may be wrong, empty when nothing is suspicious), the candidates "
+    "'merged' into an earlier hypothesis (the same map after the first stage) and the timings.",
 )
 @_force_option
 @_user_errors

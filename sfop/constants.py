@@ -88,6 +88,9 @@ UNSURE_MARGIN = 0.02  # also the margin inside which the image-edge stretch brea
 #                       front/back swap, error 54, wins by 0.003)
 UNSURE_APART = 0.1
 UNSURE_SHARE = 0.2
+SAME_SHARE = 0.01  # two contest candidates apart (UNSURE_APART) on at most this share of a after the
+#                    schedule's first stage are one map: only the first goes on (FAUST_r: the pairs
+#                    that merge are apart on <= 0.1% then, and 0% at the end)
 
 # --- point clouds (sfop.cloud) ------------------------------------------------------
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none

@@ -15,6 +15,7 @@ from .constants import (
     CONTEST_SAMPLES,
     DEFAULT_K,
     DEFAULT_SAMPLES,
+    SAME_SHARE,
     SAMPLE_THRESHOLD,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
@@ -26,6 +27,7 @@ from .errors import InputError
 from .filters import get_schedule
 from .init import InitSettings, fmap_operators, initial_fmap, orientation_ratio, point_map, rank_initial_maps
 from .parallel import jobs_count
+from .pointmap import nearest_neighbors
 from .refine import Checkpoint, refine
 from .score import MapScore, map_score
 from .shape import Shape, load_surface, prepare_timed
@@ -73,6 +75,8 @@ class MatchResult:
     chosen : index of the returned map's hypothesis in ``hypotheses`` (None: no contest).
     unsure : why the map may be wrong, one sentence each with the scores (empty when
         nothing is suspicious; see :func:`doubts`). Also logged as warnings.
+    merged : the :class:`Merged` candidates of the contest: those that had become the
+        same map as an earlier hypothesis after the schedule's first stage.
     """
 
     p2p: np.ndarray
@@ -83,6 +87,7 @@ class MatchResult:
     hypotheses: list = dataclasses.field(default_factory=list)
     unsure: list = dataclasses.field(default_factory=list)
     chosen: int = None
+    merged: list = dataclasses.field(default_factory=list)
 
     @property
     def winner(self):
@@ -91,7 +96,8 @@ class MatchResult:
 
     def report(self):
         """A JSON-ready dict: ``unsure``, the ``hypotheses`` with their scores (the
-        returned one marked ``chosen``) and the ``timings`` in seconds."""
+        returned one marked ``chosen``), the ``merged`` candidates and the ``timings``
+        in seconds."""
         best = self.winner
         return {
             "unsure": list(self.unsure),
@@ -109,6 +115,7 @@ class MatchResult:
                 }
                 for h in self.hypotheses
             ],  # fmt: skip
+            "merged": [dataclasses.asdict(m) for m in self.merged],
             "timings": {name: round(sec, 3) for name, sec in self.timings.items()},
         }
 
@@ -133,6 +140,8 @@ class Hypothesis:
     mirrored : share of a's area on which the final map reverses orientation.
     checkpoint : on the contest's samples of a coarse-to-fine run, the
         :class:`sfop.refine.Checkpoint` its refinement at the run's resolution resumes from.
+    warm : there, its refinement's :class:`sfop.refine.Checkpoint` after the schedule's
+        first stage (what :func:`_contest` compares candidates by).
     """
 
     direction: str
@@ -149,6 +158,7 @@ class Hypothesis:
     samples: int = 0
     mirrored: float = 0.0
     checkpoint: object = None
+    warm: object = None
 
     @property
     def score(self):
@@ -160,6 +170,17 @@ class Hypothesis:
         """Flipped, torn or not covering b: worth matching in the other direction too."""
         q = self.quality
         return self.flipped or q.dirichlet > SUSPECT_DIRICHLET or q.coverage > SUSPECT_COVERAGE
+
+
+@dataclasses.dataclass
+class Merged:
+    """A candidate of the contest not refined beyond the schedule's first stage: its map
+    was then the same as hypothesis ``same_as``'s (an index in ``MatchResult.hypotheses``)."""
+
+    direction: str
+    k0: int
+    orientation: float
+    same_as: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -203,6 +224,7 @@ class _Run:
     coarse: tuple = None  # refinements at the run's resolution run their steps below the
     #                       largest size on these samples (None: no coarse part; see refine)
     masks: dict = dataclasses.field(default_factory=dict)  # the steps' SFOP masks (see refine)
+    merged: list = dataclasses.field(default_factory=list)  # the contest's Merged candidates
 
 
 def _refine_map(sa, sb, p2p, run, samples, flips=True, checkpoint=None, resume=None):
@@ -239,10 +261,16 @@ def _contest(sa, sb, init, run):
     that sends a part of a to the wrong place tears it from its neighbours (more
     Dirichlet energy), and one that folds a onto part of b leaves the rest of b
     uncovered.
+
+    On the samples of a coarse-to-fine run, each candidate runs the schedule's first
+    stage first; one whose map is then the same as an earlier hypothesis's
+    (:func:`_same_map_test`) stops there and is recorded in ``run.merged``: the
+    contest would refine one map twice and its scores could not tell the two apart.
     """
     timings = run.timings
     Qa, Qb = _orientation_operators(sa, sb, init)
     hypotheses = []
+    same_map = _same_map_test(sa, sb, run)
     for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
         if reverse:
             best = pick_winner(hypotheses)
@@ -259,11 +287,46 @@ def _contest(sa, sb, init, run):
             C_start = r.C.T if reverse else r.C
             start = point_map(C_start, sa, sb, run.contest, run.nn_method)
             timings.init += time.perf_counter() - t
-            h = _hypothesis(sa, sb, start, run, run.contest, Qa, Qb, direction="b->a" if reverse
-                            else "a->b", k0=r.k0, orientation=r.orientation,
-                            C0=r.C0.T if reverse else r.C0, C_start=C_start)  # fmt: skip
+            fields = {"direction": "b->a" if reverse else "a->b", "k0": r.k0, "orientation": r.orientation}
+            warm = None
+            if same_map is not None:
+                # the schedule's first stage, then on only for a map not yet in the contest
+                t, warm = time.perf_counter(), Checkpoint()
+                refine(start, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
+                       samples=run.contest, checkpoint=warm, masks=run.masks, stop_after=1)  # fmt: skip
+                timings.refine += time.perf_counter() - t
+                twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
+                if twin is not None:
+                    run.merged.append(Merged(**fields, same_as=twin))
+                    log.info("candidate %s k0=%d orientation=%g: the same map as hypothesis %d after "
+                             "the first stage", fields["direction"], r.k0, r.orientation, twin)  # fmt: skip
+                    continue
+            h = _hypothesis(sa, sb, start, run, run.contest, Qa, Qb, resume=warm, warm=warm,
+                            C0=r.C0.T if reverse else r.C0, C_start=C_start, **fields)  # fmt: skip
             hypotheses.append(h)
     return hypotheses
+
+
+def _same_map_test(sa, sb, run):
+    """For a contest on fewer samples than the run's resolution, with a schedule whose
+    first stage stays below its largest size (the part coarse to fine runs on those
+    samples): a test of whether two maps of the contest's samples of a are the same
+    map, apart (:data:`sfop.constants.UNSURE_APART`) on at most
+    :data:`sfop.constants.SAME_SHARE` of a's area (each sample standing for the area
+    nearest to it); else None."""
+    stages, k = run.schedule.stages, min(sa.spectrum.k, sb.spectrum.k)
+    if run.coarse is None or len(stages) < 2:
+        return None
+    if max(min(sz, k) for sz in stages[0].sizes) >= min(run.schedule.k_max, k):
+        return None
+    Va, Vb = sa.spectrum.vertices, sb.spectrum.vertices
+    cells = nearest_neighbors(Va, Va[run.contest[0]], "kdtree")
+    area = np.bincount(cells, weights=sa.spectrum.mass, minlength=len(run.contest[0]))
+
+    def same(p, q):
+        return float(area[np.linalg.norm(Vb[p] - Vb[q], axis=1) > UNSURE_APART].sum()) <= SAME_SHARE
+
+    return same
 
 
 def _orientation_operators(sa, sb, init):
@@ -278,7 +341,8 @@ def _hypothesis(sa, sb, start, run, samples, Qa, Qb, resume=None, **fields):
     Partial flips are corrected at the run's resolution only (on the contest's
     samples a correction that would take densely often does not). On the samples
     of a coarse-to-fine run, the refinement's :class:`sfop.refine.Checkpoint` is
-    kept; ``resume``: one to go on from at the run's resolution.
+    kept; ``resume``: one to go on from (at the run's resolution, or on the contest's
+    samples after the first stage).
     """
     keep = Checkpoint() if run.coarse is not None and samples is run.coarse else None
     p2p, C = _refine_map(sa, sb, start, run, samples, flips=samples is run.subset,
@@ -342,7 +406,7 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
             t = time.perf_counter()
             start = point_map(h.C_start, sa, sb, run.subset, run.nn_method)
             run.timings.init += time.perf_counter() - t
-        fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start")}
+        fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start", "warm")}
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)
         resume = h.checkpoint if run.coarse is not None else None
@@ -455,7 +519,10 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     contest_samples : the contest refines its hypotheses on this many
         farthest-point samples per shape (an int; 0: at the resolution of
         ``samples``), then some of them again at that resolution (:func:`_settle`);
-        the winner is chosen among those. Those refinements, and ``p2p_init``'s,
+        the winner is chosen among those. A candidate whose map on these samples
+        is, after the schedule's first stage, the same as an earlier hypothesis's
+        stops there (``MatchResult.merged``, see :func:`_same_map_test`). Those
+        refinements, and ``p2p_init``'s,
         run coarse to fine: every step below the schedule's largest size on these
         samples, the steps at that size at the resolution of ``samples`` (a best
         map still suspect is refined again at that resolution throughout).
@@ -562,4 +629,4 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
     start = sa.repair.pull_map(start, sb.repair) if subset is None else None
     timings.total = time.perf_counter() - t0
     return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings, p2p_init=start,
-                       hypotheses=hypotheses, unsure=unsure, chosen=chosen)  # fmt: skip
+                       hypotheses=hypotheses, unsure=unsure, chosen=chosen, merged=run.merged)  # fmt: skip

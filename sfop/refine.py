@@ -86,17 +86,21 @@ class _Level:
 
 @dataclasses.dataclass
 class Checkpoint:
-    """A refinement's state after its steps below the schedule's largest size.
+    """A refinement's state after its steps below the schedule's largest size, or
+    after its first stages (``refine(..., stop_after=)``).
 
     cur : the map of the samples of a then (vertex indices of b). C : the last
-    functional map. samples : the (idx_a, idx_b) it ran on. Filled in by
-    :func:`refine` (``checkpoint=``); a refinement coarse to fine on the same
-    samples resumes from it (``resume=``) instead of repeating those steps.
+    functional map. samples : the (idx_a, idx_b) it ran on. step : how many of the
+    schedule's steps it had run. Filled in by :func:`refine` (``checkpoint=``); a
+    refinement with the same schedule on the same samples (as ``coarse``, or as
+    ``samples`` when there is no coarse part) resumes from it (``resume=``)
+    instead of repeating those steps.
     """
 
     cur: np.ndarray = None
     C: np.ndarray = None
     samples: tuple = None
+    step: int = 0
 
 
 def _level(spec_a, spec_b, samples, k_top):
@@ -126,7 +130,7 @@ def _onto(cur, level, spec_a, spec_b):
 
 
 def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True,
-           coarse=None, checkpoint=None, resume=None, masks=None):  # fmt: skip
+           coarse=None, checkpoint=None, resume=None, masks=None, stop_after=None):  # fmt: skip
     """Run a refinement schedule from an initial point map.
 
     Parameters
@@ -150,10 +154,14 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         that resolve the largest size's eigenfunctions find the map; the last
         steps settle it on the finer resolution.
     checkpoint : optional :class:`Checkpoint`, filled in with the state before
-        the first step at the largest size (left empty when no step comes before).
-    resume : optional filled :class:`Checkpoint` of a refinement on ``coarse``
-        with the same schedule: the steps below the largest size are skipped and
-        the refinement goes on from its state.
+        the first step at the largest size (left empty when no step comes before),
+        or with ``stop_after`` where the refinement stopped.
+    resume : optional filled :class:`Checkpoint` of a refinement with the same
+        schedule on ``coarse`` (or on ``samples`` when ``coarse`` is None): the
+        steps it had run are skipped and the refinement goes on from its state.
+    stop_after : optional number of the schedule's stages to run: the refinement
+        stops after them and returns the map of the samples it ran on (as with
+        ``dense`` False) and the last C; with ``checkpoint``, to go on later.
     masks : optional dict that keeps the SFOP masks of the steps for the next
         refinement with the same schedule between the same two spectra (a match
         runs a dozen; each mask evaluates the filter banks, ~0.5 ms); filled in here.
@@ -171,8 +179,9 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         until = k_top - 1
         lv = _level(spec_a, spec_b, coarse, until)
     if resume is not None:
-        if coarse is None or any(not np.array_equal(r, c) for r, c in zip(resume.samples, coarse)):
-            raise ValueError("resume: a checkpoint on other samples than coarse")
+        on = coarse if coarse is not None else samples
+        if on is None or any(not np.array_equal(r, c) for r, c in zip(resume.samples, on)):
+            raise ValueError("resume: a checkpoint on other samples than coarse (or samples)")
         cur, C = resume.cur, resume.C
     else:
         p2p = np.asarray(p2p, dtype=np.int64)
@@ -196,12 +205,17 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
     masks = {} if masks is None else masks
     fixed = None  # (stage, size) at which the map stopped changing
     back = None  # the reverse map b -> a, for bidirectional stages
-    for stage, size in schedule.steps():
+    n_stop = None  # the steps of the first stop_after stages
+    if stop_after is not None:
+        n_stop = sum(len(st.sizes) * st.iterations for st in schedule.stages[:stop_after])
+    for step, (stage, size) in enumerate(schedule.steps()):
         size = min(size, k_avail)
-        if resume is not None and size < k_top:
+        if resume is not None and step < resume.step:
             continue
+        if step == n_stop:
+            break
         if checkpoint is not None and size >= k_top and checkpoint.C is None and C is not None:
-            checkpoint.cur, checkpoint.C, checkpoint.samples = cur, C, (lv.ia, lv.ib)
+            checkpoint.cur, checkpoint.C, checkpoint.samples, checkpoint.step = cur, C, (lv.ia, lv.ib), step
         if lv is not fine and size > until:
             cur, lv = finer(cur, C), fine
         key = (id(stage), size)
@@ -233,6 +247,10 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         if np.array_equal(new, cur):
             fixed = key
         cur = new
+    if n_stop is not None:
+        if checkpoint is not None:
+            checkpoint.cur, checkpoint.C, checkpoint.samples, checkpoint.step = cur, C, (lv.ia, lv.ib), n_stop
+        return cur, C
     if lv is not fine:  # every size was coarse
         cur, lv = finer(cur, C), fine
     if lv.ia is not None and dense:

@@ -207,16 +207,19 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     assert err(sfop.match(A, B).p2p) < 0.04
 
 
-def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_gt):
+def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_gt, monkeypatch):
     # the hypotheses refined on 400 samples per shape, then again at full resolution,
     # best first, until one is not suspect: as accurate as the contest at full
     # resolution; the winner is one of those refined again and its map is returned;
     # its start, given back as p2p_init, reruns that refinement exactly
+    from sfop import pipeline
+
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     Vb, Fb = B.spectrum.vertices, B.spectrum.faces
     full = sfop.match(A, B, contest_samples=0)
+    monkeypatch.setattr(pipeline, "SAME_SHARE", -1.0)  # no candidate merged: two hypotheses
     cheap = sfop.match(A, B, contest_samples=400)
-    assert [h.samples for h in full.hypotheses] == [0, 0]
+    assert [h.samples for h in full.hypotheses] == [0, 0] and not full.merged and not cheap.merged
     assert sorted(h.samples for h in cheap.hypotheses) == [0, 400]  # the best was not suspect
     gt = (np.arange(len(example_gt)), example_gt)
     e_full = geodesic_error(full.p2p, Vb, Fb, *gt).mean
@@ -240,19 +243,57 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     monkeypatch.setattr(pipeline, "SUSPECT_DIRICHLET", 0.0)
+    monkeypatch.setattr(pipeline, "SAME_SHARE", -1.0)  # no candidate merged
     calls, real = [], pipeline.refine
 
-    def spy(*args, samples=None, coarse=None, resume=None, **kw):
+    def spy(*args, samples=None, coarse=None, resume=None, stop_after=None, **kw):
         kind = "sampled" if samples is not None else "coarse" if coarse is not None else "dense"
-        calls.append(kind + (" resumed" if resume is not None else ""))
-        return real(*args, samples=samples, coarse=coarse, resume=resume, **kw)
+        calls.append(kind + (" resumed" if resume is not None else "") + (" stage 1" if stop_after else ""))
+        return real(*args, samples=samples, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
 
     monkeypatch.setattr(pipeline, "refine", spy)
     res = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    # each candidate's first stage, then the rest of its contest refinement from there;
     # coarse to fine goes on from the contest's refinement on the same samples
-    assert calls == ["sampled", "sampled", "coarse resumed", "coarse resumed", "dense", "dense"]
+    warm = ["sampled stage 1", "sampled resumed"]
+    assert calls == warm + warm + ["coarse resumed", "coarse resumed", "dense", "dense"]
     assert [h.samples for h in res.hypotheses] == [0, 0]
     assert any("torn or folded" in u for u in res.unsure)
+
+
+def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_gt, monkeypatch):
+    # the example pair's two candidates are the same map after the schedule's first stage
+    # on the contest's samples: only the first goes on; the other is reported as merged.
+    # The first's first stage is the one it had with both refined, and the map is as
+    # accurate as with both
+    from scipy.spatial import cKDTree
+
+    from sfop import pipeline
+    from sfop.constants import SAME_SHARE, UNSURE_APART
+
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    Va, Vb, Fb = A.spectrum.vertices, B.spectrum.vertices, B.spectrum.faces
+    one = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    monkeypatch.setattr(pipeline, "SAME_SHARE", -1.0)
+    both = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    assert len(both.hypotheses) == 2 and not both.merged
+    h0, h1 = both.hypotheses
+    assert len(one.hypotheses) == 1
+    assert one.merged == [pipeline.Merged(h1.direction, h1.k0, h1.orientation, 0)]
+    assert one.report()["merged"] == [{"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation,
+                                       "same_as": 0}]  # fmt: skip
+    # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
+    ia = h0.warm.samples[0]
+    area = np.bincount(cKDTree(Va[ia]).query(Va)[1], weights=A.spectrum.mass, minlength=len(ia))
+    assert area[np.linalg.norm(Vb[h0.warm.cur] - Vb[h1.warm.cur], axis=1) > UNSURE_APART].sum() <= SAME_SHARE
+    assert h0.warm.step == len(sfop.get_schedule("default").stages[0].sizes)
+    assert np.array_equal(one.hypotheses[0].warm.cur, h0.warm.cur)
+    gt = (np.arange(len(example_gt)), example_gt)
+    e_one, e_both = (geodesic_error(r.p2p, Vb, Fb, *gt).mean for r in (one, both))
+    assert e_one < max(1.1 * e_both, e_both + 0.003)
+    # a contest at the run's resolution merges nothing
+    monkeypatch.setattr(pipeline, "SAME_SHARE", SAME_SHARE)
+    assert not sfop.match(A, B, contest_samples=0, init={"directions": "forward"}).merged
 
 
 def test_contest_and_refinement_both_on_samples(example_paths, example_gt):
@@ -333,6 +374,31 @@ def test_coarse_to_finer_samples_by_an_exact_search_among_them(mesh_a, monkeypat
     on_fine, _ = refine(start, A.spectrum, B.spectrum, sched, samples=fine, coarse=coarse, dense=False)
     assert searched == [1200] and np.isin(on_fine, fine[1]).all()
     np.testing.assert_array_equal(on_fine, inv[fine[0]])
+
+
+def test_refinement_stopped_after_a_stage_goes_on_exactly(example_paths):
+    # stop_after=1: the first stage only, its state kept; resumed on the same samples, the
+    # rest of the schedule gives bitwise the map of the whole refinement
+    from sfop.refine import Checkpoint
+
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    start = sfop.match(A, B, contest_samples=0, unflip=False).p2p_init
+    sched = sfop.get_schedule("default")
+    samples = (A.fps(400), B.fps(400))
+    ck = Checkpoint()
+    first, C1 = refine(start, A.spectrum, B.spectrum, sched, samples=samples, checkpoint=ck, stop_after=1)
+    n1 = len(sched.stages[0].sizes) * sched.stages[0].iterations
+    assert ck.step == n1 and np.array_equal(ck.cur, first) and first.shape == (400,) and ck.C is C1
+    assert C1.shape == (max(sched.stages[0].sizes),) * 2 and np.isin(first, samples[1]).all()
+    alone = refine(start, A.spectrum, B.spectrum, sched.__class__("first", "", sched.stages[:1]),
+                   samples=samples, dense=False)  # fmt: skip
+    assert (alone[0] == first).mean() > 0.99  # the first stage alone (its own Gram matrix: round-off)
+    whole = refine(start, A.spectrum, B.spectrum, sched, samples=samples)
+    resumed = refine(None, A.spectrum, B.spectrum, sched, samples=samples, resume=ck)
+    np.testing.assert_array_equal(resumed[0], whole[0])
+    np.testing.assert_array_equal(resumed[1], whole[1])
+    with pytest.raises(ValueError, match="other samples"):
+        refine(None, A.spectrum, B.spectrum, sched, samples=(A.fps(300), B.fps(300)), resume=ck)
 
 
 def test_coarse_to_fine_resumes_from_a_checkpoint(example_paths):
