@@ -265,7 +265,8 @@ def _contest(sa, sb, init, run):
     uncovered.
 
     On the samples of a coarse-to-fine run, a candidate whose start is the same map
-    as an earlier hypothesis's (:func:`_same_map_test`) is not refined; any other runs
+    as an earlier hypothesis's of the same direction (:func:`_same_map_test`) is not
+    refined; any other runs
     the schedule's first stage first, and stops there if its map is then the same as
     an earlier hypothesis's. Both are recorded in ``run.merged``: the contest would
     refine one map twice and its scores could not tell the two apart.
@@ -293,9 +294,11 @@ def _contest(sa, sb, init, run):
             fields = {"direction": "b->a" if reverse else "a->b", "k0": r.k0, "orientation": r.orientation}
             warm = None
             if same_map is not None:
-                # on only for a map not yet in the contest: from its start, then after the
-                # schedule's first stage
-                twin = next((i for i, g in enumerate(hypotheses) if same_map(g.start, start)), None)
+                # on only for a map not yet in the contest: from its start (against the
+                # same direction's: the other's can part from it, FAUST_r 094 -> 098), then
+                # after the schedule's first stage (against every earlier hypothesis)
+                twin = next((i for i, g in enumerate(hypotheses) if g.direction == fields["direction"]
+                             and same_map(g.start, start)), None)  # fmt: skip
                 if twin is None:
                     t, warm = time.perf_counter(), Checkpoint()
                     refine(start, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
