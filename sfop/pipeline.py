@@ -75,8 +75,8 @@ class MatchResult:
     chosen : index of the returned map's hypothesis in ``hypotheses`` (None: no contest).
     unsure : why the map may be wrong, one sentence each with the scores (empty when
         nothing is suspicious; see :func:`doubts`). Also logged as warnings.
-    merged : the :class:`Merged` candidates of the contest: those that started as, or
-        had become after the schedule's first stage, the same map as an earlier hypothesis.
+    merged : the :class:`Merged` candidates of the contest: those that had become the
+        same map as an earlier hypothesis after the schedule's first stage.
     """
 
     p2p: np.ndarray
@@ -174,15 +174,13 @@ class Hypothesis:
 
 @dataclasses.dataclass
 class Merged:
-    """A candidate of the contest not refined further: after ``stages`` of the schedule's
-    stages (0: its start), its map on the contest's samples was the same as hypothesis
-    ``same_as``'s at that point (an index in ``MatchResult.hypotheses``)."""
+    """A candidate of the contest not refined beyond the schedule's first stage: its map
+    was then the same as hypothesis ``same_as``'s (an index in ``MatchResult.hypotheses``)."""
 
     direction: str
     k0: int
     orientation: float
     same_as: int
-    stages: int = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -264,12 +262,10 @@ def _contest(sa, sb, init, run):
     Dirichlet energy), and one that folds a onto part of b leaves the rest of b
     uncovered.
 
-    On the samples of a coarse-to-fine run, a candidate whose start is the same map
-    as an earlier hypothesis's of the same direction (:func:`_same_map_test`) is not
-    refined; any other runs
-    the schedule's first stage first, and stops there if its map is then the same as
-    an earlier hypothesis's. Both are recorded in ``run.merged``: the contest would
-    refine one map twice and its scores could not tell the two apart.
+    On the samples of a coarse-to-fine run, each candidate runs the schedule's first
+    stage first; one whose map is then the same as an earlier hypothesis's
+    (:func:`_same_map_test`) stops there and is recorded in ``run.merged``: the
+    contest would refine one map twice and its scores could not tell the two apart.
     """
     timings = run.timings
     Qa, Qb = _orientation_operators(sa, sb, init)
@@ -294,23 +290,16 @@ def _contest(sa, sb, init, run):
             fields = {"direction": "b->a" if reverse else "a->b", "k0": r.k0, "orientation": r.orientation}
             warm = None
             if same_map is not None:
-                # on only for a map not yet in the contest: from its start (against the
-                # same direction's: the other's can part from it, FAUST_r 094 -> 098), then
-                # after the schedule's first stage (against every earlier hypothesis)
-                twin = next((i for i, g in enumerate(hypotheses) if g.direction == fields["direction"]
-                             and same_map(g.start, start)), None)  # fmt: skip
-                if twin is None:
-                    t, warm = time.perf_counter(), Checkpoint()
-                    refine(start, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                           samples=run.contest, checkpoint=warm, masks=run.masks, stop_after=1)  # fmt: skip
-                    timings.refine += time.perf_counter() - t
-                    twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
+                # the schedule's first stage, then on only for a map not yet in the contest
+                t, warm = time.perf_counter(), Checkpoint()
+                refine(start, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
+                       samples=run.contest, checkpoint=warm, masks=run.masks, stop_after=1)  # fmt: skip
+                timings.refine += time.perf_counter() - t
+                twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
                 if twin is not None:
-                    stages = 0 if warm is None else 1
-                    run.merged.append(Merged(**fields, same_as=twin, stages=stages))
-                    log.info("candidate %s k0=%d orientation=%g: the same map as hypothesis %d %s",
-                             fields["direction"], r.k0, r.orientation, twin,
-                             "from the start" if warm is None else "after the first stage")  # fmt: skip
+                    run.merged.append(Merged(**fields, same_as=twin))
+                    log.info("candidate %s k0=%d orientation=%g: the same map as hypothesis %d after "
+                             "the first stage", fields["direction"], r.k0, r.orientation, twin)  # fmt: skip
                     continue
             h = _hypothesis(sa, sb, start, run, run.contest, Qa, Qb, resume=warm, warm=warm,
                             C0=r.C0.T if reverse else r.C0, C_start=C_start, **fields)  # fmt: skip
@@ -531,8 +520,8 @@ def match(a, b, filters="default", k=None, init=None, nn_method="auto", cache_di
         farthest-point samples per shape (an int; 0: at the resolution of
         ``samples``), then some of them again at that resolution (:func:`_settle`);
         the winner is chosen among those. A candidate whose map on these samples
-        is, at its start or after the schedule's first stage, the same as an earlier
-        hypothesis's stops there (``MatchResult.merged``, see :func:`_same_map_test`). Those
+        is, after the schedule's first stage, the same as an earlier hypothesis's
+        stops there (``MatchResult.merged``, see :func:`_same_map_test`). Those
         refinements, and ``p2p_init``'s,
         run coarse to fine: every step below the schedule's largest size on these
         samples, the steps at that size at the resolution of ``samples`` (a best

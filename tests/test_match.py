@@ -262,15 +262,14 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
 
 
 def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_gt, monkeypatch):
-    # the example pair's two candidates start as the same map on the contest's samples
-    # (and are so after the schedule's first stage): only the first is refined; the other
-    # is reported as merged. The first's first stage is the one it had with both refined,
-    # and the map is as accurate as with both
+    # the example pair's two candidates are the same map after the schedule's first stage
+    # on the contest's samples: only the first goes on; the other is reported as merged.
+    # The first's first stage is the one it had with both refined, and the map is as
+    # accurate as with both
     from scipy.spatial import cKDTree
 
     from sfop import pipeline
     from sfop.constants import SAME_SHARE, UNSURE_APART
-    from sfop.init import point_map
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     Va, Vb, Fb = A.spectrum.vertices, B.spectrum.vertices, B.spectrum.faces
@@ -280,20 +279,13 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
     assert len(both.hypotheses) == 2 and not both.merged
     h0, h1 = both.hypotheses
     assert len(one.hypotheses) == 1
-    assert one.merged == [pipeline.Merged(h1.direction, h1.k0, h1.orientation, 0, stages=0)]
+    assert one.merged == [pipeline.Merged(h1.direction, h1.k0, h1.orientation, 0)]
     assert one.report()["merged"] == [{"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation,
-                                       "same_as": 0, "stages": 0}]  # fmt: skip
-    # what made them one map: apart on at most SAME_SHARE of a's area from their starts
-    # (the maps of their initial functional maps on the samples), and so after the first stage
+                                       "same_as": 0}]  # fmt: skip
+    # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
     ia = h0.warm.samples[0]
     area = np.bincount(cKDTree(Va[ia]).query(Va)[1], weights=A.spectrum.mass, minlength=len(ia))
-
-    def apart(p, q):
-        return area[np.linalg.norm(Vb[p] - Vb[q], axis=1) > UNSURE_APART].sum()
-
-    starts = [point_map(h.C_start, A, B, h0.warm.samples) for h in (h0, h1)]
-    assert apart(*starts) <= SAME_SHARE and apart(h0.warm.cur, h1.warm.cur) <= SAME_SHARE
-    assert not np.array_equal(*starts)  # not the same start: the same map
+    assert area[np.linalg.norm(Vb[h0.warm.cur] - Vb[h1.warm.cur], axis=1) > UNSURE_APART].sum() <= SAME_SHARE
     assert h0.warm.step == len(sfop.get_schedule("default").stages[0].sizes)
     assert np.array_equal(one.hypotheses[0].warm.cur, h0.warm.cur)
     gt = (np.arange(len(example_gt)), example_gt)
