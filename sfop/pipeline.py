@@ -324,7 +324,7 @@ def _same_map_test(sa, sb, run):
     area = np.bincount(cells, weights=sa.spectrum.mass, minlength=len(run.contest[0]))
 
     def same(p, q):
-        return float(area[np.linalg.norm(Vb[p] - Vb[q], axis=1) > UNSURE_APART].sum()) <= SAME_SHARE
+        return _apart(p, q, area, Vb) <= SAME_SHARE
 
     return same
 
@@ -447,8 +447,13 @@ def pick_winner(hypotheses):
 def apart_share(h, g, spec_a, spec_b):
     """Share of a's area that hypotheses h and g send more than
     :data:`sfop.constants.UNSURE_APART` apart on b (b has unit area)."""
-    Vb = spec_b.vertices
-    return float(spec_a.mass[np.linalg.norm(Vb[h.p2p] - Vb[g.p2p], axis=1) > UNSURE_APART].sum())
+    return _apart(h.p2p, g.p2p, spec_a.mass, spec_b.vertices)
+
+
+def _apart(p, q, area, Vb):
+    """The area (``area``: per entry of the maps p and q) that p and q send more than
+    :data:`sfop.constants.UNSURE_APART` apart on b (vertices ``Vb``)."""
+    return float(area[np.linalg.norm(Vb[p] - Vb[q], axis=1) > UNSURE_APART].sum())
 
 
 def doubts(hypotheses, spec_a, spec_b, best=None):

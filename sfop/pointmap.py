@@ -26,8 +26,7 @@ def nearest_neighbors(X, Y, method="auto"):
     -------
     (n,) int64 array of row indices into ``Y``.
     """
-    if method == "auto":
-        method = "kdtree" if np.shape(X)[1] <= KDTREE_MAX_DIM else "blas"
+    method = _search_method(np.shape(X)[1], method)
     if method == "kdtree":
         X = np.ascontiguousarray(X, dtype=np.float64)
         Y = np.ascontiguousarray(Y, dtype=np.float64)
@@ -35,6 +34,14 @@ def nearest_neighbors(X, Y, method="auto"):
     if method != "blas":
         raise ValueError(f"unknown nearest-neighbour method {method!r}")
     return _nearest_augmented(_queries(X), _targets(Y))
+
+
+def _search_method(d, method):
+    """The search that ``method`` means in d dimensions ("auto": KD-tree up to
+    :data:`KDTREE_MAX_DIM`, blocked matrix products above)."""
+    if method == "auto":
+        return "kdtree" if d <= KDTREE_MAX_DIM else "blas"
+    return method
 
 
 def _queries(X):
@@ -85,8 +92,7 @@ def pointmap_from_fmap(C, evecs_a, evecs_b, method="auto", queries=None):
     columns), when the caller keeps them.
     """
     ka, kb = C.shape
-    if method == "auto":
-        method = "kdtree" if ka <= KDTREE_MAX_DIM else "blas"
+    method = _search_method(ka, method)
     if method != "blas":
         Y = evecs_b[:, :kb] @ np.asarray(C.T, dtype=evecs_b.dtype)
         return nearest_neighbors(evecs_a[:, :ka], Y, method=method)

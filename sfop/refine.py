@@ -208,6 +208,10 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
     n_stop = None  # the steps of the first stop_after stages
     if stop_after is not None:
         n_stop = sum(len(st.sizes) * st.iterations for st in schedule.stages[:stop_after])
+
+    def keep(step):  # the state now, before step ``step``
+        checkpoint.cur, checkpoint.C, checkpoint.samples, checkpoint.step = cur, C, (lv.ia, lv.ib), step
+
     for step, (stage, size) in enumerate(schedule.steps()):
         size = min(size, k_avail)
         if resume is not None and step < resume.step:
@@ -215,7 +219,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         if step == n_stop:
             break
         if checkpoint is not None and size >= k_top and checkpoint.C is None and C is not None:
-            checkpoint.cur, checkpoint.C, checkpoint.samples, checkpoint.step = cur, C, (lv.ia, lv.ib), step
+            keep(step)
         if lv is not fine and size > until:
             cur, lv = finer(cur, C), fine
         key = (id(stage), size)
@@ -249,7 +253,7 @@ def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=
         cur = new
     if n_stop is not None:
         if checkpoint is not None:
-            checkpoint.cur, checkpoint.C, checkpoint.samples, checkpoint.step = cur, C, (lv.ia, lv.ib), n_stop
+            keep(n_stop)
         return cur, C
     if lv is not fine:  # every size was coarse
         cur, lv = finer(cur, C), fine

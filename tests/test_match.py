@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -376,21 +378,28 @@ def test_coarse_to_finer_samples_by_an_exact_search_among_them(mesh_a, monkeypat
     np.testing.assert_array_equal(on_fine, inv[fine[0]])
 
 
-def test_refinement_stopped_after_a_stage_goes_on_exactly(example_paths):
+@pytest.fixture(scope="module")
+def example_start(example_paths):
+    """(A, B, start, schedule): the example pair prepared, the start map of its contest
+    at full resolution and the default schedule, for the checkpoint tests."""
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    start = sfop.match(A, B, contest_samples=0, unflip=False).p2p_init
+    return A, B, start, sfop.get_schedule("default")
+
+
+def test_refinement_stopped_after_a_stage_goes_on_exactly(example_start):
     # stop_after=1: the first stage only, its state kept; resumed on the same samples, the
     # rest of the schedule gives bitwise the map of the whole refinement
     from sfop.refine import Checkpoint
 
-    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    start = sfop.match(A, B, contest_samples=0, unflip=False).p2p_init
-    sched = sfop.get_schedule("default")
+    A, B, start, sched = example_start
     samples = (A.fps(400), B.fps(400))
     ck = Checkpoint()
     first, C1 = refine(start, A.spectrum, B.spectrum, sched, samples=samples, checkpoint=ck, stop_after=1)
     n1 = len(sched.stages[0].sizes) * sched.stages[0].iterations
     assert ck.step == n1 and np.array_equal(ck.cur, first) and first.shape == (400,) and ck.C is C1
     assert C1.shape == (max(sched.stages[0].sizes),) * 2 and np.isin(first, samples[1]).all()
-    alone = refine(start, A.spectrum, B.spectrum, sched.__class__("first", "", sched.stages[:1]),
+    alone = refine(start, A.spectrum, B.spectrum, dataclasses.replace(sched, stages=sched.stages[:1]),
                    samples=samples, dense=False)  # fmt: skip
     assert (alone[0] == first).mean() > 0.99  # the first stage alone (its own Gram matrix: round-off)
     whole = refine(start, A.spectrum, B.spectrum, sched, samples=samples)
@@ -401,14 +410,12 @@ def test_refinement_stopped_after_a_stage_goes_on_exactly(example_paths):
         refine(None, A.spectrum, B.spectrum, sched, samples=(A.fps(300), B.fps(300)), resume=ck)
 
 
-def test_coarse_to_fine_resumes_from_a_checkpoint(example_paths):
+def test_coarse_to_fine_resumes_from_a_checkpoint(example_start):
     # a refinement on the coarse samples checkpointed before its largest size, then
     # resumed coarse to fine, gives the map of coarse to fine from the same start
     from sfop.refine import Checkpoint
 
-    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    start = sfop.match(A, B, contest_samples=0, unflip=False).p2p_init
-    sched = sfop.get_schedule("default")
+    A, B, start, sched = example_start
     coarse = (A.fps(400), B.fps(400))
     ck = Checkpoint()
     refine(start, A.spectrum, B.spectrum, sched, samples=coarse, checkpoint=ck)

@@ -202,40 +202,52 @@ def test_flip_trials_on_samples_search_densely_only_the_kept_one(pair, monkeypat
     assert err[0] < 0.1 * err[1]
 
 
+def _spy_refine(monkeypatch):
+    """Record each refinement correct_flips runs: a list of (its start map, its keywords)."""
+    from sfop import symmetry as sym
+
+    calls, real_refine = [], sym.refine
+
+    def spy(*a, **kw):
+        calls.append((np.array(a[0]), kw))
+        return real_refine(*a, **kw)
+
+    monkeypatch.setattr(sym, "refine", spy)
+    return calls
+
+
+def _corrected_start(A, B, bad, side):
+    """``bad`` with its mirrored region sent through the self-symmetry of ``side``'s shape."""
+    R = flip_region(orientation_field(A.spectrum, B.spectrum, bad), A.spectrum.mass)[0]
+    start = bad.copy()
+    if side == "b":
+        start[R] = symmetry_map(B)[bad[R]]
+    else:
+        start[R] = bad[symmetry_map(A)[R]]
+    return start
+
+
 def test_flip_trials_measured_on_fewer_samples_refine_only_the_kept_one_fully(pair, monkeypatch):
     # trial_samples: every candidate refined in full runs the whole schedule on them
     # (dense=False) and is measured as their map; only the kept one is refined again at
     # the refinement's resolution, resuming from the trial's state when they are its
     # coarse part: the same map as the coarse-to-fine refinement of its start
-    from sfop import symmetry as sym
     from sfop.refine import refine
 
     A, B, truth, S, V = pair
     bad, sched = _partial_flip(truth, S, V)
     trial = (A.fps(800), B.fps(800))
-    calls = []
-    real_refine = sym.refine
-
-    def spy(*a, **kw):
-        calls.append(kw)
-        return real_refine(*a, **kw)
-
-    monkeypatch.setattr(sym, "refine", spy)
+    calls = _spy_refine(monkeypatch)
     fix = correct_flips(A, B, bad, sched, coarse=trial, trial_samples=trial)
     full = [t for t in fix.trials if not t.stopped]
-    on_trial = [kw for kw in calls if kw.get("samples") is trial]
+    on_trial = [kw for _, kw in calls if kw.get("samples") is trial]
     assert full and len(on_trial) == len(full) and not any(kw["dense"] for kw in on_trial)
     cell = cKDTree(V[trial[0]]).query(V)[1]
     assert all(np.array_equal(t.p2p, t.p2p[trial[0]][cell]) for t in full)
     assert fix.corrected_with in ("a", "b")
-    kept = [kw for kw in calls if kw.get("samples") is None and kw.get("coarse") is trial]
+    kept = [kw for _, kw in calls if kw.get("samples") is None and kw.get("coarse") is trial]
     assert len(kept) == 1 and kept[0]["resume"] is not None
-    R = flip_region(orientation_field(A.spectrum, B.spectrum, bad), A.spectrum.mass)[0]
-    start = bad.copy()
-    if fix.corrected_with == "b":
-        start[R] = symmetry_map(B)[bad[R]]
-    else:
-        start[R] = bad[symmetry_map(A)[R]]
+    start = _corrected_start(A, B, bad, fix.corrected_with)
     direct = refine(start, A.spectrum, B.spectrum, sched, coarse=trial)
     assert np.array_equal(fix.p2p, direct[0]) and np.allclose(fix.C, direct[1])
     Vb = B.spectrum.vertices
@@ -253,24 +265,15 @@ def test_both_sides_kept_only_the_last_is_refined_at_the_resolution(pair, monkey
     A, B, truth, S, V = pair
     bad, sched = _partial_flip(truth, S, V)
     trial = (A.fps(800), B.fps(800))
-    calls = []
-    real_refine = sym.refine
-
-    def spy(*a, **kw):
-        calls.append((a[0].copy(), kw))
-        return real_refine(*a, **kw)
-
     monkeypatch.setattr(sym, "FLIP_CLEAN", -1.0)  # never clean enough
-    monkeypatch.setattr(sym, "refine", spy)
+    calls = _spy_refine(monkeypatch)
     fix = correct_flips(A, B, bad, sched, coarse=trial, trial_samples=trial)
     assert [t.side for t in fix.trials] == ["b", "a"] and not any(t.stopped for t in fix.trials)
     assert all(t.mirrored_share <= 0.5 * fix.mirrored_share and t.removes_seam(fix.score) for t in fix.trials)
     assert fix.corrected_with == "a"
     kept = [(q, kw) for q, kw in calls if kw.get("samples") is None]
     assert len(kept) == 1 and kept[0][1]["resume"] is not None
-    R = flip_region(orientation_field(A.spectrum, B.spectrum, bad), A.spectrum.mass)[0]
-    start = bad.copy()
-    start[R] = bad[symmetry_map(A)[R]]
+    start = _corrected_start(A, B, bad, "a")
     assert np.array_equal(kept[0][0], start)
     direct = refine(start, A.spectrum, B.spectrum, sched, coarse=trial)
     assert np.array_equal(fix.p2p, direct[0]) and np.allclose(fix.C, direct[1])
