@@ -15,6 +15,7 @@ The settings of this step (the ``init`` block of a schedule) are an
 import dataclasses
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE
 from .errors import InputError
@@ -250,15 +251,19 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
                                    sizes=sizes, orientation_sign=sign)  # fmt: skip
         cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
     ranked, masks = [], {}  # the probes share their steps' masks
-    for c in candidates:
-        C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
-                          operators=ops, terms_cache=cache)  # fmt: skip
-        ia, ib = samples
-        p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
-        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False, masks=masks)
-        # a mirror-flipped map is as isometric as the right one: rank the candidates
-        # that preserve orientation first, then by how isometric they are
-        flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
-        ranked.append(Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C))
+    # one BLAS thread: on products this small a second thread costs more than it gains
+    # (FAUST_r 081 -> 097, the 8 candidates: 0.56 s on one thread, 1.05-1.2 s on two)
+    with threadpool_limits(limits=1, user_api="blas"):
+        for c in candidates:
+            C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
+                              operators=ops, terms_cache=cache)  # fmt: skip
+            ia, ib = samples
+            p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
+            _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False,
+                          masks=masks)  # fmt: skip
+            # a mirror-flipped map is as isometric as the right one: rank the candidates
+            # that preserve orientation first, then by how isometric they are
+            flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
+            ranked.append(Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C))
     ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
     return ranked
