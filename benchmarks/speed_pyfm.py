@@ -10,21 +10,31 @@ time and peak resident memory, from /usr/bin/time):
     it and leaves the fitted map in place: until 2026-12-15 this script wrote the map
     of the fit, without ZoomOut);
   - `sfop match` with each preset asked for (cold: no cache), and again with a
-    warm `--cache`.
+    warm `--cache`; the `sfop` script of this interpreter's environment, so that
+    neither side pays a version manager's shim (pyenv's: ~0.1 s a run).
 All maps are scored with `sfop eval` (heat-method geodesics, x100 / sqrt(area)),
 so that the table reads as accuracy against time.
 
     python benchmarks/speed_pyfm.py [--data ../shared/data] [--pairs 080-090 081-097]
-        [--pyfm-steps 1 10] [--presets default fast]
+        [--pyfm-steps 1 10] [--presets default fast] [--repeats 3]
+
+With --repeats N each method runs N times per pair, the methods taking turns, and
+the table gives the median seconds (the largest peak memory); each method's error
+is that of its last run (every run of a method gives the same map).
 """
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+# the console script of this interpreter's environment, as pyFM runs on sys.executable: a
+# `sfop` found on PATH may be a version manager's shim (pyenv's adds ~0.1 s to each run)
+_HERE_SFOP = os.path.join(os.path.dirname(sys.executable), "sfop")
+SFOP = _HERE_SFOP if os.access(_HERE_SFOP, os.X_OK) else "sfop"
 
 PYFM = r"""
 import sys, numpy as np
@@ -57,7 +67,7 @@ def timed(cmd):
 
 def evaluate(a, b, m, corres):
     out = subprocess.run(
-        ["sfop", "eval", a, b, m, "--gt-a", corres(a), "--gt-b", corres(b)],
+        [SFOP, "eval", a, b, m, "--gt-a", corres(a), "--gt-b", corres(b)],
         check=True,
         capture_output=True,
         text=True,
@@ -72,6 +82,8 @@ def main():
                     help="FAUST_r pairs as SOURCE-TARGET numbers")  # fmt: skip
     ap.add_argument("--pyfm-steps", type=int, nargs="*", default=[1, 10])
     ap.add_argument("--presets", nargs="+", default=["default"])
+    ap.add_argument("--repeats", type=int, default=1,
+                    help="runs of each method per pair, taking turns; the table gives medians")  # fmt: skip
     args = ap.parse_args()
     off = os.path.join(args.data, "FAUST_r", "off")
     corres = lambda p: os.path.join(args.data, "FAUST_r", "corres", os.path.basename(p)[:-4] + ".vts")  # noqa: E731
@@ -81,20 +93,27 @@ def main():
     for pair in args.pairs:
         a, b = (f"tr_reg_{int(x):03d}" for x in pair.split("-"))
         pa, pb = os.path.join(off, a + ".off"), os.path.join(off, b + ".off")
-        for step in args.pyfm_steps:
-            m = os.path.join(tmp, f"pyfm{step}.txt")
-            t, mb = timed([sys.executable, "-c", PYFM, pa, pb, m, str(step)])
-            print(f"| {a}-{b} | pyFM ZoomOut step {step} | {t:.1f} | {mb:.0f} | "
-                  f"{evaluate(pa, pb, m, corres):.2f} | |", flush=True)  # fmt: skip
-        cache = os.path.join(tmp, "cache")
-        subprocess.run(["sfop", "prepare", pa, pb, "--cache", cache, "-q"], check=True)
-        for preset in args.presets:
-            m = os.path.join(tmp, f"sfop_{preset}.txt")
-            t, mb = timed(["sfop", "match", pa, pb, "-o", m, "--force", "--preset", preset, "-q"])
-            tw, _ = timed(["sfop", "match", pa, pb, "-o", m + ".w", "--cache", cache, "--force",
-                           "--preset", preset, "-q"])  # fmt: skip
-            print(f"| {a}-{b} | sfop {preset} | {t:.1f} | {mb:.0f} | "
-                  f"{evaluate(pa, pb, m, corres):.2f} | {tw:.1f} |", flush=True)  # fmt: skip
+        cache = os.path.join(tmp, f"cache_{a}_{b}")
+        subprocess.run([SFOP, "prepare", pa, pb, "--cache", cache, "-q"], check=True)
+        runs = {}  # method -> [(cold s, MB, warm s)], one per repeat, the methods alternating
+        for _ in range(max(1, args.repeats)):
+            for step in args.pyfm_steps:
+                m = os.path.join(tmp, f"pyfm{step}.txt")
+                runs.setdefault(("pyFM", step, m), []).append(
+                    timed([sys.executable, "-c", PYFM, pa, pb, m, str(step)]) + (None,)
+                )
+            for preset in args.presets:
+                m = os.path.join(tmp, f"sfop_{preset}.txt")
+                cold = timed([SFOP, "match", pa, pb, "-o", m, "--force", "--preset", preset, "-q"])
+                warm, _ = timed([SFOP, "match", pa, pb, "-o", m + ".w", "--cache", cache, "--force",
+                                 "--preset", preset, "-q"])  # fmt: skip
+                runs.setdefault(("sfop", preset, m), []).append(cold + (warm,))
+        for (tool, what, m), rows in runs.items():
+            cold, mb = statistics.median(r[0] for r in rows), max(r[1] for r in rows)
+            warm = "" if tool == "pyFM" else f"{statistics.median(r[2] for r in rows):.1f}"
+            name = f"pyFM ZoomOut step {what}" if tool == "pyFM" else f"sfop {what}"
+            print(f"| {a}-{b} | {name} | {cold:.1f} | {mb:.0f} | {evaluate(pa, pb, m, corres):.2f} "
+                  f"| {warm} |", flush=True)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ import numpy as np
 
 log = logging.getLogger("sfop")
 
-FORMAT = "sfop-shape-v5"  # v5: small components left out of the working mesh
+FORMAT = "sfop-shape-v6"  # v6: the spectrum in slices from 2,000 vertices (v5: small components left out)
 
 
 def shape_key(V, F, k, n_energies, laplacian="auto"):

@@ -9,8 +9,10 @@ initial map that a schedule may override (its ``init`` block) are in
 
 # --- spectrum and descriptors -------------------------------------------------------
 DEFAULT_K = 200  # eigenpairs per shape: the default schedule refines up to size 200
-SLICE_VERTICES = 10000  # above this many vertices the eigenpairs are computed in slices (an 80K
-#                        body: 40 s -> 26 s, 20K: 6.6 -> 4.2 s; at 5K only 1.5 -> 1.25 s, not worth a change)
+SLICE_VERTICES = 2000  # above this many vertices the eigenpairs are computed in slices; one BLAS
+#                       thread, as a prepare worker has: 80K 40 -> 26 s, 20K 6.6 -> 4.2 s, 5K (FAUST_r,
+#                       TOSCA_r) 1.55-1.65 -> 0.87-0.94 s, 3K 1.07 -> 0.74 s, 2K 0.66 -> 0.54 s (with two
+#                       threads 5K 1.27 -> 0.97 s); at 500 vertices k = 200 slices leave gaps
 SLICE_PAIRS = 65  # eigenpairs per slice: 3 slices for k = 200 (block Lanczos, one thread: 80K 24.7 s
 #                 against 27.3 with 50 and 31.8 with 90; 20K 4.3 s against 7.1 with 50)
 SLICE_OVERLAP = 10  # each slice asks for this many more, so that consecutive slices overlap
