@@ -27,6 +27,7 @@ from .fmap import (
     orientation_operators,
     solve_fmap,
 )
+from .parallel import blas_threads, fork_map
 from .pointmap import pointmap_from_fmap
 from .refine import refine
 
@@ -250,20 +251,25 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
                                    ops[0].Q if use_o else None, ops[1].Q if use_o else None,
                                    sizes=sizes, orientation_sign=sign)  # fmt: skip
         cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
-    ranked, masks = [], {}  # the probes share their steps' masks
-    # one BLAS thread: on products this small a second thread costs more than it gains
-    # (FAUST_r 081 -> 097, the 8 candidates: 0.56 s on one thread, 1.05-1.2 s on two)
+    masks = {}  # the probes share their steps' masks
+
+    def solve_and_probe(c):
+        C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
+                          operators=ops, terms_cache=cache)  # fmt: skip
+        ia, ib = samples
+        p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
+        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False, masks=masks)
+        # a mirror-flipped map is as isometric as the right one: rank the candidates
+        # that preserve orientation first, then by how isometric they are
+        flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
+        return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C)
+
+    # one BLAS thread per candidate: on products this small a second thread costs more
+    # than it gains (FAUST_r 081 -> 097, 8 candidates: 0.56 s on one thread, 1.05-1.2 s on
+    # two); the candidates are shared instead between as many processes as BLAS threads
+    # were allowed (sfop.parallel.fork_map; the same results)
+    processes = blas_threads()
     with threadpool_limits(limits=1, user_api="blas"):
-        for c in candidates:
-            C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
-                              operators=ops, terms_cache=cache)  # fmt: skip
-            ia, ib = samples
-            p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
-            _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False,
-                          masks=masks)  # fmt: skip
-            # a mirror-flipped map is as isometric as the right one: rank the candidates
-            # that preserve orientation first, then by how isometric they are
-            flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
-            ranked.append(Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C))
+        ranked = fork_map(solve_and_probe, candidates, processes)
     ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
     return ranked

@@ -3,7 +3,8 @@
 Used for the per-shape preparation (:func:`sfop.shape.prepare_all`): the
 eigensolver's sparse solves run on one core, so two shapes prepared at once
 take about as long as one. Each process gets ``threads // jobs`` BLAS threads,
-so that the cores are shared, not oversubscribed.
+so that the cores are shared, not oversubscribed. :func:`fork_map` shares
+small tasks of one match (the candidate initial maps) between forked processes.
 """
 
 import logging
@@ -90,3 +91,66 @@ def parallel_map(fn, items, jobs, what=None):
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     log.info("%d items in %d processes; peak memory of the largest worker %.0f MB", len(items), jobs, peak)
     return results
+
+
+def fork_map(fn, items, jobs):
+    """``[fn(x) for x in items]``, the items dealt round-robin to ``jobs`` processes.
+
+    For tasks of one match that are too small for a multi-threaded BLAS but
+    independent (the candidate initial maps: the k0 = 50 solves are 5 GFlop
+    Cholesky factorisations, whose LAPACK wrapper keeps the GIL, so threads would
+    run them one at a time). Item i goes to process i % jobs; this process
+    computes its share while ``jobs - 1`` forked ones compute theirs, so ``fn``
+    and the items need not pickle (the children inherit them), only the results.
+    The caller sets the BLAS threads (one per process). Serial where
+    processes cannot be forked (:func:`can_fork`) or for one job. A child that
+    fails raises its exception here; one that dies (killed, out of memory) has
+    its share computed here, with a warning.
+    """
+    items = list(items)
+    jobs = min(int(jobs), len(items))
+    if jobs < 2 or not can_fork():
+        return [fn(x) for x in items]
+    ctx = multiprocessing.get_context("fork")
+    children = []
+    for j in range(1, jobs):
+        recv, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_fork_child, args=(fn, items[j::jobs], send), daemon=True)
+        proc.start()
+        send.close()
+        children.append((j, proc, recv))
+    out, errors = [None] * len(items), []
+    try:
+        out[0::jobs] = [fn(x) for x in items[0::jobs]]
+    finally:  # the children are waited for in any case
+        for j, proc, recv in children:
+            try:
+                status, value = recv.recv()
+            except EOFError:
+                status, value = "died", None
+            finally:
+                recv.close()
+                proc.join()
+            if status == "died":
+                log.warning("a worker process ended unexpectedly (out of memory?); its %d tasks "
+                            "run here", len(items[j::jobs]))  # fmt: skip
+                status, value = "ok", [fn(x) for x in items[j::jobs]]
+            if status == "ok":
+                out[j::jobs] = value
+            else:
+                errors.append(value)
+    if errors:
+        raise errors[0]
+    return out
+
+
+def _fork_child(fn, items, send):
+    try:
+        msg = ("ok", [fn(x) for x in items])
+    except BaseException as exc:  # sent to the parent, raised there
+        msg = ("error", exc)
+    try:
+        send.send(msg)
+    except Exception as exc:  # an exception or result that does not pickle
+        send.send(("error", RuntimeError(f"worker process: {msg[1]!r} ({exc})")))
+    send.close()

@@ -452,3 +452,26 @@ def test_contest_sample_counts():
     msg = "contest_samples must be 'auto' or a non-negative integer, got -1"
     with pytest.raises(sfop.InputError, match=msg):
         sfop.match(np.eye(3), np.eye(3), contest_samples=-1)
+
+
+@pytest.mark.skipif(not sfop.parallel.can_fork(), reason="no fork start method here")
+def test_candidates_shared_between_processes_are_those_of_one(example_start, monkeypatch):
+    # the candidate initial maps dealt to two processes (as many as BLAS threads are
+    # allowed, each then on one thread): the same candidates, bitwise, in the same ranking
+    from sfop import init as init_mod
+
+    A, B = example_start[:2]
+    cands = init_mod.InitSettings().candidates
+    dealt = []
+    real = init_mod.fork_map
+    monkeypatch.setattr(init_mod, "fork_map", lambda fn, xs, jobs: dealt.append(jobs) or real(fn, xs, jobs))
+    ranked = {}
+    for jobs in (1, 2):
+        monkeypatch.setattr(init_mod, "blas_threads", lambda jobs=jobs: jobs)
+        ranked[jobs] = init_mod.rank_initial_maps(A, B, cands)
+    assert dealt == [1, 2]
+    for one, two in zip(ranked[1], ranked[2], strict=True):
+        for field in ("k0", "orientation", "flipped", "defect"):
+            assert getattr(one, field) == getattr(two, field)
+        np.testing.assert_array_equal(one.C0, two.C0)
+        np.testing.assert_array_equal(one.C, two.C)

@@ -5,7 +5,7 @@ import pytest
 from click.testing import CliRunner
 
 from sfop.errors import InputError, SpectrumError
-from sfop.parallel import blas_threads, can_fork, jobs_count, parallel_map
+from sfop.parallel import blas_threads, can_fork, fork_map, jobs_count, parallel_map
 
 needs_fork = pytest.mark.skipif(not can_fork(), reason="no fork start method here")
 
@@ -57,6 +57,47 @@ def test_worker_errors_reach_the_caller():
         parallel_map(_raise_on_two, [1, 2], 2)
     with pytest.raises(SpectrumError, match="^two.ob: the process preparing it ended unexpectedly"):
         parallel_map(_die_on_two, [1, 2], 2, what=["one.ob", "two.ob"])
+
+
+@needs_fork
+def test_fork_map_deals_items_round_robin_and_keeps_their_order():
+    here = os.getpid()
+    offset = np.arange(3)  # a closure over an array: nothing is pickled but the results
+    for jobs in (2, 3, 5):
+        out = fork_map(lambda x: (x + offset[x % 3], os.getpid()), range(7), jobs)
+        assert [v for v, _ in out] == [x + x % 3 for x in range(7)]
+        # item i ran in process i % jobs (0: this one), the others in one child each
+        pids = [pid for _, pid in out]
+        assert [pid == here for pid in pids] == [i % jobs == 0 for i in range(7)]
+        assert len(set(pids)) == min(jobs, 7)
+        assert all(pids[i] == pids[i % jobs] for i in range(7))
+    assert fork_map(lambda x: os.getpid(), range(3), 1) == [here] * 3
+    assert fork_map(lambda x: x, [], 2) == []
+
+
+@needs_fork
+def test_fork_map_raises_a_childs_error_and_redoes_a_dead_childs_share(caplog):
+    here = os.getpid()
+    with pytest.raises(InputError, match="^item 1 is bad$"):  # the child's first item
+        fork_map(_raise_on_odd_in_child(here), range(4), 2)
+
+    def die_in_child(x):
+        if os.getpid() != here:
+            os._exit(3)
+        return 10 * x
+
+    with caplog.at_level("WARNING", logger="sfop"):
+        assert fork_map(die_in_child, range(5), 2) == [0, 10, 20, 30, 40]
+    assert "a worker process ended unexpectedly (out of memory?); its 2 tasks run here" in caplog.text
+
+
+def _raise_on_odd_in_child(here):
+    def fn(x):
+        if x % 2 and os.getpid() != here:
+            raise InputError(f"item {x} is bad")
+        return x
+
+    return fn
 
 
 def test_one_job_runs_here():
