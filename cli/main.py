@@ -5,6 +5,7 @@ and exit with status 1; usage errors exit with status 2 (click's convention).
 """
 
 import functools
+import gc
 import json
 import logging
 import os
@@ -776,5 +777,15 @@ def presets_cmd():
         click.echo(f"{name:<10} {sfop.load_preset(name).description}")
 
 
+def run():
+    """The console script ``sfop``: :func:`main`, then every object the garbage collector
+    tracks frozen, so that the interpreter's exit does not collect them all once more
+    (after a match, 0.10-0.13 s of its exit, against 0.02 s frozen)."""
+    try:
+        main()
+    finally:
+        gc.freeze()
+
+
 if __name__ == "__main__":  # pragma: no cover
-    main()
+    run()

@@ -1,5 +1,6 @@
 import json
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -339,3 +340,24 @@ def test_directions_option(runner, tmp_path, example_paths, monkeypatch):
     r = run(runner, "match", *example_paths, "-o", tmp_path / "m3.txt", "--directions", "sideways")
     assert r.exit_code == 2 and "'sideways' is not one of" in r.output
     assert not (tmp_path / "m3.txt").exists()
+
+
+def test_console_script_exits_with_the_commands_status_and_freezes_the_collector(monkeypatch, capsys):
+    # `sfop` runs sfop_cli.main:run: the click command's exit status, then the collector's
+    # objects frozen (the interpreter's exit then skips collecting them)
+    import gc
+
+    from sfop_cli.main import run
+
+    try:
+        for argv, status in ((["sfop", "--version"], 0), (["sfop", "match"], 2)):
+            gc.unfreeze()
+            monkeypatch.setattr(sys, "argv", argv)
+            with pytest.raises(SystemExit) as exc:
+                run()
+            assert exc.value.code == status
+            assert gc.get_freeze_count() > 0
+        out = capsys.readouterr()
+        assert "version" in out.out and "Missing argument 'SOURCE'" in out.err
+    finally:
+        gc.unfreeze()
