@@ -15,7 +15,6 @@ The settings of this step (the ``init`` block of a schedule) are an
 import dataclasses
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE
 from .errors import InputError
@@ -27,7 +26,7 @@ from .fmap import (
     orientation_operators,
     solve_fmap,
 )
-from .parallel import blas_threads, fork_map
+from .parallel import share_small
 from .pointmap import pointmap_from_fmap
 from .refine import refine
 
@@ -264,12 +263,7 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
         return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C)
 
-    # one BLAS thread per candidate: on products this small a second thread costs more
-    # than it gains (FAUST_r 081 -> 097, 8 candidates: 0.56 s on one thread, 1.05-1.2 s on
-    # two); the candidates are shared instead between as many processes as BLAS threads
-    # were allowed (sfop.parallel.fork_map; the same results)
-    processes = blas_threads()
-    with threadpool_limits(limits=1, user_api="blas"):
-        ranked = fork_map(solve_and_probe, candidates, processes)
+    # one BLAS thread each, shared between processes (the same results)
+    ranked = share_small(solve_and_probe, candidates)
     ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
     return ranked

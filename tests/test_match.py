@@ -459,15 +459,16 @@ def test_candidates_shared_between_processes_are_those_of_one(example_start, mon
     # the candidate initial maps dealt to two processes (as many as BLAS threads are
     # allowed, each then on one thread): the same candidates, bitwise, in the same ranking
     from sfop import init as init_mod
+    from sfop import parallel
 
     A, B = example_start[:2]
     cands = init_mod.InitSettings().candidates
     dealt = []
-    real = init_mod.fork_map
-    monkeypatch.setattr(init_mod, "fork_map", lambda fn, xs, jobs: dealt.append(jobs) or real(fn, xs, jobs))
+    real = parallel.fork_map
+    monkeypatch.setattr(parallel, "fork_map", lambda fn, xs, jobs: dealt.append(jobs) or real(fn, xs, jobs))
     ranked = {}
     for jobs in (1, 2):
-        monkeypatch.setattr(init_mod, "blas_threads", lambda jobs=jobs: jobs)
+        monkeypatch.setattr(parallel, "blas_threads", lambda jobs=jobs: jobs)
         ranked[jobs] = init_mod.rank_initial_maps(A, B, cands)
     assert dealt == [1, 2]
     for one, two in zip(ranked[1], ranked[2], strict=True):
