@@ -76,7 +76,9 @@ def test_fork_map_deals_items_round_robin_and_keeps_their_order():
 
 
 @needs_fork
-def test_fork_map_raises_a_childs_error_and_redoes_a_dead_childs_share(caplog):
+def test_fork_map_raises_a_childs_error_and_redoes_a_dead_childs_share(caplog, monkeypatch):
+    import logging
+
     here = os.getpid()
     with pytest.raises(InputError, match="^item 1 is bad$"):  # the child's first item
         fork_map(_raise_on_odd_in_child(here), range(4), 2)
@@ -86,8 +88,9 @@ def test_fork_map_raises_a_childs_error_and_redoes_a_dead_childs_share(caplog):
             os._exit(3)
         return 10 * x
 
-    with caplog.at_level("WARNING", logger="sfop"):
-        assert fork_map(die_in_child, range(5), 2) == [0, 10, 20, 30, 40]
+    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
+    caplog.set_level(logging.WARNING, logger="sfop")  # a CLI test may have left it at ERROR
+    assert fork_map(die_in_child, range(5), 2) == [0, 10, 20, 30, 40]
     assert "a worker process ended unexpectedly (out of memory?); its 2 tasks run here" in caplog.text
 
 
