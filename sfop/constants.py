@@ -20,8 +20,6 @@ BLOCK_SIZE = 8  # vectors per block of the slices' block Lanczos (an 80K slice: 
 #                16 -> 7.7 s; more vectors per solve, but a lower Krylov degree for the same count)
 BLOCK_BASIS = 8  # the block Lanczos gives a slice up (to ARPACK) at this many vectors per eigenpair
 #                 (80K slices converge at 4-4.5)
-BLOCK_FIRST_TEST = 3  # and tests its Ritz pairs from this many vectors per eigenpair on (5K and 80K
-#                      slices converge at 3.7-4.5; at 5K the tests before were 21% of their cost)
 BLOCK_TOL = 1e-10  # converged: Lanczos residual ||T x - mu x||_A below this times |mu|
 N_ENERGIES = 100  # WKS energies (the usual choice of the WKS and pyFM codes)
 

@@ -14,15 +14,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, eigsh, splu
 from threadpoolctl import threadpool_limits
 
-from .constants import (
-    BLOCK_BASIS,
-    BLOCK_FIRST_TEST,
-    BLOCK_SIZE,
-    BLOCK_TOL,
-    SLICE_OVERLAP,
-    SLICE_PAIRS,
-    SLICE_VERTICES,
-)
+from .constants import BLOCK_BASIS, BLOCK_SIZE, BLOCK_TOL, SLICE_OVERLAP, SLICE_PAIRS, SLICE_VERTICES
 from .errors import InputError, SpectrumError
 from .geometry import unit_area
 
@@ -209,8 +201,7 @@ def _block_lanczos(W, A, k, sigma, rng, work=None):
     vector of single solves), each block A-orthogonalised against the two blocks
     before it (the Lanczos recurrence), then against all before it by matrix
     products (twice where that still takes most of a column's norm). Ritz pairs of
-    ``H = Q^T A T Q`` are tested each block, from :data:`sfop.constants.BLOCK_FIRST_TEST`
-    vectors per eigenpair on, with the Lanczos residual
+    ``H = Q^T A T Q`` are tested each block with the Lanczos residual
     ``||T x - mu x||_A``; the k of largest ``|mu|`` are returned once each is below
     :data:`sfop.constants.BLOCK_TOL` times ``|mu|``. None when the basis reaches
     :data:`sfop.constants.BLOCK_BASIS` times k (plus 8 blocks) first. Returns (evals (k,), evecs (n, k)).
@@ -249,13 +240,12 @@ def _block_lanczos(W, A, k, sigma, rng, work=None):
             C += C2
         H[:m, m - b : m] = C
         X, s, U = _a_orthonormal(Y, A)
-        if m >= max(k + b, BLOCK_FIRST_TEST * k):
-            mu, Z = np.linalg.eigh(0.5 * (H[:m, :m] + H[:m, :m].T))
-            top = np.argsort(-np.abs(mu))[:k]
-            # ||T x - mu x||_A of the Ritz vector x = Q z is ||Y z_last||_A
-            res = np.sqrt(np.maximum(s, 0.0))[:, None] * (U.T @ Z[m - b : m, top])
-            if (np.linalg.norm(res, axis=0) <= BLOCK_TOL * np.abs(mu[top])).all():
-                return sigma + 1.0 / mu[top], basis @ Z[:, top]
+        mu, Z = np.linalg.eigh(0.5 * (H[:m, :m] + H[:m, :m].T))
+        top = np.argsort(-np.abs(mu))[:k]
+        # ||T x - mu x||_A of the Ritz vector x = Q z is ||Y z_last||_A
+        res = np.sqrt(np.maximum(s, 0.0))[:, None] * (U.T @ Z[m - b : m, top])
+        if m >= k + b and (np.linalg.norm(res, axis=0) <= BLOCK_TOL * np.abs(mu[top])).all():
+            return sigma + 1.0 / mu[top], basis @ Z[:, top]
         if X.shape[1] < b:  # an invariant subspace found: go on from random vectors
             R = rng.standard_normal((n, b - X.shape[1]))
             for _ in range(2):
