@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE
+from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE, SAMPLE_THRESHOLD
 from .errors import InputError
 from .filters import DIRECTIONS, get_schedule, parse_init
 from .fmap import (
@@ -263,7 +263,10 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
         return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C)
 
-    # one BLAS thread each, shared between processes (the same results)
-    ranked = share_small(solve_and_probe, candidates)
+    # one BLAS thread each, shared between processes (the same results) for meshes refined
+    # densely; a larger process costs more to fork than the ~0.2 s this saves (FAUST_r 080 ->
+    # 081 at 320K vertices: 157.8 s forked against 140.8 s)
+    small = max(sa.n_vertices, sb.n_vertices) <= SAMPLE_THRESHOLD
+    ranked = share_small(solve_and_probe, candidates, processes=None if small else 1)
     ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
     return ranked

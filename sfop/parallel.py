@@ -156,15 +156,15 @@ def _fork_child(fn, items, send):
     send.close()
 
 
-def share_small(fn, items):
+def share_small(fn, items, processes=None):
     """``[fn(x) for x in items]`` for tasks of one match made of small dense products,
     each on one BLAS thread, shared between as many processes as BLAS threads were
     allowed here (:func:`blas_threads`; :func:`fork_map`). On products this small a
     second BLAS thread costs more than it gains (FAUST_r 081 -> 097, the 8 candidate
     initial maps of :func:`sfop.init.rank_initial_maps`: 0.56 s on one thread, 1.05-1.2 s
-    on two), while two processes share them (0.48-0.51 s). The results are those of one
-    BLAS thread, whatever the processes.
+    on two), while two processes share them (0.48-0.51 s). ``processes``: at most this
+    many (1: all here). The results are those of one BLAS thread, whatever the processes.
     """
-    processes = blas_threads()
+    processes = blas_threads() if processes is None else min(processes, blas_threads())
     with threadpool_limits(limits=1, user_api="blas"):
         return fork_map(fn, items, processes)

@@ -471,6 +471,12 @@ def test_candidates_shared_between_processes_are_those_of_one(example_start, mon
         monkeypatch.setattr(parallel, "blas_threads", lambda jobs=jobs: jobs)
         ranked[jobs] = init_mod.rank_initial_maps(A, B, cands)
     assert dealt == [1, 2]
+    # above the dense meshes' size, all in this process (a large process costs more to fork)
+    monkeypatch.setattr(init_mod, "SAMPLE_THRESHOLD", A.spectrum.n_vertices - 1)
+    dealt.clear()
+    above = init_mod.rank_initial_maps(A, B, cands)
+    assert dealt == [1]
+    np.testing.assert_array_equal(above[0].C, ranked[2][0].C)
     for one, two in zip(ranked[1], ranked[2], strict=True):
         for field in ("k0", "orientation", "flipped", "defect"):
             assert getattr(one, field) == getattr(two, field)
