@@ -264,8 +264,8 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
         return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C)
 
     # one BLAS thread each, shared between processes (the same results) for meshes refined
-    # densely; a larger process costs more to fork than the ~0.2 s this saves (FAUST_r 080 ->
-    # 081 at 320K vertices: 157.8 s forked against 140.8 s)
+    # densely; a larger process may cost more to fork than the ~0.2 s this saves (FAUST_r 080
+    # -> 081 at 320K vertices: 157.8 s forked against 148.3 s in this process, one run each)
     small = max(sa.n_vertices, sb.n_vertices) <= SAMPLE_THRESHOLD
     ranked = share_small(solve_and_probe, candidates, processes=None if small else 1)
     ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
