@@ -42,7 +42,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
-from sfop.evaluate import HeatGeodesics  # noqa: E402
+from sfop.evaluate import Geodesics  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 _SHAPES = {}
@@ -112,7 +112,7 @@ def _distances(job):
     off, corres, b = job
     V, F = sfop.read_mesh(os.path.join(off, b + ".off"))
     gt = sfop.read_ground_truth(os.path.join(corres, b + ".vts"))[:, 0]
-    geo = HeatGeodesics(V, F)
+    geo = Geodesics(V, F)
     uniq = np.unique(gt)
     D = np.vstack([geo.distances(uniq[i : i + 128]) for i in range(0, len(uniq), 128)]).astype(np.float32)
     return b, uniq, D / np.sqrt(geo.area)

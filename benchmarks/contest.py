@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
 import sfop.symmetry  # noqa: E402
-from sfop.evaluate import HeatGeodesics  # noqa: E402
+from sfop.evaluate import Geodesics  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -86,7 +86,7 @@ def errors_of(maps, tgt, ia, ib):
     if tgt not in _DISTANCES:
         _DISTANCES.clear()
         V, F = sfop.read_mesh(tgt)
-        geo = HeatGeodesics(V, F)
+        geo = Geodesics(V, F)
         blocks = [np.arange(s, min(s + 256, len(V))) for s in range(0, len(V), 256)]
         rows = [geo.distances(b).astype(np.float32) for b in blocks]
         _DISTANCES[tgt] = (np.vstack(rows), np.sqrt(geo.area))

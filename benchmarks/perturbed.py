@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 import sfop
-from sfop.evaluate import HeatGeodesics
+from sfop.evaluate import Geodesics
 from sfop.geometry import icosphere
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -71,7 +71,7 @@ def main():
         (Va, Fa), (Vb, Fb) = (sfop.read_mesh(os.path.join(root, "off", n + ".off")) for n in (a, b))
         ga = sfop.read_ground_truth(os.path.join(root, "corres", a + ".vts"))[:, 0]
         gb = sfop.read_ground_truth(os.path.join(root, "corres", b + ".vts"))[:, 0]
-        geo = HeatGeodesics(Vb, Fb)
+        geo = Geodesics(Vb, Fb)
         diam = geo.diameter()
         t = time.perf_counter()
         clean = sfop.match((Va, Fa), (Vb, Fb)).p2p

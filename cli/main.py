@@ -385,7 +385,7 @@ def eval_cmd(
     """
     import sfop
     from sfop.errors import InputError
-    from sfop.evaluate import HeatGeodesics, geodesic_error
+    from sfop.evaluate import Geodesics, geodesic_error
 
     if gt_pairs and (gt_a or gt_b):
         raise click.UsageError("give either --gt or --gt-a/--gt-b, not both")
@@ -408,7 +408,7 @@ def eval_cmd(
         isym = _vertex_list(gt_b_sym, gt_base, len(Vb), "target")
         if len(isym) != len(ib):
             raise InputError(f"{gt_b_sym}: expected {len(ib)} in-range rows like the ground truth")
-    geo = HeatGeodesics(Vb, Fb)
+    geo = Geodesics(Vb, Fb)
     evs = [geodesic_error(p2p, Vb, Fb, ia, ib, gt_b_sym=isym, normalize=normalize, geo=geo) for p2p in maps]
     if plot_out:
         from sfop import viz

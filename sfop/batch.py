@@ -128,7 +128,7 @@ def _prepared(paths):
 
 def _pair_error(pair, p2p, target):
     """Mean geodesic error (x100, sqrt-area) of a pair's map from STEM.vts files in gt_dir."""
-    from .evaluate import HeatGeodesics, geodesic_error
+    from .evaluate import Geodesics, geodesic_error
     from .io import read_ground_truth
 
     gt = _WORKER["gt_dir"]
@@ -140,7 +140,7 @@ def _pair_error(pair, p2p, target):
         if target.repair.changed:
             raise InputError(f"{pair.target}: ground-truth error needs a mesh without repairs")
         # the unit-area working mesh: the sqrt-area error does not depend on the scale
-        geo = HeatGeodesics(target.spectrum.vertices, target.spectrum.faces)
+        geo = Geodesics(target.spectrum.vertices, target.spectrum.faces)
         if len(cache) >= 8:
             cache.pop(next(iter(cache)))
         cache[pair.target] = geo

@@ -1,81 +1,83 @@
 """Evaluation: geodesic error of a point map against ground truth.
 
-Geodesic distances by the heat method (Crane et al. 2013) on the target mesh,
-solved for many sources at once with one sparse factorisation, in blocks of
-sources: never a dense n x n matrix. Only the sources that the ground truth
-needs are solved.
+Geodesic distances by the heat method (Crane et al. 2013) on the intrinsic
+Delaunay triangulation of the target (Sharp & Crane 2020), as potpourri3d
+computes them: the plain cotangent heat method breaks down on poorly shaped
+triangles (on TOSCA_r meshes, where 17% of the cotangent weights are negative,
+its farthest distances came out at a seventh of the true ones). One solver per
+target, factorised once; only the sources that the ground truth needs are solved.
 """
 
 import dataclasses
 
 import numpy as np
+import potpourri3d
 import scipy.sparse as sp
-from scipy.sparse.linalg import splu
+from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError
-from .geometry import face_normals_areas, gradient_operator
-from .spectrum import laplacian
+from .geometry import face_normals_areas
 
 THRESHOLDS = (0.01, 0.025, 0.05, 0.1, 0.25)
 
 
-class HeatGeodesics:
-    """Heat-method geodesic distances on one mesh, factorised once.
+class Geodesics:
+    """Geodesic distances on one triangle mesh, factorised once.
 
-    V (n, 3), F (m, 3). ``t_factor`` scales the time step t = t_factor * h^2,
-    h the mean edge length.
+    V (n, 3), F (m, 3). Vertices of different connected components, and vertices
+    in no triangle, are at infinite distance from each other.
     """
 
-    def __init__(self, V, F, t_factor=1.0):
+    def __init__(self, V, F):
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
-        W, A = laplacian(self.V, self.F)
-        e = self.V[self.F[:, [1, 2, 0]]] - self.V[self.F]
-        h = np.linalg.norm(e, axis=2).mean()
-        t = t_factor * h * h
-        self._heat = splu(sp.csc_matrix(sp.diags(A) + t * W))
-        self._poisson = splu(sp.csc_matrix(W + 1e-8 * A.sum() / len(A) / (h * h) * sp.diags(A)))
-        self.area = float(A.sum())
-        self._G = gradient_operator(self.V, self.F)
-        areas = face_normals_areas(self.V, self.F)[1]
-        self._div = (self._G.T @ sp.diags(np.tile(areas, 3))).tocsr()
+        if self.F.ndim != 2 or self.F.shape[1] != 3 or len(self.F) == 0:
+            raise InputError("geodesic distances need a triangle mesh (the target has no triangles)")
+        self.area = float(face_normals_areas(self.V, self.F)[1].sum())
+        used = np.unique(self.F)
+        self._local = np.full(len(self.V), -1, dtype=np.int64)
+        self._local[used] = np.arange(len(used))
+        self._used = used
+        n = len(self.V)
+        edges = sp.coo_matrix(
+            (np.ones(2 * len(self.F)), (self.F[:, :2].ravel(), self.F[:, 1:].ravel())), (n, n)
+        )
+        self._component = connected_components(edges, directed=False)[1]
+        self._component[np.setdiff1d(np.arange(n), used)] = -1
+        self._solver = potpourri3d.MeshHeatMethodDistanceSolver(self.V[used], self._local[self.F])
 
     def distances(self, sources):
         """Distances (len(sources), n) from each source vertex to every vertex."""
         sources = np.asarray(sources, dtype=np.int64)
-        n, m = len(self.V), len(self.F)
-        rhs = np.zeros((n, len(sources)))
-        rhs[sources, np.arange(len(sources))] = 1.0
-        U = self._heat.solve(rhs)
-        grad = (self._G @ U).reshape(3, m, len(sources))
-        # unit vectors; rescale by the largest component first, since far from the
-        # source u is ~1e-170 and squaring its gradient would underflow to zero
-        big = np.abs(grad).max(axis=0)
-        X = grad / np.where(big > 0, big, 1.0)[None]
-        X /= np.maximum(np.linalg.norm(X, axis=0), 1e-300)[None]
-        # weak Poisson problem  W phi = int <X, grad psi_v>, with X pointing away from the source
-        b = self._div @ (-X).reshape(3 * m, len(sources))
-        phi = self._poisson.solve(b)
-        phi -= phi[sources, np.arange(len(sources))][None, :]
-        return np.maximum(phi, 0.0).T
+        out = np.full((len(sources), len(self.V)), np.inf)
+        for row, s in enumerate(sources):
+            if self._local[s] >= 0:
+                out[row, self._used] = self._solver.compute_distance(int(self._local[s]))
+                out[row, self._component != self._component[s]] = np.inf
+        out[np.arange(len(sources)), sources] = 0.0
+        return out
 
-    def pair_distances(self, src, dst, block=128):
-        """d(src[i], dst[i]) for arrays of vertex indices, solving each distinct source once."""
+    def pair_distances(self, src, dst):
+        """d(src[i], dst[i]) for arrays of vertex indices, from the side with fewer
+        distinct vertices (distances are symmetric), each of them solved once."""
         src = np.asarray(src, dtype=np.int64)
         dst = np.asarray(dst, dtype=np.int64)
+        if len(np.unique(dst)) < len(np.unique(src)):
+            src, dst = dst, src
         uniq, inv = np.unique(src, return_inverse=True)
         out = np.empty(len(src))
-        for start in range(0, len(uniq), block):
-            rows = self.distances(uniq[start : start + block])
-            sel = (inv >= start) & (inv < start + block)
+        for start in range(0, len(uniq), 256):
+            rows = self.distances(uniq[start : start + 256])
+            sel = (inv >= start) & (inv < start + 256)
             out[sel] = rows[inv[sel] - start, dst[sel]]
         return out
 
     def diameter(self, sweeps=3):
         """Approximate geodesic diameter by repeated farthest-point sweeps."""
-        s, best = 0, 0.0
+        s, best = int(self._used[0]), 0.0
         for _ in range(sweeps):
             d = self.distances([s])[0]
+            d[~np.isfinite(d)] = -1.0
             s = int(np.argmax(d))
             best = max(best, float(d[s]))
         return best
@@ -129,7 +131,7 @@ def geodesic_error(p2p, V_b, F_b, gt_a, gt_b, gt_b_sym=None, normalize="area", g
     gt_a, gt_b : (p,) 0-based vertex indices of corresponding points.
     gt_b_sym : optional (p,) mirrored ground truth on b, to detect symmetric flips.
     normalize : "area" (divide by sqrt(area of b)) or "diameter" (geodesic diameter).
-    geo : optional precomputed :class:`HeatGeodesics` of b.
+    geo : optional precomputed :class:`Geodesics` of b.
 
     Returns
     -------
@@ -148,11 +150,23 @@ def geodesic_error(p2p, V_b, F_b, gt_a, gt_b, gt_b_sym=None, normalize="area", g
         raise InputError(f"ground truth on b: index out of range for a mesh with {len(V_b)} vertices")
     if normalize not in ("area", "diameter", "none"):
         raise InputError(f"normalize must be 'area', 'diameter' or 'none', got {normalize!r}")
-    geo = geo or HeatGeodesics(V_b, F_b)
+    geo = geo or Geodesics(V_b, F_b)
     scale = {"area": np.sqrt(geo.area), "none": 1.0}.get(normalize) or geo.diameter()
-    # distances are symmetric: solve from the ground-truth points of b (few distinct sources)
-    err = geo.pair_distances(gt_b, p2p[gt_a]) / scale
+    err = _checked(geo.pair_distances(gt_b, p2p[gt_a]), gt_b, p2p[gt_a]) / scale
     err_sym = None
     if gt_b_sym is not None:
-        err_sym = geo.pair_distances(np.asarray(gt_b_sym, dtype=np.int64), p2p[gt_a]) / scale
+        gt_b_sym = np.asarray(gt_b_sym, dtype=np.int64)
+        err_sym = _checked(geo.pair_distances(gt_b_sym, p2p[gt_a]), gt_b_sym, p2p[gt_a]) / scale
     return Evaluation(errors=err, normalization=normalize, scale=float(scale), errors_sym=err_sym)
+
+
+def _checked(d, src, dst):
+    """``d``, or InputError naming a pair of target vertices with no path between them."""
+    bad = np.flatnonzero(~np.isfinite(d))
+    if len(bad):
+        i = bad[0]
+        raise InputError(
+            f"target: no surface path between vertices {src[i]} and {dst[i]} "
+            f"({len(bad)} ground-truth points; a vertex in no triangle?)"
+        )
+    return d
