@@ -25,10 +25,14 @@ class Geodesics:
     """Geodesic distances on one triangle mesh, factorised once.
 
     V (n, 3), F (m, 3). Vertices of different connected components, and vertices
-    in no triangle, are at infinite distance from each other.
+    in no triangle, are at infinite distance from each other. ``memo``: keep every
+    row of distances solved, and solve :meth:`pair_distances` from its first
+    argument always (the ground truth's side): the maps of many sources onto one
+    target then cost one solve per ground-truth point in all (a FAUST_r target:
+    5,000 rows, 200 MB).
     """
 
-    def __init__(self, V, F):
+    def __init__(self, V, F, memo=False):
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         if self.F.ndim != 2 or self.F.shape[1] != 3 or len(self.F) == 0:
@@ -38,6 +42,7 @@ class Geodesics:
         self._local = np.full(len(self.V), -1, dtype=np.int64)
         self._local[used] = np.arange(len(used))
         self._used = used
+        self._rows = {} if memo else None
         n = len(self.V)
         edges = sp.coo_matrix(
             (np.ones(2 * len(self.F)), (self.F[:, :2].ravel(), self.F[:, 1:].ravel())), (n, n)
@@ -58,12 +63,16 @@ class Geodesics:
         return out
 
     def pair_distances(self, src, dst):
-        """d(src[i], dst[i]) for arrays of vertex indices, from the side with fewer
-        distinct vertices (distances are symmetric), each of them solved once."""
+        """d(src[i], dst[i]) for arrays of vertex indices, solved from each distinct
+        ``src`` vertex once (the heat method is not exactly symmetric: a pair is
+        always measured from the same side)."""
         src = np.asarray(src, dtype=np.int64)
         dst = np.asarray(dst, dtype=np.int64)
-        if len(np.unique(dst)) < len(np.unique(src)):
-            src, dst = dst, src
+        if self._rows is not None:
+            new = [s for s in np.unique(src).tolist() if s not in self._rows]
+            for start in range(0, len(new), 256):
+                self._rows.update(zip(new[start : start + 256], self.distances(new[start : start + 256])))
+            return np.array([self._rows[s][d] for s, d in zip(src.tolist(), dst.tolist())])
         uniq, inv = np.unique(src, return_inverse=True)
         out = np.empty(len(src))
         for start in range(0, len(uniq), 256):
