@@ -161,7 +161,7 @@ def _resolve_options(preset, filters_file, k, samples, unflip, directions, lapla
                      contest_samples="auto"):  # fmt: skip
     """The MatchOptions of the shared options; the schedule is read and checked here."""
     import sfop
-    from sfop.pipeline import MatchOptions
+    from sfop.options import MatchOptions
 
     if preset and filters_file:
         raise click.UsageError("give either --preset or --filters, not both")
@@ -169,7 +169,7 @@ def _resolve_options(preset, filters_file, k, samples, unflip, directions, lapla
     return MatchOptions(filters=schedule, k=k, samples=_count_option(samples, "--samples"),
                         contest_samples=_count_option(contest_samples, "--contest-samples"),
                         laplacian=laplacian, unflip=unflip,
-                        init={"directions": directions} if directions else None)  # fmt: skip
+                        directions=directions)  # fmt: skip
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})

@@ -14,12 +14,15 @@ from .errors import FilterBankError, InputError, MeshError, SpectrumError
 from .evaluate import geodesic_error
 from .filters import Schedule, get_schedule, load_preset, load_schedule, preset_names
 from .io import read_ground_truth, read_map, read_mesh, read_point_cloud, write_map
-from .pipeline import MatchResult, match
+from .options import MatchOptions
+from .pipeline import match
+from .result import MatchResult
 from .shape import Shape, prepare
 
 __all__ = [
     "FilterBankError",
     "InputError",
+    "MatchOptions",
     "MatchResult",
     "MeshError",
     "Schedule",

@@ -8,7 +8,7 @@ against a list of meshes. Each pair's map is written atomically to
 resumes where it stopped. Every finished pair appends one JSON line to
 ``OUT/summary.jsonl``: pair, source, target, status, seconds, output, and
 ``error`` (the message) for a failed pair; for a matched one ``unsure`` (the
-reasons the map may be wrong, see :func:`sfop.pipeline.doubts`; empty when none),
+reasons the map may be wrong, see :meth:`sfop.contest.Ranking.doubts`; empty when none),
 the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
 ``geodesic_error`` (x100) when ground truth is given.
 """
@@ -156,7 +156,7 @@ def _run_pair(pair):
     base = {"pair": pair.name, "source": pair.source, "target": pair.target}
     try:
         source, target = _prepared([pair.source, pair.target])
-        res = match(source, target, **_WORKER["options"].kwargs())
+        res = match(source, target, options=_WORKER["options"])
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
         rec = dict(base, status="ok", seconds=round(time.perf_counter() - t, 3), output=out)
         if res.winner is not None:
@@ -209,7 +209,7 @@ def run_batch(pairs, out_dir, options=None, cache_dir=None, jobs=1, one_based=Fa
               progress=None, gt_dir=None, force=False, scheduler=None):  # fmt: skip
     """Match every pair whose output is missing (every pair with ``force``).
 
-    ``options``: a :class:`sfop.pipeline.MatchOptions` (schedule, k, samples,
+    ``options``: a :class:`sfop.options.MatchOptions` (schedule, k, samples,
     Laplacian, flip correction, init overrides), the same for every pair.
 
     ``gt_dir``: folder of ``STEM.vts`` ground-truth files (FAUST/TOSCA layout,
@@ -221,14 +221,11 @@ def run_batch(pairs, out_dir, options=None, cache_dir=None, jobs=1, one_based=Fa
     Returns ``(records, skipped)``: the summary records of this run, and how
     many pairs were skipped because their map exists.
     """
-    from .filters import get_schedule
-    from .init import InitSettings
-    from .pipeline import MatchOptions, spectral_sizes
+    from .options import MatchOptions
+    from .pipeline import spectral_sizes
 
     options = options or MatchOptions()
-    schedule = get_schedule(options.filters)
-    options = dataclasses.replace(options, filters=schedule)
-    sizes = spectral_sizes(schedule, InitSettings.from_blocks(schedule.init, options.init))
+    sizes = spectral_sizes(options.filters, options.init_settings)
     check_names(pairs)
     os.makedirs(out_dir, exist_ok=True)
     todo = [p for p in pairs if force or not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]

@@ -11,7 +11,6 @@ target, factorised once; only the sources that the ground truth needs are solved
 import dataclasses
 
 import numpy as np
-import potpourri3d
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
@@ -33,6 +32,8 @@ class Geodesics:
     """
 
     def __init__(self, V, F, memo=False):
+        import potpourri3d  # here: importing it takes a third of a second, and only evaluation needs it
+
         self.V = np.asarray(V, dtype=np.float64)
         self.F = np.asarray(F, dtype=np.int64)
         if self.F.ndim != 2 or self.F.shape[1] != 3 or len(self.F) == 0:

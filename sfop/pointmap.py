@@ -8,6 +8,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 KDTREE_MAX_DIM = 16
+NN_METHODS = ("auto", "kdtree", "blas")  # the nearest-neighbour searches (see nearest_neighbors)
 _BLOCK_ELEMENTS = 1 << 21  # entries of one distance block (8 MiB in float32): 5,000 x 5,000 at
 #                           201 dimensions, one thread, 92 ms in one block against 78 ms in
 #                           blocks of 419 rows (the same indices; 2,000 x 2,000: 13.3 -> 12.4 ms)

@@ -287,7 +287,8 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
                               dense=samples is None, masks=masks)  # fmt: skip
         else:
-            keep = Checkpoint() if trial_samples is coarse else None
+            # trials on the coarse part of the refinement go on from there if kept
+            keep = Checkpoint() if _same_samples(trial_samples, coarse) else None
             q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=trial_samples,
                               dense=False, checkpoint=keep, masks=masks)  # fmt: skip
         q = q_run if cell is None else q_run[cell]
@@ -319,6 +320,13 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         log.info("mirrored part on %.1f%% of the source's area; corrected with the symmetry "
                  "of %s: %.1f%% left", 100 * base, out.corrected_with, 100 * best_share)  # fmt: skip
     return out
+
+
+def _same_samples(s, t):
+    """Two (idx_a, idx_b) sample pairs (or None) are the same samples."""
+    if s is None or t is None:
+        return s is t
+    return all(np.array_equal(x, y) for x, y in zip(s, t))
 
 
 def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None, coarse=None,

@@ -47,15 +47,12 @@ def test_example_pair_accuracy(example_paths, example_gt):
     t = res.timings
     assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
     assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
-    # the contest: the two best candidates refined a -> b; the winner has the best score,
-    # or, within UNSURE_MARGIN of it with the same orientation, the shortest image edges
-    from sfop.constants import UNSURE_MARGIN
+    # the contest: the two best candidates refined a -> b; the winner is the Ranking's
+    from sfop.contest import Ranking
 
     assert [h.direction for h in res.hypotheses] == ["a->b", "a->b"]
-    top = min(res.hypotheses, key=lambda h: h.score)
-    limit = top.quality.value + UNSURE_MARGIN
-    close = [h for h in res.hypotheses if h.flipped == top.flipped and h.quality.value <= limit]
-    best = min(close, key=lambda h: h.stretch)
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    best = Ranking(res.hypotheses, A.spectrum, B.spectrum).winner
     assert res.hypotheses[res.chosen] is best
     assert np.array_equal(best.p2p, res.p2p) and best.C0 is res.fmap_init
 
@@ -158,16 +155,17 @@ def torn(mesh_a):
 
 @pytest.mark.parametrize("directions", ["both", "auto", "forward"])
 def test_the_smoother_direction_wins(torn, monkeypatch, directions):
-    from sfop import pipeline
+    from sfop import contest
     from sfop.score import map_score
 
     A, B, truth, truth_ba, bad = torn
     q_bad, q_truth = map_score(A.spectrum, B.spectrum, bad), map_score(A.spectrum, B.spectrum, truth)
-    assert q_bad.dirichlet > pipeline.SUSPECT_DIRICHLET or q_bad.coverage > pipeline.SUSPECT_COVERAGE
-    assert q_truth.dirichlet < pipeline.SUSPECT_DIRICHLET and q_truth.coverage < pipeline.SUSPECT_COVERAGE
+    limits = contest.ContestSettings()
+    assert q_bad.dirichlet > limits.suspect_dirichlet or q_bad.coverage > limits.suspect_coverage
+    assert q_truth.dirichlet < limits.suspect_dirichlet and q_truth.coverage < limits.suspect_coverage
     calls = []
 
-    def fake_refine(X, Y, p2p, run, samples=None, flips=True, **kw):
+    def fake_refine(X, Y, p2p, run, res=None, flips=True, **kw):
         # the refinement of the a -> b hypothesis "lands" on the torn map; the b -> a
         # hypothesis (turned into a start a -> b) is returned as it starts
         assert X is A and Y is B
@@ -175,11 +173,11 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         q = bad if len(calls) == 1 else p2p
         return q, fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
 
-    monkeypatch.setattr(pipeline, "_refine_map", fake_refine)
+    monkeypatch.setattr(contest, "refine_map", fake_refine)
     ranks = []
-    real_rank = pipeline.rank_initial_maps
+    real_rank = contest.rank_initial_maps
     monkeypatch.setattr(
-        pipeline,
+        contest,
         "rank_initial_maps",
         lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k),
     )
@@ -209,31 +207,31 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     assert err(sfop.match(A, B).p2p) < 0.04
 
 
-def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_gt, monkeypatch):
+def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_gt):
     # the hypotheses refined on 400 samples per shape, then again at full resolution,
     # best first, until one is not suspect: as accurate as the contest at full
     # resolution; the winner is one of those refined again and its map is returned;
     # its start, given back as p2p_init, reruns that refinement exactly
-    from sfop import pipeline
+    from sfop.contest import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     Vb, Fb = B.spectrum.vertices, B.spectrum.faces
     full = sfop.match(A, B, contest_samples=0)
-    monkeypatch.setattr(pipeline, "SAME_SHARE", -1.0)  # no candidate merged: two hypotheses
-    cheap = sfop.match(A, B, contest_samples=400)
-    assert [h.samples for h in full.hypotheses] == [0, 0] and not full.merged and not cheap.merged
-    assert sorted(h.samples for h in cheap.hypotheses) == [0, 400]  # the best was not suspect
+    never_merge = ContestSettings(same_share=-1.0)  # no candidate merged: two hypotheses
+    cheap = sfop.match(A, B, contest_samples=400, contest=never_merge)
+    assert [h.n_samples for h in full.hypotheses] == [0, 0] and not full.merged and not cheap.merged
+    assert sorted(h.n_samples for h in cheap.hypotheses) == [0, 400]  # the best was not suspect
     gt = (np.arange(len(example_gt)), example_gt)
     e_full = geodesic_error(full.p2p, Vb, Fb, *gt).mean
     e_cheap = geodesic_error(cheap.p2p, Vb, Fb, *gt).mean
     assert e_cheap < max(1.2 * e_full, e_full + 0.005)
     best = cheap.winner
-    assert best is cheap.hypotheses[cheap.chosen] and best.samples == 0
+    assert best is cheap.hypotheses[cheap.chosen] and best.n_samples == 0
     assert np.array_equal(best.p2p, cheap.p2p) and best.start.shape == cheap.p2p.shape
     assert all(h.p2p.shape == (A.spectrum.n_vertices,) for h in cheap.hypotheses)
     report = cheap.report()["hypotheses"]
     assert [h["chosen"] for h in report].count(True) == 1 and {h["samples"] for h in report} == {0, 400}
-    again = sfop.match(A, B, p2p_init=cheap.p2p_init, contest_samples=400)  # coarse to fine as well
+    again = sfop.match(A, B, p2p_init=cheap.p2p_init, contest_samples=400, contest=never_merge)
     assert np.array_equal(again.p2p, cheap.p2p)
 
 
@@ -241,61 +239,61 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     # every map scored as torn: each hypothesis is refined again at full resolution,
     # coarse to fine (on the contest's samples below the largest size), then, the
     # best still torn, densely throughout
-    from sfop import pipeline
+    from sfop import contest
+    from sfop.contest import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    monkeypatch.setattr(pipeline, "SUSPECT_DIRICHLET", 0.0)
-    monkeypatch.setattr(pipeline, "SAME_SHARE", -1.0)  # no candidate merged
-    calls, real = [], pipeline.refine
+    torn_and_apart = ContestSettings(suspect_dirichlet=0.0, same_share=-1.0)  # no candidate merged
+    calls, real = [], contest.refine
 
     def spy(*args, samples=None, coarse=None, resume=None, stop_after=None, **kw):
         kind = "sampled" if samples is not None else "coarse" if coarse is not None else "dense"
         calls.append(kind + (" resumed" if resume is not None else "") + (" stage 1" if stop_after else ""))
         return real(*args, samples=samples, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
 
-    monkeypatch.setattr(pipeline, "refine", spy)
-    res = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    monkeypatch.setattr(contest, "refine", spy)
+    res = sfop.match(A, B, contest_samples=400, directions="forward", contest=torn_and_apart)
     # each candidate's first stage, then the rest of its contest refinement from there;
     # coarse to fine goes on from the contest's refinement on the same samples
     warm = ["sampled stage 1", "sampled resumed"]
     assert calls == warm + warm + ["coarse resumed", "coarse resumed", "dense", "dense"]
-    assert [h.samples for h in res.hypotheses] == [0, 0]
+    assert [h.n_samples for h in res.hypotheses] == [0, 0]
     assert any("torn or folded" in u for u in res.unsure)
 
 
-def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_gt, monkeypatch):
+def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_gt):
     # the example pair's two candidates are the same map after the schedule's first stage
     # on the contest's samples: only the first goes on; the other is reported as merged.
     # The first's first stage is the one it had with both refined, and the map is as
     # accurate as with both
     from scipy.spatial import cKDTree
 
-    from sfop import pipeline
-    from sfop.constants import SAME_SHARE, UNSURE_APART
+    from sfop.contest import ContestSettings, Merged
 
+    limits = ContestSettings()
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     Va, Vb, Fb = A.spectrum.vertices, B.spectrum.vertices, B.spectrum.faces
-    one = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
-    monkeypatch.setattr(pipeline, "SAME_SHARE", -1.0)
-    both = sfop.match(A, B, contest_samples=400, init={"directions": "forward"})
+    one = sfop.match(A, B, contest_samples=400, directions="forward")
+    never_merge = ContestSettings(same_share=-1.0)
+    both = sfop.match(A, B, contest_samples=400, directions="forward", contest=never_merge)
     assert len(both.hypotheses) == 2 and not both.merged
     h0, h1 = both.hypotheses
     assert len(one.hypotheses) == 1
-    assert one.merged == [pipeline.Merged(h1.direction, h1.k0, h1.orientation, 0)]
+    assert one.merged == [Merged(h1.direction, h1.k0, h1.orientation, 0)]
     assert one.report()["merged"] == [{"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation,
                                        "same_as": 0}]  # fmt: skip
     # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
     ia = h0.warm.samples[0]
     area = np.bincount(cKDTree(Va[ia]).query(Va)[1], weights=A.spectrum.mass, minlength=len(ia))
-    assert area[np.linalg.norm(Vb[h0.warm.cur] - Vb[h1.warm.cur], axis=1) > UNSURE_APART].sum() <= SAME_SHARE
+    apart = np.linalg.norm(Vb[h0.warm.cur] - Vb[h1.warm.cur], axis=1) > limits.apart
+    assert area[apart].sum() <= limits.same_share
     assert h0.warm.step == len(sfop.get_schedule("default").stages[0].sizes)
     assert np.array_equal(one.hypotheses[0].warm.cur, h0.warm.cur)
     gt = (np.arange(len(example_gt)), example_gt)
     e_one, e_both = (geodesic_error(r.p2p, Vb, Fb, *gt).mean for r in (one, both))
     assert e_one < max(1.1 * e_both, e_both + 0.003)
     # a contest at the run's resolution merges nothing
-    monkeypatch.setattr(pipeline, "SAME_SHARE", SAME_SHARE)
-    assert not sfop.match(A, B, contest_samples=0, init={"directions": "forward"}).merged
+    assert not sfop.match(A, B, contest_samples=0, directions="forward").merged
 
 
 def test_contest_and_refinement_both_on_samples(example_paths, example_gt):
@@ -441,7 +439,7 @@ def test_contest_on_samples_matches_a_shuffled_copy_back(mesh_a):
 
 def test_contest_sample_counts():
     from sfop.constants import CONTEST_SAMPLES
-    from sfop.pipeline import _contest_count
+    from sfop.options import contest_count as _contest_count
 
     n = CONTEST_SAMPLES
     assert _contest_count("auto", (5000, 5000)) == n  # 6x fewer vertex pairs

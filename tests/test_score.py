@@ -89,7 +89,7 @@ def test_a_map_scores_the_same_on_a_coarse_and_a_fine_target(pair, example_paths
 
 
 def _hypothesis(p2p, dirichlet, coverage, flipped=False, direction="a->b"):
-    from sfop.pipeline import Hypothesis
+    from sfop.contest import Hypothesis
     from sfop.score import MapScore
 
     return Hypothesis(direction=direction, k0=20, orientation=1.0, flipped=flipped,
@@ -98,10 +98,14 @@ def _hypothesis(p2p, dirichlet, coverage, flipped=False, direction="a->b"):
 
 
 def test_doubts_say_when_two_different_maps_score_alike(pair):
-    from sfop.pipeline import doubts
+    from sfop.contest import Ranking
 
     A, B, truth = pair
     sa, sb = A.spectrum, B.spectrum
+
+    def doubts(hypotheses, sa, sb):
+        return Ranking(hypotheses, sa, sb).doubts()
+
     Va = sa.vertices
     other = truth.copy()
     half = Va[:, 0] > 0
@@ -124,7 +128,7 @@ def test_match_reports_its_hypotheses_as_json(example_paths, tmp_path):
 
     from click.testing import CliRunner
 
-    from cli.main import main
+    from sfop_cli.main import main
 
     out = tmp_path / "map.txt"
     r = CliRunner().invoke(main, ["match", *example_paths, "-o", str(out), "-p", "fast", "--json"])

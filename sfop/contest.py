@@ -1,0 +1,441 @@
+"""Step 4c: the hypothesis contest. Several refined maps compete; one rule picks.
+
+A :class:`Hypothesis` is one candidate initial map (:func:`sfop.init.rank_initial_maps`)
+refined with the schedule and scored (:mod:`sfop.score`). :class:`Ranking` holds
+every decision taken over a list of them, by one rule with the thresholds of
+:class:`ContestSettings`: the winner, whether two are alike in score, whether they
+are different maps, whether one is suspect, and the doubts reported to the user.
+
+The refinements run at one of two resolutions (:class:`Resolution`): the match's
+own (every vertex, or its samples), or the contest's fewer samples, where every
+hypothesis is refined first when a :class:`Run` has them; the best (and its close
+rivals) are then refined again at the match's resolution (:func:`settle`).
+"""
+
+import dataclasses
+import enum
+import logging
+
+import numpy as np
+
+from .constants import (
+    SAME_SHARE,
+    SUSPECT_COVERAGE,
+    SUSPECT_DIRICHLET,
+    UNSURE_APART,
+    UNSURE_MARGIN,
+    UNSURE_SHARE,
+)
+from .init import fmap_operators, orientation_ratio, point_map, rank_initial_maps
+from .pointmap import nearest_neighbors
+from .refine import Checkpoint, refine
+from .score import MapScore, map_score
+from .symmetry import flip_region, map_stretch, orientation_field, unflip
+
+log = logging.getLogger("sfop")
+
+
+@dataclasses.dataclass(frozen=True)
+class ContestSettings:
+    """The thresholds of every decision of the contest (defaults: :mod:`sfop.constants`).
+
+    margin : two hypotheses whose :attr:`sfop.score.MapScore.value` differ by at most
+        this are alike in score; among those the shortest image edges win.
+    apart : a distance on b (sqrt-area units) beyond which two maps of a point differ.
+    share : two maps apart on more than this share of a's area are different maps.
+    same_share : two contest candidates apart on at most this share after the
+        schedule's first stage are one map (only the first goes on).
+    suspect_dirichlet, suspect_coverage : a map above either score looks torn or
+        folded (:meth:`Ranking.suspect`).
+    """
+
+    margin: float = UNSURE_MARGIN
+    apart: float = UNSURE_APART
+    share: float = UNSURE_SHARE
+    same_share: float = SAME_SHARE
+    suspect_dirichlet: float = SUSPECT_DIRICHLET
+    suspect_coverage: float = SUSPECT_COVERAGE
+
+    def suspect(self, h):
+        """Hypothesis h is flipped, torn or does not cover b: worth matching in the other
+        direction too, and worth a doubt."""
+        q = h.quality
+        return h.flipped or q.dirichlet > self.suspect_dirichlet or q.coverage > self.suspect_coverage
+
+
+@dataclasses.dataclass
+class Hypothesis:
+    """One refined candidate of the contest, and its scores.
+
+    direction : "a->b", or "b->a" (a b -> a candidate started a -> b from its
+        transposed functional map). k0, orientation : the candidate's settings.
+    flipped : the final map reverses orientation: its functional map does
+        (:func:`sfop.init.orientation_ratio` > 1/2) and so does the point map on more
+        than half of a's area (``mirrored``, :func:`sfop.symmetry.orientation_field`).
+    quality : :class:`sfop.score.MapScore` of the final map (its ``value``: lower is better).
+    stretch : :func:`sfop.symmetry.map_stretch` of the final map: the tie-breaker
+        between hypotheses alike in score (:attr:`Ranking.winner`).
+    p2p, C : the final map (working mesh of a) and its functional map.
+    C0 : the initial functional map (a -> b convention). start : the point map the
+        refinement started from (dense, or on the samples it was refined on).
+    C_start : the functional map ``start`` was read from (a -> b convention).
+    n_samples : the samples per shape it was refined on (0: every vertex).
+    mirrored : share of a's area on which the final map reverses orientation.
+    checkpoint : refined on the contest's samples of a coarse-to-fine run, the
+        :class:`sfop.refine.Checkpoint` its refinement at the run's resolution resumes from.
+    warm : there, its refinement's :class:`sfop.refine.Checkpoint` after the schedule's
+        first stage (what candidates are compared by, :func:`same_map_test`).
+    """
+
+    direction: str
+    k0: int
+    orientation: float
+    flipped: bool
+    quality: MapScore
+    stretch: float
+    p2p: np.ndarray
+    C: np.ndarray
+    C0: np.ndarray
+    start: np.ndarray
+    C_start: np.ndarray = None
+    n_samples: int = 0
+    mirrored: float = 0.0
+    checkpoint: object = None
+    warm: object = None
+
+
+@dataclasses.dataclass
+class Merged:
+    """A candidate of the contest not refined beyond the schedule's first stage: its map
+    was then the same as hypothesis ``same_as``'s (an index in ``MatchResult.hypotheses``)."""
+
+    direction: str
+    k0: int
+    orientation: float
+    same_as: int
+
+
+class Ranking:
+    """Every decision over one list of hypotheses of a pair, by one rule.
+
+    The order (:meth:`key`): orientation kept first, then the lowest score value.
+    The winner is the first in that order, except that among the hypotheses of its
+    orientation alike in score (within ``settings.margin``), where the scores cannot
+    tell them apart, the one with the shortest image edges (``stretch``) wins: the
+    stretch depends on the two meshings, but all hypotheses of a pair share them,
+    and a collapsed map never ties (its coverage defect is far above).
+    """
+
+    def __init__(self, hypotheses, spec_a, spec_b, settings=None):
+        self.hypotheses = list(hypotheses)
+        self.spec_a, self.spec_b = spec_a, spec_b
+        self.settings = settings or ContestSettings()
+
+    @staticmethod
+    def key(h):
+        """Sort key: orientation kept first, then the lowest score value."""
+        return (h.flipped, h.quality.value)
+
+    def suspect(self, h):
+        """:meth:`ContestSettings.suspect`."""
+        return self.settings.suspect(h)
+
+    def within(self, h, g):
+        """The two score values differ by at most the margin."""
+        return abs(h.quality.value - g.quality.value) <= self.settings.margin
+
+    def alike(self, h, g):
+        """The same orientation and scores within the margin."""
+        return h.flipped == g.flipped and self.within(h, g)
+
+    def apart_share(self, h, g):
+        """Share of a's area that h and g send more than ``settings.apart`` apart on b."""
+        return apart_area(h.p2p, g.p2p, self.spec_a.mass, self.spec_b.vertices, self.settings.apart)
+
+    def different(self, h, g):
+        """h and g are different maps: apart on more than ``settings.share`` of a."""
+        return self.apart_share(h, g) > self.settings.share
+
+    @property
+    def winner(self):
+        """The winning :class:`Hypothesis` (see the class docstring)."""
+        best = min(self.hypotheses, key=self.key)  # the first of equal keys
+        return min((h for h in self.hypotheses if self.alike(h, best)), key=lambda h: h.stretch)
+
+    @property
+    def winner_index(self):
+        w = self.winner
+        return next(i for i, h in enumerate(self.hypotheses) if h is w)
+
+    def rivals(self, of):
+        """Indices of the other hypotheses alike in score to ``of`` that are different maps."""
+        return [i for i, h in enumerate(self.hypotheses)
+                if h is not of and self.alike(h, of) and self.different(h, of)]  # fmt: skip
+
+    def doubts(self, winner=None):
+        """Why the winner (``winner``, or :attr:`winner`) may be wrong: sentences, [] when none.
+
+        - every hypothesis reverses orientation;
+        - the winner is :meth:`suspect` (torn, or not covering b);
+        - an orientation-preserving hypothesis scores within the margin of it and is a
+          different map (:meth:`different`): two maps the scores cannot tell apart.
+        """
+        if not self.hypotheses:
+            return []
+        best = winner or self.winner
+        q, s = best.quality, self.settings
+        out = []
+        if best.flipped:
+            out.append("every hypothesis reverses orientation (a mirrored map?)")
+        elif self.suspect(best):
+            out.append(
+                f"the best map looks torn or folded: Dirichlet ratio {q.dirichlet:.3f} "
+                f"(limit {s.suspect_dirichlet}), coverage defect {q.coverage:.3f} "
+                f"(limit {s.suspect_coverage})"
+            )
+        for h in sorted((h for h in self.hypotheses if h is not best), key=self.key):
+            if h.flipped or not self.within(h, best):
+                continue
+            apart = self.apart_share(h, best)
+            if apart > s.share:
+                out.append(
+                    f"two different maps score alike: {h.direction} k0={h.k0} scores "
+                    f"{h.quality.value:.3f} against the winner's {q.value:.3f} and differs from "
+                    f"it on {100 * apart:.0f}% of the source's area"
+                )
+                break
+        return out
+
+
+def apart_area(p, q, area, Vb, apart):
+    """The area (``area``: per entry of the maps p and q) that p and q send more than
+    ``apart`` apart on b (vertices ``Vb``)."""
+    return float(area[np.linalg.norm(Vb[p] - Vb[q], axis=1) > apart].sum())
+
+
+class Resolution(enum.Enum):
+    """Where a refinement of a :class:`Run` runs."""
+
+    MATCH = "match"  # the match's resolution: every vertex, or the match's samples
+    CONTEST = "contest"  # the contest's fewer samples (the coarse part of coarse to fine)
+
+
+@dataclasses.dataclass
+class Run:
+    """What every refinement of one :func:`sfop.match` call shares.
+
+    samples : the match's (idx_a, idx_b) samples, None to refine at every vertex.
+    contest_samples : the contest's fewer samples, None when the contest runs at the
+        match's resolution.
+    coarse_to_fine : refinements at the match's resolution run their steps below the
+        schedule's largest size on the contest's samples (when there are any).
+    masks : the steps' SFOP masks, shared by every refinement (see :func:`sfop.refine.refine`).
+    merged : the contest's :class:`Merged` candidates.
+    """
+
+    schedule: object
+    nn_method: str
+    unflip: bool
+    timings: object
+    settings: ContestSettings
+    samples: tuple = None
+    contest_samples: tuple = None
+    coarse_to_fine: bool = True
+    masks: dict = dataclasses.field(default_factory=dict)
+    merged: list = dataclasses.field(default_factory=list)
+
+    def level(self, res):
+        """``res``, or MATCH where the contest has no samples of its own."""
+        return res if self.contest_samples is not None else Resolution.MATCH
+
+    def samples_at(self, res):
+        """The (idx_a, idx_b) samples of a resolution (None: every vertex)."""
+        return self.contest_samples if self.level(res) is Resolution.CONTEST else self.samples
+
+    @property
+    def coarse(self):
+        """The coarse part of a refinement at the match's resolution (None: none)."""
+        return self.contest_samples if self.coarse_to_fine else None
+
+
+def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=None, resume=None):
+    """Refine ``p2p`` with the run's schedule at resolution ``res``, then, with ``flips``,
+    correct partial flips (:func:`sfop.symmetry.unflip`): (dense p2p, C).
+    ``checkpoint``, ``resume``: as in :func:`sfop.refine.refine`."""
+    res = run.level(res)
+    samples = run.samples_at(res)
+    coarse = run.coarse if res is Resolution.MATCH else None
+    with run.timings.stage("refine"):
+        p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
+                        samples=samples, coarse=coarse, checkpoint=checkpoint, resume=resume,
+                        masks=run.masks)  # fmt: skip
+    if run.unflip and flips:
+        # at every vertex, the flip candidates are refined and measured on the contest's
+        # samples; only the kept one at every vertex
+        trials = run.contest_samples if samples is None else None
+        with run.timings.stage("unflip"):
+            p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples,
+                            coarse=coarse, trial_samples=trials, masks=run.masks)  # fmt: skip
+    return p2p, C
+
+
+def contest(sa, sb, init, run):
+    """Refine the best-ranked initial maps of one or both directions; return the hypotheses.
+
+    The ``init.refined`` best candidates of :func:`sfop.init.rank_initial_maps` for
+    a -> b and, depending on ``init.directions``, for b -> a (each turned into a map
+    a -> b through its transposed functional map) are each refined a -> b at the
+    contest's resolution. "both" always matches in the two directions, "forward"
+    never in the reverse one, "auto" (default) only when the best a -> b map is
+    :meth:`Ranking.suspect`. A map that sends a part of a to the wrong place tears it
+    from its neighbours (more Dirichlet energy), and one that folds a onto part of b
+    leaves the rest of b uncovered: the :class:`Ranking` picks among them.
+
+    On the contest's samples of a coarse-to-fine run, each candidate runs the
+    schedule's first stage first; one whose map is then the same as an earlier
+    hypothesis's (:func:`same_map_test`) stops there and is recorded in
+    ``run.merged``: the contest would refine one map twice.
+    """
+    Qa, Qb = orientation_operators(sa, sb, init)
+    hypotheses = []
+    same_map = same_map_test(sa, sb, run)
+    on = run.samples_at(Resolution.CONTEST)
+    for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
+        if reverse:
+            best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
+            if init.directions == "forward" or (init.directions == "auto" and not run.settings.suspect(best)):
+                break
+        with run.timings.stage("init"):
+            ranked = rank_initial_maps(X, Y, init.candidates, init.descriptor_step, init.weights,
+                                       nn_method=run.nn_method)  # fmt: skip
+        for r in ranked[: init.refined]:
+            # a b -> a hypothesis starts a -> b from its transposed functional map
+            # (for a near-isometry, the inverse map's)
+            with run.timings.stage("init"):
+                C_start = r.C.T if reverse else r.C
+                start = point_map(C_start, sa, sb, on, run.nn_method)
+            fields = {"direction": "b->a" if reverse else "a->b", "k0": r.k0, "orientation": r.orientation}
+            warm = None
+            if same_map is not None:
+                # the schedule's first stage, then on only for a map not yet in the contest
+                warm = Checkpoint()
+                with run.timings.stage("refine"):
+                    refine(start, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
+                           samples=on, checkpoint=warm, masks=run.masks, stop_after=1)  # fmt: skip
+                twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
+                if twin is not None:
+                    run.merged.append(Merged(**fields, same_as=twin))
+                    log.info("candidate %s k0=%d orientation=%g: the same map as hypothesis %d after "
+                             "the first stage", fields["direction"], r.k0, r.orientation, twin)  # fmt: skip
+                    continue
+            h = hypothesis(sa, sb, start, run, Resolution.CONTEST, Qa, Qb, resume=warm, warm=warm,
+                           C0=r.C0.T if reverse else r.C0, C_start=C_start, **fields)  # fmt: skip
+            hypotheses.append(h)
+    return hypotheses
+
+
+def same_map_test(sa, sb, run):
+    """For a contest on its own samples, with a schedule whose first stage stays below
+    its largest size (the part coarse to fine runs on those samples): a test of
+    whether two maps of the contest's samples of a are the same map, apart
+    (``settings.apart``) on at most ``settings.same_share`` of a's area (each sample
+    standing for the area nearest to it); else None."""
+    stages, k = run.schedule.stages, min(sa.spectrum.k, sb.spectrum.k)
+    if run.coarse is None or len(stages) < 2:
+        return None
+    if max(min(sz, k) for sz in stages[0].sizes) >= min(run.schedule.k_max, k):
+        return None
+    Va, Vb = sa.spectrum.vertices, sb.spectrum.vertices
+    cells = nearest_neighbors(Va, Va[run.contest_samples[0]], "kdtree")
+    area = np.bincount(cells, weights=sa.spectrum.mass, minlength=len(run.contest_samples[0]))
+    s = run.settings
+
+    def same(p, q):
+        return apart_area(p, q, area, Vb, s.apart) <= s.same_share
+
+    return same
+
+
+def orientation_operators(sa, sb, init):
+    """(Qa, Qb): the orientation operators that tell a flipped hypothesis (memoised per shape)."""
+    kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
+    return fmap_operators(sa, kq, init.descriptor_step).Q, fmap_operators(sb, kq, init.descriptor_step).Q
+
+
+def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
+    """Refine ``start`` at resolution ``res`` (:func:`refine_map`) and score it: a :class:`Hypothesis`.
+
+    Partial flips are corrected at the match's resolution only (on the contest's
+    samples a correction that would take densely often does not). On the contest's
+    samples of a coarse-to-fine run, the refinement's :class:`sfop.refine.Checkpoint`
+    is kept; ``resume``: one to go on from (at the match's resolution, or on the
+    contest's samples after the first stage).
+    """
+    res = run.level(res)
+    keep = Checkpoint() if run.coarse is not None and res is Resolution.CONTEST else None
+    p2p, C = refine_map(sa, sb, start, run, res, flips=res is Resolution.MATCH, checkpoint=keep,
+                        resume=resume)  # fmt: skip
+    # reversed by its functional map and on most of a's area: a map right but for a
+    # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
+    mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
+    samples = run.samples_at(res)
+    h = Hypothesis(flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5, mirrored=mirrored,
+                   quality=map_score(sa.spectrum, sb.spectrum, p2p),
+                   stretch=map_stretch(sa.spectrum, sb.spectrum, p2p), p2p=p2p, C=C, start=start,
+                   n_samples=0 if samples is None else len(samples[0]),
+                   checkpoint=keep if keep is not None and keep.C is not None else None,
+                   **fields)  # fmt: skip
+    log.info("hypothesis %s k0=%d orientation=%g%s: %s, Dirichlet ratio %.3f, coverage defect "
+             "%.3f", h.direction, h.k0, h.orientation,
+             f" on {h.n_samples} samples" if h.n_samples and res is Resolution.CONTEST else "",
+             "flipped" if h.flipped else "orientation kept", h.quality.dirichlet,
+             h.quality.coverage)  # fmt: skip
+    return h
+
+
+def settle(sa, sb, hypotheses, run, init):
+    """After a contest on its own samples: refine its hypotheses again at the match's
+    resolution, the contest's winner and its :meth:`Ranking.rivals` first, then the
+    others best first, until the best of those refined again is not suspect.
+    Returns the list with those replaced and the index of the winner among them."""
+    Qa, Qb = orientation_operators(sa, sb, init)
+    out, done = list(hypotheses), []
+    ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
+    # the contest's winner and its rivals first: the tie between them is broken at full resolution
+    i_first = ranking.winner_index
+    close = ranking.rivals(hypotheses[i_first])
+    rest = sorted((i for i in range(len(hypotheses)) if i != i_first and i not in close),
+                  key=lambda i: Ranking.key(hypotheses[i]))  # fmt: skip
+    order = [i_first] + close + rest
+    best = _refine_again(sa, sb, out, done, order, len(close), run, Qa, Qb)
+    if run.settings.suspect(best) and run.coarse is not None:
+        # coarse to fine is trusted with maps that look right; a torn or flipped best
+        # is refined again at full resolution throughout (FAUST_r 080 -> 094: 16.1
+        # coarse to fine, 1.70 dense, from the same start)
+        dense = dataclasses.replace(run, coarse_to_fine=False)
+        best = _refine_again(sa, sb, out, done, order, len(close), dense, Qa, Qb)
+    return out, next(j for j in done if out[j] is best)
+
+
+def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
+    """Refine ``out[i]`` again at the match's resolution for i in ``order`` (the first
+    ``n_first + 1`` in any case), until the best of ``done`` is not suspect; ``out``
+    and ``done`` (indices refined again) are updated in place. Returns the best of ``done``."""
+    for n, i in enumerate(order):
+        h = out[i]
+        if i in done:  # refined again before (coarse to fine): the same start at this resolution
+            start = h.start
+        else:
+            with run.timings.stage("init"):
+                start = point_map(h.C_start, sa, sb, run.samples, run.nn_method)
+        fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start", "warm")}
+        # coarse to fine goes on from the contest's refinement on the same samples
+        # (its steps below the largest size are those of the coarse part)
+        resume = h.checkpoint if run.coarse is not None else None
+        out[i] = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
+        if i not in done:
+            done.append(i)
+        best = Ranking([out[j] for j in done], sa.spectrum, sb.spectrum, run.settings).winner
+        if n >= n_first and not run.settings.suspect(best):
+            break
+    return best

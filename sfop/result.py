@@ -1,0 +1,98 @@
+"""What :func:`sfop.match` returns: the map, the contest behind it, the time spent."""
+
+import contextlib
+import dataclasses
+import time
+
+import numpy as np
+
+
+@dataclasses.dataclass
+class Timings:
+    """Seconds spent in each stage of :func:`sfop.match` (``write`` is filled by the CLI)."""
+
+    read: float = 0.0
+    spectrum_a: float = 0.0
+    spectrum_b: float = 0.0
+    sampling: float = 0.0
+    init: float = 0.0
+    refine: float = 0.0
+    unflip: float = 0.0
+    write: float = 0.0
+    total: float = 0.0
+
+    @contextlib.contextmanager
+    def stage(self, name):
+        """Add the seconds spent inside the ``with`` block to stage ``name``."""
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            setattr(self, name, getattr(self, name) + time.perf_counter() - t)
+
+    def items(self):
+        """(stage, seconds) pairs, in stage order."""
+        return [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
+
+
+@dataclasses.dataclass
+class MatchResult:
+    """Output of :func:`sfop.match`.
+
+    p2p : (n_a,) int64, the vertex of b matched to each vertex of a.
+    fmap : (k, k) the final functional map (coefficients on b -> on a).
+    fmap_init : (k0, k0) the initial functional map (None when p2p_init was given;
+        the transpose of b -> a's when the winning hypothesis came from that direction).
+    timings : :class:`Timings`.
+    p2p_init : (n_a,) int64, the point map the refinement of the winning hypothesis
+        started from (input vertices), to refine the same start with another
+        schedule (``match(..., p2p_init=result.p2p_init)``); None when the
+        refinement ran on samples (its start is then a map of the samples only).
+    hypotheses : the :class:`sfop.contest.Hypothesis` list of the contest, in the
+        order refined (empty when no contest ran).
+    chosen : index of the returned map's hypothesis in ``hypotheses`` (None: no contest).
+    unsure : why the map may be wrong, one sentence each with the scores (empty when
+        nothing is suspicious; see :meth:`sfop.contest.Ranking.doubts`). Also logged
+        as warnings.
+    merged : the :class:`sfop.contest.Merged` candidates of the contest: those that
+        had become the same map as an earlier hypothesis after the schedule's first stage.
+    """
+
+    p2p: np.ndarray
+    fmap: np.ndarray
+    fmap_init: np.ndarray
+    timings: Timings
+    p2p_init: np.ndarray = None
+    hypotheses: list = dataclasses.field(default_factory=list)
+    unsure: list = dataclasses.field(default_factory=list)
+    chosen: int = None
+    merged: list = dataclasses.field(default_factory=list)
+
+    @property
+    def winner(self):
+        """The :class:`sfop.contest.Hypothesis` whose map was returned (None when no contest ran)."""
+        return None if self.chosen is None else self.hypotheses[self.chosen]
+
+    def report(self):
+        """A JSON-ready dict: ``unsure``, the ``hypotheses`` with their scores (the
+        returned one marked ``chosen``), the ``merged`` candidates and the ``timings``
+        in seconds."""
+        return {
+            "unsure": list(self.unsure),
+            "hypotheses": [
+                {
+                    "direction": h.direction,
+                    "k0": h.k0,
+                    "orientation": h.orientation,
+                    "flipped": bool(h.flipped),
+                    "mirrored": round(h.mirrored, 4),
+                    "dirichlet": round(h.quality.dirichlet, 4),
+                    "coverage": round(h.quality.coverage, 4),
+                    "samples": h.n_samples,
+                    "chosen": i == self.chosen,
+                }
+                for i, h in enumerate(self.hypotheses)
+            ],
+            "merged": [dataclasses.asdict(m) for m in self.merged],
+            "timings": {name: round(sec, 3) for name, sec in self.timings.items()},
+        }
