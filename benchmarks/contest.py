@@ -132,25 +132,45 @@ def run_job(args):
     flips, i = [], len(hyps) + 1
     for _, fix in _FLIPS:
         full = [t for t in fix.trials if not t.stopped]
-        trials = [dict(side=t.side, share=t.mirrored_share, dirichlet=t.score.dirichlet,
-                       coverage=t.score.coverage, error=errs[i + 1 + j])
-                  for j, t in enumerate(full)]  # fmt: skip
+        trials = [
+            dict(
+                side=t.side,
+                share=t.mirrored_share,
+                dirichlet=t.score.dirichlet,
+                coverage=t.score.coverage,
+                error=errs[i + 1 + j],
+            )
+            for j, t in enumerate(full)
+        ]
         stopped = [t for t in fix.trials if t.stopped]
         trials += [dict(side=t.side, stopped=True, dirichlet=t.score.dirichlet) for t in stopped]
-        flips.append(dict(share=fix.mirrored_share, dirichlet=fix.score.dirichlet,
-                          coverage=fix.score.coverage, error=errs[i],
-                          corrected_with=fix.corrected_with, trials=trials))  # fmt: skip
+        flips.append(
+            dict(
+                share=fix.mirrored_share,
+                dirichlet=fix.score.dirichlet,
+                coverage=fix.score.coverage,
+                error=errs[i],
+                corrected_with=fix.corrected_with,
+                trials=trials,
+            )
+        )
         i += 1 + len(full)
     errs = errs[: len(hyps) + 1]
     chosen = hyps.index(res.winner)
     rec = dict(
-        set=s, source=a, target=b, seconds=sec, chosen=chosen, errors=errs[:-1],
-        directions=np.array([h.direction for h in hyps]), flipped=np.array([h.flipped for h in hyps]),
+        set=s,
+        source=a,
+        target=b,
+        seconds=sec,
+        chosen=chosen,
+        errors=errs[:-1],
+        directions=np.array([h.direction for h in hyps]),
+        flipped=np.array([h.flipped for h in hyps]),
         stretch=np.array([h.stretch for h in hyps]),
         dirichlet=np.array([h.quality.dirichlet for h in hyps]),
         coverage=np.array([h.quality.coverage for h in hyps]),
         flips=flips,
-    )  # fmt: skip
+    )
     if out:
         with open(os.path.join(out, f"{s}_{a}_{b}.pkl"), "wb") as fh:
             pickle.dump(dict(rec, src=src, tgt=tgt, maps=np.array([h.p2p for h in hyps])), fh)
@@ -171,9 +191,11 @@ def summary(records):
         best = np.array([r["errors"].min() for r in rs])
         cost = ch - best
         miss = cost[~np.array(hit)]
-        print(f"| {s} | {len(rs)} | {sum(len(r['errors']) for r in rs)} | {sum(hit)}/{len(rs)} | "
-              f"{ch.mean():.2f} | {best.mean():.2f} | "
-              f"{miss.mean() if len(miss) else 0:.2f}, {miss.max() if len(miss) else 0:.2f} |")  # fmt: skip
+        print(
+            f"| {s} | {len(rs)} | {sum(len(r['errors']) for r in rs)} | {sum(hit)}/{len(rs)} | "
+            f"{ch.mean():.2f} | {best.mean():.2f} | "
+            f"{miss.mean() if len(miss) else 0:.2f}, {miss.max() if len(miss) else 0:.2f} |"
+        )
 
 
 def main():
@@ -203,8 +225,10 @@ def main():
     records = []
     for r in pool.imap(run_job, jobs) if pool else map(run_job, jobs):
         errs = " ".join(f"{e:.2f}{'*' if i == r['chosen'] else ''}" for i, e in enumerate(r["errors"]))
-        st = " ".join(f"{d:.3f}+{c:.3f}{'f' if f else ''}"
-                      for d, c, f in zip(r["dirichlet"], r["coverage"], r["flipped"]))  # fmt: skip
+        st = " ".join(
+            f"{d:.3f}+{c:.3f}{'f' if f else ''}"
+            for d, c, f in zip(r["dirichlet"], r["coverage"], r["flipped"])
+        )
         print(
             f"| {r['set']} | {r['source']} -> {r['target']} | {errs} | {st} | {r['seconds']:.1f} |",
             flush=True,

@@ -78,12 +78,20 @@ def evaluate(a, b, m, corres):
 def main():
     ap = argparse.ArgumentParser(description="sfop vs pyFM speed")
     ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
-    ap.add_argument("--pairs", nargs="+", default=["080-090", "081-091", "081-097"],
-                    help="FAUST_r pairs as SOURCE-TARGET numbers")  # fmt: skip
+    ap.add_argument(
+        "--pairs",
+        nargs="+",
+        default=["080-090", "081-091", "081-097"],
+        help="FAUST_r pairs as SOURCE-TARGET numbers",
+    )
     ap.add_argument("--pyfm-steps", type=int, nargs="*", default=[1, 10])
     ap.add_argument("--presets", nargs="+", default=["default"])
-    ap.add_argument("--repeats", type=int, default=1,
-                    help="runs of each method per pair, taking turns; the table gives medians")  # fmt: skip
+    ap.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="runs of each method per pair, taking turns; the table gives medians",
+    )
     args = ap.parse_args()
     off = os.path.join(args.data, "FAUST_r", "off")
     corres = lambda p: os.path.join(args.data, "FAUST_r", "corres", os.path.basename(p)[:-4] + ".vts")  # noqa: E731
@@ -105,15 +113,31 @@ def main():
             for preset in args.presets:
                 m = os.path.join(tmp, f"sfop_{preset}.txt")
                 cold = timed([SFOP, "match", pa, pb, "-o", m, "--force", "--preset", preset, "-q"])
-                warm, _ = timed([SFOP, "match", pa, pb, "-o", m + ".w", "--cache", cache, "--force",
-                                 "--preset", preset, "-q"])  # fmt: skip
+                warm, _ = timed(
+                    [
+                        SFOP,
+                        "match",
+                        pa,
+                        pb,
+                        "-o",
+                        m + ".w",
+                        "--cache",
+                        cache,
+                        "--force",
+                        "--preset",
+                        preset,
+                        "-q",
+                    ]
+                )
                 runs.setdefault(("sfop", preset, m), []).append(cold + (warm,))
         for (tool, what, m), rows in runs.items():
             cold, mb = statistics.median(r[0] for r in rows), max(r[1] for r in rows)
             warm = "" if tool == "pyFM" else f"{statistics.median(r[2] for r in rows):.1f}"
             name = f"pyFM ZoomOut step {what}" if tool == "pyFM" else f"sfop {what}"
-            print(f"| {a}-{b} | {name} | {cold:.1f} | {mb:.0f} | {evaluate(pa, pb, m, corres):.2f} "
-                  f"| {warm} |", flush=True)  # fmt: skip
+            print(
+                f"| {a}-{b} | {name} | {cold:.1f} | {mb:.0f} | {evaluate(pa, pb, m, corres):.2f} | {warm} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -121,8 +121,14 @@ def _prepared(paths):
     for path, mesh in meshes.items():
         if len(shapes) >= 32:
             shapes.pop(next(iter(shapes)))
-        shapes[path] = prepare_arrays(mesh, k=opts.k, k_default=k_default, k_min=k_min,
-                                      cache_dir=_WORKER["cache_dir"], laplacian=opts.laplacian)  # fmt: skip
+        shapes[path] = prepare_arrays(
+            mesh,
+            k=opts.k,
+            k_default=k_default,
+            k_min=k_min,
+            cache_dir=_WORKER["cache_dir"],
+            laplacian=opts.laplacian,
+        )
     return [shapes[p] for p in paths]
 
 
@@ -160,8 +166,10 @@ def _run_pair(pair):
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
         rec = dict(base, status="ok", seconds=round(time.perf_counter() - t, 3), output=out)
         if res.winner is not None:
-            rec.update(dirichlet=round(res.winner.quality.dirichlet, 4),
-                       coverage=round(res.winner.quality.coverage, 4))  # fmt: skip
+            rec.update(
+                dirichlet=round(res.winner.quality.dirichlet, 4),
+                coverage=round(res.winner.quality.coverage, 4),
+            )
         rec["unsure"] = list(res.unsure)
         if _WORKER.get("gt_dir"):
             try:
@@ -205,8 +213,18 @@ def _dask_results(address, options, todo):
         client.close()
 
 
-def run_batch(pairs, out_dir, options=None, cache_dir=None, jobs=1, one_based=False,
-              progress=None, gt_dir=None, force=False, scheduler=None):  # fmt: skip
+def run_batch(
+    pairs,
+    out_dir,
+    options=None,
+    cache_dir=None,
+    jobs=1,
+    one_based=False,
+    progress=None,
+    gt_dir=None,
+    force=False,
+    scheduler=None,
+):
     """Match every pair whose output is missing (every pair with ``force``).
 
     ``options``: a :class:`sfop.options.MatchOptions` (schedule, k, samples,
@@ -232,8 +250,15 @@ def run_batch(pairs, out_dir, options=None, cache_dir=None, jobs=1, one_based=Fa
     skipped = len(pairs) - len(todo)
     todo.sort(key=lambda p: (p.source, p.target))  # neighbours share prepared shapes
     token = f"{os.getpid()}-{time.time_ns()}"
-    state = {"out": out_dir, "options": options, "sizes": sizes, "cache_dir": cache_dir,
-             "one_based": one_based, "gt_dir": gt_dir, "token": token}  # fmt: skip
+    state = {
+        "out": out_dir,
+        "options": options,
+        "sizes": sizes,
+        "cache_dir": cache_dir,
+        "one_based": one_based,
+        "gt_dir": gt_dir,
+        "token": token,
+    }
     records, failures, t0 = [], 0, time.perf_counter()
     summary = os.path.join(out_dir, SUMMARY)
     if scheduler:

@@ -46,8 +46,9 @@ def load(cache_dir, key, build=dict):
                 raise ValueError("foreign entry")
             return build({name: z[name] for name in z.files if name not in ("format", "key")})
     except Exception as exc:  # noqa: BLE001 - any unreadable entry is recomputed, never trusted
-        log.warning("cache entry %s is unreadable (%s); recomputing", path,
-                    str(exc)[:80] or type(exc).__name__)  # fmt: skip
+        log.warning(
+            "cache entry %s is unreadable (%s); recomputing", path, str(exc)[:80] or type(exc).__name__
+        )
         return None
 
 

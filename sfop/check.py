@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from . import io
 from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
 from .geometry import component_labels, edge_table, face_areas, pair_components, prescale
 from .repair import component_area_shares, repeats_vertex, weld_classes
@@ -176,3 +177,35 @@ def cloud_report(V, N=None):
         r["problems"].append("point clouds need robust-laplacian: pip install 'sfop[robust]'")
     r["fit"] = not r["problems"]
     return r
+
+
+def report_lines(path, r):
+    """The text of a :func:`mesh_report` or :func:`cloud_report` ``r`` of file ``path``,
+    as ``sfop check`` prints it: a list of lines."""
+    verdict = "fit for matching" if r["fit"] else "NOT fit for matching: " + "; ".join(r["problems"])
+    if "points" in r:
+        normals = "normals from the file" if r["normals"] else "no normals (estimated when matched)"
+        head = f"{path}: point cloud, {r['points']} points, {normals}, repeated points {r['repeated_points']}"
+        return [head, f"  {verdict}"]
+    lines = [
+        f"{path}: {r['vertices']} vertices, {r['faces']} faces, {r['edges']} edges, "
+        f"{r['components']} component(s), Euler characteristic {r['euler_characteristic']}, "
+        f"area {r['area']:.6g}",
+        f"  boundary loops {r['boundary_loops']}, non-manifold edges {r['non_manifold_edges']}, "
+        f"non-manifold vertices {r['non_manifold_vertices']}, duplicated faces "
+        f"{r['duplicated_faces']}, duplicated vertices {r['duplicated_vertices']}, degenerate "
+        f"faces {r['degenerate_faces']}, unreferenced vertices {r['unreferenced_vertices']}",
+    ]
+    if r["repairs"]:
+        lines.append(
+            f"  repaired on a working copy (the map keeps every input vertex): {'; '.join(r['repairs'])}"
+        )
+    lines.append(f"  {verdict}" + (f" (note: {'; '.join(r['warnings'])})" if r["warnings"] else ""))
+    return lines
+
+
+def report(path):
+    """:func:`mesh_report` or :func:`cloud_report` of a file, read without validation."""
+    if io.is_point_cloud(path):
+        return cloud_report(*io.read_point_cloud(path, validate=False))
+    return mesh_report(*io.read_mesh(path, validate=False))

@@ -124,8 +124,9 @@ def validate_cloud(V, N=None, name="point cloud"):
         raise MeshError(f"{name}: points must be an (n, 3) array, got shape {V.shape}")
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():
-        raise MeshError(f"{name}: non-finite coordinates at {bad.sum()} points (first: point "
-                        f"{np.flatnonzero(bad)[0]})")  # fmt: skip
+        raise MeshError(
+            f"{name}: non-finite coordinates at {bad.sum()} points (first: point {np.flatnonzero(bad)[0]})"
+        )
     if len(V) < 4 or np.linalg.matrix_rank(V - V.mean(axis=0), tol=1e-9 * np.abs(V).max()) < 3:
         raise MeshError(f"{name}: a point cloud needs at least 4 points that are not on one plane")
     if N is not None:
@@ -135,8 +136,10 @@ def validate_cloud(V, N=None, name="point cloud"):
         norm = np.linalg.norm(N, axis=1)
         bad = ~np.isfinite(norm) | (norm == 0)
         if bad.any():
-            raise MeshError(f"{name}: zero or non-finite normal at {bad.sum()} points (first: point "
-                            f"{np.flatnonzero(bad)[0]})")  # fmt: skip
+            raise MeshError(
+                f"{name}: zero or non-finite normal at {bad.sum()} points (first: point "
+                f"{np.flatnonzero(bad)[0]})"
+            )
 
 
 def cloud_laplacian(V):
@@ -160,13 +163,15 @@ def cloud_spectrum(V, N=None, k=200, name="point cloud"):
     if not isinstance(k, (int, np.integer)) or k < 2:
         raise InputError(f"k must be an integer >= 2, got {k!r}")
     if k >= n:
-        raise InputError(f"{name}: point cloud too small for k={k}: it has {n} points "
-                         "(k must be below the point count)")  # fmt: skip
+        raise InputError(
+            f"{name}: point cloud too small for k={k}: it has {n} points (k must be below the point count)"
+        )
     P, _, s0 = prescale(V)  # O(1) units first: no overflow at any input scale
     W, A = cloud_laplacian(P)  # the weights are scale-free; the mass scales with area
     if not np.isfinite(W.data).all() or not np.isfinite(A).all() or (A <= 0).any():
-        raise SpectrumError(f"{name}: the point-cloud Laplacian is not finite or has zero-mass "
-                            "points (repeated points?)")  # fmt: skip
+        raise SpectrumError(
+            f"{name}: the point-cloud Laplacian is not finite or has zero-mass points (repeated points?)"
+        )
     total = A.sum()
     centre = (A[:, None] * P).sum(axis=0) / total
     s = 1.0 / np.sqrt(total)
@@ -174,5 +179,6 @@ def cloud_spectrum(V, N=None, k=200, name="point cloud"):
     idx = neighbours(Vn, max(CLOUD_NORMALS, CLOUD_FAN))  # one search for both uses
     N = estimate_normals(Vn, idx=idx) if N is None else N / np.linalg.norm(N, axis=1, keepdims=True)
     evals, evecs = eigenpairs(W, A, k, name)
-    return Spectrum(vertices=Vn, faces=tangent_fans(Vn, N, idx=idx), evals=evals, evecs=evecs,
-                    mass=A, scale=s / s0)  # fmt: skip
+    return Spectrum(
+        vertices=Vn, faces=tangent_fans(Vn, N, idx=idx), evals=evals, evecs=evecs, mass=A, scale=s / s0
+    )

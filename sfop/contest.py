@@ -169,8 +169,11 @@ class Ranking:
 
     def rivals(self, of):
         """Indices of the other hypotheses alike in score to ``of`` that are different maps."""
-        return [i for i, h in enumerate(self.hypotheses)
-                if h is not of and self.alike(h, of) and self.different(h, of)]  # fmt: skip
+        return [
+            i
+            for i, h in enumerate(self.hypotheses)
+            if h is not of and self.alike(h, of) and self.different(h, of)
+        ]
 
     def doubts(self, winner=None):
         """Why the winner (``winner``, or :attr:`winner`) may be wrong: sentences, [] when none.
@@ -266,16 +269,35 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
     samples = run.samples_at(res)
     coarse = run.coarse if res is Resolution.MATCH else None
     with run.timings.stage("refine"):
-        p2p, C = refine(p2p, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                        samples=samples, coarse=coarse, checkpoint=checkpoint, resume=resume,
-                        masks=run.masks)  # fmt: skip
+        p2p, C = refine(
+            p2p,
+            sa.spectrum,
+            sb.spectrum,
+            run.schedule,
+            nn_method=run.nn_method,
+            samples=samples,
+            coarse=coarse,
+            checkpoint=checkpoint,
+            resume=resume,
+            masks=run.masks,
+        )
     if run.unflip and flips:
         # at every vertex, the flip candidates are refined and measured on the contest's
         # samples; only the kept one at every vertex
         trials = run.contest_samples if samples is None else None
         with run.timings.stage("unflip"):
-            p2p, C = unflip(sa, sb, p2p, C, run.schedule, nn_method=run.nn_method, samples=samples,
-                            coarse=coarse, trial_samples=trials, masks=run.masks)  # fmt: skip
+            p2p, C = unflip(
+                sa,
+                sb,
+                p2p,
+                C,
+                run.schedule,
+                nn_method=run.nn_method,
+                samples=samples,
+                coarse=coarse,
+                trial_samples=trials,
+                masks=run.masks,
+            )
     return p2p, C
 
 
@@ -306,8 +328,9 @@ def contest(sa, sb, init, run):
             if init.directions == "forward" or (init.directions == "auto" and not run.settings.suspect(best)):
                 break
         with run.timings.stage("init"):
-            ranked = rank_initial_maps(X, Y, init.candidates, init.descriptor_step, init.weights,
-                                       nn_method=run.nn_method)  # fmt: skip
+            ranked = rank_initial_maps(
+                X, Y, init.candidates, init.descriptor_step, init.weights, nn_method=run.nn_method
+            )
         for r in ranked[: init.refined]:
             # a b -> a hypothesis starts a -> b from its transposed functional map
             # (for a near-isometry, the inverse map's)
@@ -320,16 +343,43 @@ def contest(sa, sb, init, run):
                 # the schedule's first stage, then on only for a map not yet in the contest
                 warm = Checkpoint()
                 with run.timings.stage("refine"):
-                    refine(start, sa.spectrum, sb.spectrum, run.schedule, nn_method=run.nn_method,
-                           samples=on, checkpoint=warm, masks=run.masks, stop_after=1)  # fmt: skip
+                    refine(
+                        start,
+                        sa.spectrum,
+                        sb.spectrum,
+                        run.schedule,
+                        nn_method=run.nn_method,
+                        samples=on,
+                        checkpoint=warm,
+                        masks=run.masks,
+                        stop_after=1,
+                    )
                 twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
                 if twin is not None:
                     run.merged.append(Merged(**fields, same_as=twin))
-                    log.info("candidate %s k0=%d orientation=%g: the same map as hypothesis %d after "
-                             "the first stage", fields["direction"], r.k0, r.orientation, twin)  # fmt: skip
+                    log.info(
+                        "candidate %s k0=%d orientation=%g: the same map as hypothesis %d after "
+                        "the first stage",
+                        fields["direction"],
+                        r.k0,
+                        r.orientation,
+                        twin,
+                    )
                     continue
-            h = hypothesis(sa, sb, start, run, Resolution.CONTEST, Qa, Qb, resume=warm, warm=warm,
-                           C0=r.C0.T if reverse else r.C0, C_start=C_start, **fields)  # fmt: skip
+            h = hypothesis(
+                sa,
+                sb,
+                start,
+                run,
+                Resolution.CONTEST,
+                Qa,
+                Qb,
+                resume=warm,
+                warm=warm,
+                C0=r.C0.T if reverse else r.C0,
+                C_start=C_start,
+                **fields,
+            )
             hypotheses.append(h)
     return hypotheses
 
@@ -373,23 +423,35 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
     """
     res = run.level(res)
     keep = Checkpoint() if run.coarse is not None and res is Resolution.CONTEST else None
-    p2p, C = refine_map(sa, sb, start, run, res, flips=res is Resolution.MATCH, checkpoint=keep,
-                        resume=resume)  # fmt: skip
+    p2p, C = refine_map(
+        sa, sb, start, run, res, flips=res is Resolution.MATCH, checkpoint=keep, resume=resume
+    )
     # reversed by its functional map and on most of a's area: a map right but for a
     # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
     mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
     samples = run.samples_at(res)
-    h = Hypothesis(flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5, mirrored=mirrored,
-                   quality=map_score(sa.spectrum, sb.spectrum, p2p),
-                   stretch=map_stretch(sa.spectrum, sb.spectrum, p2p), p2p=p2p, C=C, start=start,
-                   n_samples=0 if samples is None else len(samples[0]),
-                   checkpoint=keep if keep is not None and keep.C is not None else None,
-                   **fields)  # fmt: skip
-    log.info("hypothesis %s k0=%d orientation=%g%s: %s, Dirichlet ratio %.3f, coverage defect "
-             "%.3f", h.direction, h.k0, h.orientation,
-             f" on {h.n_samples} samples" if h.n_samples and res is Resolution.CONTEST else "",
-             "flipped" if h.flipped else "orientation kept", h.quality.dirichlet,
-             h.quality.coverage)  # fmt: skip
+    h = Hypothesis(
+        flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5,
+        mirrored=mirrored,
+        quality=map_score(sa.spectrum, sb.spectrum, p2p),
+        stretch=map_stretch(sa.spectrum, sb.spectrum, p2p),
+        p2p=p2p,
+        C=C,
+        start=start,
+        n_samples=0 if samples is None else len(samples[0]),
+        checkpoint=keep if keep is not None and keep.C is not None else None,
+        **fields,
+    )
+    log.info(
+        "hypothesis %s k0=%d orientation=%g%s: %s, Dirichlet ratio %.3f, coverage defect %.3f",
+        h.direction,
+        h.k0,
+        h.orientation,
+        f" on {h.n_samples} samples" if h.n_samples and res is Resolution.CONTEST else "",
+        "flipped" if h.flipped else "orientation kept",
+        h.quality.dirichlet,
+        h.quality.coverage,
+    )
     return h
 
 
@@ -404,8 +466,10 @@ def settle(sa, sb, hypotheses, run, init):
     # the contest's winner and its rivals first: the tie between them is broken at full resolution
     i_first = ranking.winner_index
     close = ranking.rivals(hypotheses[i_first])
-    rest = sorted((i for i in range(len(hypotheses)) if i != i_first and i not in close),
-                  key=lambda i: Ranking.key(hypotheses[i]))  # fmt: skip
+    rest = sorted(
+        (i for i in range(len(hypotheses)) if i != i_first and i not in close),
+        key=lambda i: Ranking.key(hypotheses[i]),
+    )
     order = [i_first] + close + rest
     best = _refine_again(sa, sb, out, done, order, len(close), run, Qa, Qb)
     if run.settings.suspect(best) and run.coarse is not None:

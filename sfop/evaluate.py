@@ -16,6 +16,7 @@ from scipy.sparse.csgraph import connected_components
 
 from .errors import InputError
 from .geometry import face_normals_areas
+from .io import ground_truth_pairs, read_ground_truth
 
 THRESHOLDS = (0.01, 0.025, 0.05, 0.1, 0.25)
 
@@ -180,3 +181,50 @@ def _checked(d, src, dst):
             f"({len(bad)} ground-truth points; a vertex in no triangle?)"
         )
     return d
+
+
+@dataclasses.dataclass
+class GroundTruth:
+    """Corresponding points of a pair: ``on_a[k]`` and ``on_b[k]`` are one point (0-based
+    vertex indices); ``on_b_sym[k]`` is ``on_a[k]``'s left/right mirror on b, or None."""
+
+    on_a: np.ndarray
+    on_b: np.ndarray
+    on_b_sym: np.ndarray = None
+
+
+def read_pair_ground_truth(n_a, n_b, pairs=None, on_a=None, on_b=None, on_b_sym=None, base="auto"):
+    """The :class:`GroundTruth` of a source of ``n_a`` and a target of ``n_b`` vertices,
+    from files: ``pairs`` (two columns, or one column whose line i is the target vertex
+    of source vertex i), or ``on_a`` and ``on_b`` (one vertex a line, row k the same
+    point: FAUST/TOSCA ``.vts``), with the optional mirrored ``on_b_sym``. ``base``:
+    as :func:`sfop.io.read_ground_truth`. Every index is checked; errors name the file.
+    """
+    if pairs is not None:
+        ia, ib = ground_truth_pairs(read_ground_truth(pairs, base))
+        _in_range(pairs, ia, n_a, "source")
+        _in_range(pairs, ib, n_b, "target")
+        return GroundTruth(ia, ib)
+    ia = _vertex_list(on_a, base, n_a, "source")
+    ib = _vertex_list(on_b, base, n_b, "target")
+    if len(ia) != len(ib):
+        raise InputError(f"{on_b}: {len(ib)} ground-truth rows but {on_a} has {len(ia)}")
+    sym = None
+    if on_b_sym is not None:
+        sym = _vertex_list(on_b_sym, base, n_b, "target")
+        if len(sym) != len(ib):
+            raise InputError(f"{on_b_sym}: expected {len(ib)} in-range rows like the ground truth")
+    return GroundTruth(ia, ib, sym)
+
+
+def _in_range(path, idx, n, side):
+    if idx.min() < 0 or idx.max() >= n:
+        raise InputError(f"{path}: ground-truth index out of range for the {side} ({n} vertices)")
+
+
+def _vertex_list(path, base, n, side):
+    table = read_ground_truth(path, base)
+    if table.shape[1] != 1:
+        raise InputError(f"{path}: expected one vertex index per line, got {table.shape[1]} columns")
+    _in_range(path, table[:, 0], n, side)
+    return table[:, 0]

@@ -73,8 +73,10 @@ class InitSettings:
         cands = values.pop("candidates", None)
         out = cls(**values)
         if cands is not None:
-            specs = tuple(CandidateSpec(c["k"], out.orientation if c["orientation"] is None
-                                        else c["orientation"]) for c in cands)  # fmt: skip
+            specs = tuple(
+                CandidateSpec(c["k"], out.orientation if c["orientation"] is None else c["orientation"])
+                for c in cands
+            )
             out = dataclasses.replace(out, candidates=specs)
         return out
 
@@ -86,8 +88,9 @@ class InitSettings:
 
     def __post_init__(self):
         if self.directions not in DIRECTIONS:
-            raise InputError(f"init directions must be one of {', '.join(DIRECTIONS)}, "
-                             f"got {self.directions!r}")  # fmt: skip
+            raise InputError(
+                f"init directions must be one of {', '.join(DIRECTIONS)}, got {self.directions!r}"
+            )
 
 
 @dataclasses.dataclass
@@ -135,8 +138,16 @@ def _uses_commutativity(weights):
     return bool(weights.get("commutativity", DEFAULT_WEIGHTS["commutativity"]))
 
 
-def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orientation=1.0,
-                 operators=None, terms_cache=None):  # fmt: skip
+def initial_fmap(
+    shape_a,
+    shape_b,
+    k0=30,
+    descriptor_step=5,
+    weights=None,
+    orientation=1.0,
+    operators=None,
+    terms_cache=None,
+):
     """Descriptor-preserving functional map (k0, k0) between two prepared shapes.
 
     Uses every ``descriptor_step``-th WKS descriptor; ``orientation`` is the weight
@@ -151,8 +162,10 @@ def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orien
     w["orientation"] = abs(orientation)
     if operators is None:
         use_comm = _uses_commutativity(w)
-        operators = (fmap_operators(shape_a, k0, descriptor_step, bool(orientation), use_comm),
-                     fmap_operators(shape_b, k0, descriptor_step, bool(orientation), use_comm))  # fmt: skip
+        operators = (
+            fmap_operators(shape_a, k0, descriptor_step, bool(orientation), use_comm),
+            fmap_operators(shape_b, k0, descriptor_step, bool(orientation), use_comm),
+        )
     oa, ob = operators
 
     def cut(O):
@@ -162,9 +175,17 @@ def initial_fmap(shape_a, shape_b, k0=30, descriptor_step=5, weights=None, orien
     key = (k0, sign, bool(orientation))
     terms = None if terms_cache is None else terms_cache.get(key)
     if terms is None:
-        terms = fmap_terms(sa.evals[:k0], sb.evals[:k0], oa.P[:k0], ob.P[:k0], cut(oa.X), cut(ob.X),
-                           cut(oa.Q) if orientation else None, cut(ob.Q) if orientation else None,
-                           orientation_sign=sign)  # fmt: skip
+        terms = fmap_terms(
+            sa.evals[:k0],
+            sb.evals[:k0],
+            oa.P[:k0],
+            ob.P[:k0],
+            cut(oa.X),
+            cut(ob.X),
+            cut(oa.Q) if orientation else None,
+            cut(ob.Q) if orientation else None,
+            orientation_sign=sign,
+        )
         if terms_cache is not None:
             terms_cache[key] = terms
     return solve_fmap(terms, w, shape=(k0, k0))
@@ -213,8 +234,16 @@ class Candidate:
     C: np.ndarray
 
 
-def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=None,
-                      n_samples=None, nn_method="auto", reversing=False):  # fmt: skip
+def rank_initial_maps(
+    shape_a,
+    shape_b,
+    candidates,
+    descriptor_step=5,
+    weights=None,
+    n_samples=None,
+    nn_method="auto",
+    reversing=False,
+):
     """Solve and briefly refine several initial functional maps; rank them without ground truth.
 
     candidates : :class:`CandidateSpec` (or (k0, orientation) pairs). Each is
@@ -232,8 +261,10 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
     kmax = min(max(c.k for c in candidates), sa.k, sb.k)
     w = dict(weights or {})
     use_comm = _uses_commutativity(w)
-    ops = (fmap_operators(shape_a, kmax, descriptor_step, True, use_comm),
-           fmap_operators(shape_b, kmax, descriptor_step, True, use_comm))  # fmt: skip
+    ops = (
+        fmap_operators(shape_a, kmax, descriptor_step, True, use_comm),
+        fmap_operators(shape_b, kmax, descriptor_step, True, use_comm),
+    )
     n_samples = n_samples or PROBE_SAMPLES
     samples = (shape_a.fps(n_samples), shape_b.fps(n_samples))
     probe = get_schedule(PROBE_SCHEDULE)
@@ -246,15 +277,25 @@ def rank_initial_maps(shape_a, shape_b, candidates, descriptor_step=5, weights=N
     cache = {}
     for sign, use_o in {sign_of(c) for c in candidates}:
         sizes = sorted({min(c.k, kmax) for c in candidates if sign_of(c) == (sign, use_o)})
-        nested = nested_fmap_terms(sa.evals, sb.evals, ops[0].P, ops[1].P, ops[0].X, ops[1].X,
-                                   ops[0].Q if use_o else None, ops[1].Q if use_o else None,
-                                   sizes=sizes, orientation_sign=sign)  # fmt: skip
+        nested = nested_fmap_terms(
+            sa.evals,
+            sb.evals,
+            ops[0].P,
+            ops[1].P,
+            ops[0].X,
+            ops[1].X,
+            ops[0].Q if use_o else None,
+            ops[1].Q if use_o else None,
+            sizes=sizes,
+            orientation_sign=sign,
+        )
         cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
     masks = {}  # the probes share their steps' masks
 
     def solve_and_probe(c):
-        C0 = initial_fmap(shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation,
-                          operators=ops, terms_cache=cache)  # fmt: skip
+        C0 = initial_fmap(
+            shape_a, shape_b, k0=c.k, weights=w, orientation=c.orientation, operators=ops, terms_cache=cache
+        )
         ia, ib = samples
         p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
         _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False, masks=masks)

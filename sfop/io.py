@@ -87,9 +87,11 @@ def read_surface(path):
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in MESH_EXTENSIONS + CLOUD_EXTENSIONS:
-        raise MeshError(f"{path}: unknown extension '{ext or '(none)'}'; expected a mesh "
-                        f"({', '.join(MESH_EXTENSIONS)}) or a point cloud "
-                        f"({', '.join(CLOUD_EXTENSIONS)})")  # fmt: skip
+        raise MeshError(
+            f"{path}: unknown extension '{ext or '(none)'}'; expected a mesh "
+            f"({', '.join(MESH_EXTENSIONS)}) or a point cloud "
+            f"({', '.join(CLOUD_EXTENSIONS)})"
+        )
     if is_point_cloud(path):
         V, N = read_point_cloud(path)
         return V, None, N
@@ -134,8 +136,10 @@ def read_point_cloud(path, validate=True):
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in CLOUD_EXTENSIONS:
-        raise MeshError(f"{path}: unknown point-cloud extension '{ext or '(none)'}'; "
-                        f"expected one of {', '.join(CLOUD_EXTENSIONS)}")  # fmt: skip
+        raise MeshError(
+            f"{path}: unknown point-cloud extension '{ext or '(none)'}'; "
+            f"expected one of {', '.join(CLOUD_EXTENSIONS)}"
+        )
     if not os.path.exists(path):
         raise MeshError(f"{path}: no such file")
     try:
@@ -156,8 +160,11 @@ def _parse_xyz(raw, path):
     rows, width = [], None
     for no, tokens in _content_lines(_decode(raw, path)):
         if len(tokens) not in (3, 6) or (width is not None and len(tokens) != width):
-            want = {None: "3 or 6 numbers (x y z [nx ny nz])", 3: "3 numbers (x y z) like the first line",
-                    6: "6 numbers (x y z nx ny nz) like the first line"}[width]  # fmt: skip
+            want = {
+                None: "3 or 6 numbers (x y z [nx ny nz])",
+                3: "3 numbers (x y z) like the first line",
+                6: "6 numbers (x y z nx ny nz) like the first line",
+            }[width]
             raise MeshError(f"{path}, line {no}: expected {want}, got {len(tokens)}")
         width = len(tokens)
         try:
@@ -394,8 +401,9 @@ def validate_mesh(V, F, name="mesh"):
         raise MeshError(f"{name}: faces must be an (m, 3) array of triangles, got shape {F.shape}")
     if len(V) == 0 or len(F) == 0:
         if len(V) and not len(F):
-            raise MeshError(f"{name}: no faces, {len(V)} points only (a point cloud); this needs a "
-                            "triangle mesh")  # fmt: skip
+            raise MeshError(
+                f"{name}: no faces, {len(V)} points only (a point cloud); this needs a triangle mesh"
+            )
         raise MeshError(f"{name}: empty mesh ({len(V)} vertices, {len(F)} faces)")
     bad = ~np.isfinite(V).all(axis=1)
     if bad.any():

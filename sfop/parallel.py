@@ -34,8 +34,11 @@ def blas_threads():
 def can_fork():
     """Whether work can go to forked processes here: on Linux (elsewhere forking a
     process that has loaded the system's BLAS is not safe), outside daemonic workers."""
-    return (sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
-            and not multiprocessing.current_process().daemon)  # fmt: skip
+    return (
+        sys.platform.startswith("linux")
+        and "fork" in multiprocessing.get_all_start_methods()
+        and not multiprocessing.current_process().daemon
+    )
 
 
 def jobs_count(jobs, n_items):
@@ -71,8 +74,9 @@ def parallel_map(fn, items, jobs, what=None):
     here = len(items) <= jobs  # the first item in this process, the others one worker each
     workers = jobs - 1 if here else jobs
     log.debug("%d items in %d processes, %d BLAS thread(s) each", len(items), jobs, threads)
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"),
-                             initializer=_limit, initargs=(threads,)) as pool:  # fmt: skip
+    with ProcessPoolExecutor(
+        workers, mp_context=multiprocessing.get_context("fork"), initializer=_limit, initargs=(threads,)
+    ) as pool:
         futures = [pool.submit(fn, x) for x in items[1 if here else 0 :]]
         results = []
         if here:
@@ -132,8 +136,10 @@ def fork_map(fn, items, jobs):
                 recv.close()
                 proc.join()
             if status == "died":
-                log.warning("a worker process ended unexpectedly (out of memory?); its %d tasks "
-                            "run here", len(items[j::jobs]))  # fmt: skip
+                log.warning(
+                    "a worker process ended unexpectedly (out of memory?); its %d tasks run here",
+                    len(items[j::jobs]),
+                )
                 status, value = "ok", [fn(x) for x in items[j::jobs]]
             if status == "ok":
                 out[j::jobs] = value

@@ -21,7 +21,7 @@ from .init import initial_fmap, point_map
 from .options import MatchOptions, contest_count, options_doc, sample_count
 from .parallel import jobs_count
 from .result import MatchResult, Timings
-from .shape import Shape, load_surface, prepare_timed
+from .shape import Shape, Surface, load_surface, prepare_timed
 
 log = logging.getLogger("sfop")
 
@@ -69,14 +69,21 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
     schedule = opts.filters
     jobs_count(jobs, 2)
     # read and check both meshes first: a bad second mesh fails before any spectrum
-    meshes = [m if isinstance(m, Shape) else load_surface(m) for m in (a, b)]
+    meshes = [m if isinstance(m, (Shape, Surface)) else load_surface(m) for m in (a, b)]
     p2p_init = _checked_start(p2p_init, *(m.n_input for m in meshes))
     timings.read = time.perf_counter() - t0
     need, k0 = spectral_sizes(schedule, settings)
     todo = [i for i, m in enumerate(meshes) if not isinstance(m, Shape)]
     shapes = list(meshes)
-    prepared = prepare_timed([meshes[i] for i in todo], jobs, k=opts.k, k_default=need, k_min=k0,
-                             cache_dir=cache_dir, laplacian=opts.laplacian)  # fmt: skip
+    prepared = prepare_timed(
+        [meshes[i] for i in todo],
+        jobs,
+        k=opts.k,
+        k_default=need,
+        k_min=k0,
+        cache_dir=cache_dir,
+        laplacian=opts.laplacian,
+    )
     for i, p in zip(todo, prepared):
         shapes[i] = p.shape
         setattr(timings, f"spectrum_{'ab'[i]}", p.seconds)
@@ -102,15 +109,30 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
             log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line)
     else:
         with timings.stage("init"):
-            C0 = initial_fmap(sa, sb, k0=settings.k, descriptor_step=settings.descriptor_step,
-                              weights=settings.weights, orientation=settings.orientation)  # fmt: skip
+            C0 = initial_fmap(
+                sa,
+                sb,
+                k0=settings.k,
+                descriptor_step=settings.descriptor_step,
+                weights=settings.weights,
+                orientation=settings.orientation,
+            )
             start = point_map(C0, sa, sb, run.samples, opts.nn_method)
         p2p, C = refine_map(sa, sb, start, run)
     p2p = sa.repair.pull_map(p2p, sb.repair)
     start = sa.repair.pull_map(start, sb.repair) if run.samples is None else None
     timings.total = time.perf_counter() - t0
-    return MatchResult(p2p=p2p, fmap=C, fmap_init=C0, timings=timings, p2p_init=start,
-                       hypotheses=hypotheses, unsure=unsure, chosen=chosen, merged=run.merged)  # fmt: skip
+    return MatchResult(
+        p2p=p2p,
+        fmap=C,
+        fmap_init=C0,
+        timings=timings,
+        p2p_init=start,
+        hypotheses=hypotheses,
+        unsure=unsure,
+        chosen=chosen,
+        merged=run.merged,
+    )
 
 
 def _options(filters, options, kwargs):
@@ -133,8 +155,13 @@ def _checked_start(p2p_init, n_a, n_b):
     if p2p_init is None:
         return None
     p = np.asarray(p2p_init)
-    if (p.shape != (n_a,) or not np.issubdtype(p.dtype, np.number) or not (p % 1 == 0).all()
-            or p.min() < 0 or p.max() >= n_b):  # fmt: skip
+    if (
+        p.shape != (n_a,)
+        or not np.issubdtype(p.dtype, np.number)
+        or not (p % 1 == 0).all()
+        or p.min() < 0
+        or p.max() >= n_b
+    ):
         raise InputError(f"p2p_init must hold one vertex of b (0..{n_b - 1}) per vertex of a ({n_a})")
     return p.astype(np.int64)
 
@@ -152,8 +179,15 @@ def _run(sa, sb, opts, timings, contested):
         contest_samples = (sa.fps(n_contest), sb.fps(n_contest)) if n_contest else None
         if n_contest:
             log.info("contest on %d samples per shape", n_contest)
-    return Run(schedule=opts.filters, nn_method=opts.nn_method, unflip=opts.unflip, timings=timings,
-               settings=opts.contest, samples=samples, contest_samples=contest_samples)  # fmt: skip
+    return Run(
+        schedule=opts.filters,
+        nn_method=opts.nn_method,
+        unflip=opts.unflip,
+        timings=timings,
+        settings=opts.contest,
+        samples=samples,
+        contest_samples=contest_samples,
+    )
 
 
 def _contest(sa, sb, settings, run):

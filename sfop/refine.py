@@ -129,8 +129,21 @@ def _onto(cur, level, spec_a, spec_b):
     return cur
 
 
-def refine(p2p, spec_a, spec_b, schedule, nn_method="auto", samples=None, dense=True, guided=True,
-           coarse=None, checkpoint=None, resume=None, masks=None, stop_after=None):  # fmt: skip
+def refine(
+    p2p,
+    spec_a,
+    spec_b,
+    schedule,
+    nn_method="auto",
+    samples=None,
+    dense=True,
+    guided=True,
+    coarse=None,
+    checkpoint=None,
+    resume=None,
+    masks=None,
+    stop_after=None,
+):
     """Run a refinement schedule from an initial point map.
 
     Parameters

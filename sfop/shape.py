@@ -93,12 +93,19 @@ class Shape:
         """
         s = self.spectrum
         out = dict(
-            name=self.name, vertices=s.vertices, faces=s.faces, evals=s.evals, evecs=s.evecs,
-            mass=s.mass, scale=s.scale, descriptors=self.descriptors,
-            repair_nearest=self.repair.nearest, repair_original=self.repair.original,
+            name=self.name,
+            vertices=s.vertices,
+            faces=s.faces,
+            evals=s.evals,
+            evecs=s.evecs,
+            mass=s.mass,
+            scale=s.scale,
+            descriptors=self.descriptors,
+            repair_nearest=self.repair.nearest,
+            repair_original=self.repair.original,
             repair_notes="\n".join(self.repair.notes),
             samples=np.zeros(0, np.int64) if self.samples is None else self.samples,
-        )  # fmt: skip
+        )
         if self.operators:
             step, ops = next(iter(self.operators.items()))
             out.update(op_step=step, op_P=ops.P, op_X=ops.X, op_Q=ops.Q)
@@ -107,16 +114,31 @@ class Shape:
     @classmethod
     def from_arrays(cls, z):
         """The inverse of :meth:`to_arrays`; ``ValueError`` when the arrays do not fit together."""
-        spec = Spectrum(vertices=z["vertices"], faces=z["faces"], evals=z["evals"],
-                        evecs=z["evecs"], mass=z["mass"], scale=float(z["scale"]))  # fmt: skip
+        spec = Spectrum(
+            vertices=z["vertices"],
+            faces=z["faces"],
+            evals=z["evals"],
+            evecs=z["evecs"],
+            mass=z["mass"],
+            scale=float(z["scale"]),
+        )
         notes = str(z["repair_notes"])
-        rep = Repair(nearest=z["repair_nearest"], original=z["repair_original"],
-                     notes=notes.split("\n") if notes else [])  # fmt: skip
+        rep = Repair(
+            nearest=z["repair_nearest"],
+            original=z["repair_original"],
+            notes=notes.split("\n") if notes else [],
+        )
         ops = None
         if "op_step" in z:
             ops = {int(z["op_step"]): Operators(z["op_P"], z["op_X"], z["op_Q"])}
-        shape = cls(spectrum=spec, descriptors=z["descriptors"], name=str(z["name"]), repair=rep,
-                    samples=z["samples"], operators=ops)  # fmt: skip
+        shape = cls(
+            spectrum=spec,
+            descriptors=z["descriptors"],
+            name=str(z["name"]),
+            repair=rep,
+            samples=z["samples"],
+            operators=ops,
+        )
         n = len(spec.vertices)
         if (
             spec.evecs.shape != (n, len(spec.evals))
@@ -127,8 +149,12 @@ class Shape:
             raise ValueError("inconsistent arrays")
         for o in (shape.operators or {}).values():
             k0 = o.P.shape[0]
-            if (k0 > len(spec.evals) or o.X.shape[1:] != (k0, k0) or o.Q.shape != o.X.shape
-                    or o.P.shape[1] != len(o.X)):  # fmt: skip
+            if (
+                k0 > len(spec.evals)
+                or o.X.shape[1:] != (k0, k0)
+                or o.Q.shape != o.X.shape
+                or o.P.shape[1] != len(o.X)
+            ):
                 raise ValueError("inconsistent operators")
         return shape
 
@@ -168,8 +194,10 @@ def load_surface(mesh, name=None):
     name = name or "mesh"
     if not isinstance(mesh, (tuple, list)) or len(mesh) != 2:
         what = f"an array of shape {mesh.shape}" if hasattr(mesh, "shape") else type(mesh).__name__
-        raise InputError(f"{name}: expected a mesh file path, a (V, F) pair of arrays, a (V, None) "
-                         f"point cloud or a prepared Shape, got {what}")  # fmt: skip
+        raise InputError(
+            f"{name}: expected a mesh file path, a (V, F) pair of arrays, a (V, None) "
+            f"point cloud or a prepared Shape, got {what}"
+        )
     try:
         V = np.asarray(mesh[0], dtype=np.float64)
         F = None if mesh[1] is None else np.asarray(mesh[1])
@@ -185,8 +213,16 @@ def load_surface(mesh, name=None):
     return Surface(V, F.astype(np.int64), name)
 
 
-def prepare(mesh, k=None, n_energies=N_ENERGIES, name=None, k_default=DEFAULT_K, k_min=2,
-            cache_dir=None, laplacian="auto"):  # fmt: skip
+def prepare(
+    mesh,
+    k=None,
+    n_energies=N_ENERGIES,
+    name=None,
+    k_default=DEFAULT_K,
+    k_min=2,
+    cache_dir=None,
+    laplacian="auto",
+):
     """Spectrum and descriptors of a mesh: a :class:`Shape`.
 
     mesh : a path, a (V, F) pair of arrays, or an existing :class:`Shape`
@@ -199,12 +235,12 @@ def prepare(mesh, k=None, n_energies=N_ENERGIES, name=None, k_default=DEFAULT_K,
     if isinstance(mesh, Shape):
         return mesh
     check_laplacian(laplacian)
-    return prepare_arrays(load_surface(mesh, name), k, n_energies, k_default, k_min, cache_dir,
-                          laplacian)  # fmt: skip
+    return prepare_arrays(load_surface(mesh, name), k, n_energies, k_default, k_min, cache_dir, laplacian)
 
 
-def prepare_arrays(surface, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
-                   cache_dir=None, laplacian="auto"):  # fmt: skip
+def prepare_arrays(
+    surface, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2, cache_dir=None, laplacian="auto"
+):
     """:func:`prepare` for a :class:`Surface` already read and validated (:func:`load_surface`).
 
     A point cloud is matched on its distinct points (repeated points share their
@@ -215,8 +251,16 @@ def prepare_arrays(surface, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, 
     return hit if hit is not None else _build(work)
 
 
-def prepare_all(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
-                cache_dir=None, laplacian="auto"):  # fmt: skip
+def prepare_all(
+    surfaces,
+    jobs=1,
+    k=None,
+    n_energies=N_ENERGIES,
+    k_default=DEFAULT_K,
+    k_min=2,
+    cache_dir=None,
+    laplacian="auto",
+):
     """:func:`prepare_arrays` for each :class:`Surface`, up to ``jobs`` at once.
 
     jobs : an int >= 1, or "auto": as many as the BLAS threads allowed
@@ -229,9 +273,19 @@ def prepare_all(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAU
 
     Returns a list of :class:`Shape`, in the order of ``surfaces``.
     """
-    return [p.shape for p in prepare_timed(surfaces, jobs, k=k, n_energies=n_energies,
-                                            k_default=k_default, k_min=k_min, cache_dir=cache_dir,
-                                            laplacian=laplacian)]  # fmt: skip
+    return [
+        p.shape
+        for p in prepare_timed(
+            surfaces,
+            jobs,
+            k=k,
+            n_energies=n_energies,
+            k_default=k_default,
+            k_min=k_min,
+            cache_dir=cache_dir,
+            laplacian=laplacian,
+        )
+    ]
 
 
 @dataclasses.dataclass
@@ -272,8 +326,9 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
     if cache_dir is None:
         return work, None
     N = surface.normals if surface.normals is not None else np.zeros((0, 3))
-    work.key = cache.shape_key(V, N if surface.is_cloud else F, k, n_energies,
-                               "cloud" if surface.is_cloud else laplacian)  # fmt: skip
+    work.key = cache.shape_key(
+        V, N if surface.is_cloud else F, k, n_energies, "cloud" if surface.is_cloud else laplacian
+    )
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)
     if hit is not None:
         log.info("%s: spectrum from cache %s", name, work.key)
@@ -293,9 +348,13 @@ def _build(work):
     # the most a default match asks for: the refinement's samples above the threshold,
     # else the contest's (whose first PROBE_SAMPLES are the probes')
     n_fps = DEFAULT_SAMPLES if spec.n_vertices > SAMPLE_THRESHOLD else max(CONTEST_SAMPLES, PROBE_SAMPLES)
-    shape = Shape(spectrum=spec, descriptors=wks(spec.evals, spec.evecs, spec.mass, work.n_energies),
-                  name=name, repair=work.repair,
-                  samples=farthest_point_sampling(spec.vertices, n_fps))  # fmt: skip
+    shape = Shape(
+        spectrum=spec,
+        descriptors=wks(spec.evals, spec.evecs, spec.mass, work.n_energies),
+        name=name,
+        repair=work.repair,
+        samples=farthest_point_sampling(spec.vertices, n_fps),
+    )
     # the initial map's per-shape operators, at the largest default candidate size
     init = InitSettings()
     fmap_operators(shape, max(c.k for c in init.candidates), init.descriptor_step)
@@ -314,8 +373,16 @@ def _timed_build(work):
     return Prepared(shape, time.perf_counter() - t)
 
 
-def prepare_timed(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEFAULT_K, k_min=2,
-                   cache_dir=None, laplacian="auto"):  # fmt: skip
+def prepare_timed(
+    surfaces,
+    jobs=1,
+    k=None,
+    n_energies=N_ENERGIES,
+    k_default=DEFAULT_K,
+    k_min=2,
+    cache_dir=None,
+    laplacian="auto",
+):
     """:func:`prepare_all`, each shape with its time: a list of :class:`Prepared`."""
     jobs_count(jobs, 1)  # checked before any work
     out, todo = [], []
@@ -325,8 +392,12 @@ def prepare_timed(surfaces, jobs=1, k=None, n_energies=N_ENERGIES, k_default=DEF
         out.append(Prepared(hit, time.perf_counter() - t))
         if hit is None:
             todo.append((len(out) - 1, work))
-    built = parallel_map(_timed_build, [w for _, w in todo], jobs_count(jobs, len(todo)),
-                         what=[w.surface.name for _, w in todo])  # fmt: skip
+    built = parallel_map(
+        _timed_build,
+        [w for _, w in todo],
+        jobs_count(jobs, len(todo)),
+        what=[w.surface.name for _, w in todo],
+    )
     for (i, _), b in zip(todo, built):
         out[i] = Prepared(b.shape, out[i].seconds + b.seconds)
     return out

@@ -103,8 +103,16 @@ SYMMETRY_ENTRY = "-symmetry"  # a cached shape's self-symmetry: its own entry, b
 def _symmetry_settings():
     """What a self-symmetry depends on besides the shape: a cached one is used only
     when it was computed with the same."""
-    return repr((SYMMETRY_CANDIDATES, PROBE_SAMPLES, PROBE_SCHEDULE, DEFAULT_WEIGHTS, SAMPLE_THRESHOLD,
-                 DEFAULT_SAMPLES))  # fmt: skip
+    return repr(
+        (
+            SYMMETRY_CANDIDATES,
+            PROBE_SAMPLES,
+            PROBE_SCHEDULE,
+            DEFAULT_WEIGHTS,
+            SAMPLE_THRESHOLD,
+            DEFAULT_SAMPLES,
+        )
+    )
 
 
 def _cached_symmetry(shape):
@@ -136,8 +144,7 @@ def symmetry_map(shape, nn_method="auto"):
     if shape.symmetry is None and shape.cache_entry is not None:
         shape.symmetry = _cached_symmetry(shape)
     if shape.symmetry is None:
-        best = rank_initial_maps(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method,
-                                 reversing=True)[0]  # fmt: skip
+        best = rank_initial_maps(shape, shape, SYMMETRY_CANDIDATES, nn_method=nn_method, reversing=True)[0]
         if shape.spectrum.n_vertices > SAMPLE_THRESHOLD:
             # the map of the samples, each vertex taking its nearest sample's image: it
             # only starts refinements, which work on samples at this size (an 80K body:
@@ -151,8 +158,11 @@ def symmetry_map(shape, nn_method="auto"):
         if shape.cache_entry is not None:
             folder, key = shape.cache_entry
             try:
-                cache.store(folder, key + SYMMETRY_ENTRY, {"symmetry": shape.symmetry,
-                                                           "settings": _symmetry_settings()})  # fmt: skip
+                cache.store(
+                    folder,
+                    key + SYMMETRY_ENTRY,
+                    {"symmetry": shape.symmetry, "settings": _symmetry_settings()},
+                )
             except OSError as exc:
                 log.warning("%s: cannot write cache entry in %s (%s)", shape.name, folder, exc.strerror)
     return shape.symmetry
@@ -182,8 +192,10 @@ class FlipTrial:
         """True when this candidate's map is smoother than the input's (``base``, a
         :class:`sfop.score.MapScore`) by :data:`sfop.constants.FLIP_DIRICHLET` and
         covers b no worse, up to :data:`sfop.constants.FLIP_COVERAGE`."""
-        return (self.score.dirichlet <= FLIP_DIRICHLET * base.dirichlet
-                and self.score.coverage <= base.coverage + FLIP_COVERAGE)  # fmt: skip
+        return (
+            self.score.dirichlet <= FLIP_DIRICHLET * base.dirichlet
+            and self.score.coverage <= base.coverage + FLIP_COVERAGE
+        )
 
 
 @dataclasses.dataclass
@@ -206,8 +218,18 @@ class FlipCorrection:
     C: np.ndarray = None
 
 
-def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=None, share=FLIP_SHARE,
-                  coarse=None, trial_samples=None, masks=None):  # fmt: skip
+def correct_flips(
+    shape_a,
+    shape_b,
+    p2p,
+    schedule,
+    nn_method="auto",
+    samples=None,
+    share=FLIP_SHARE,
+    coarse=None,
+    trial_samples=None,
+    masks=None,
+):
     """Undo a partial left/right flip of a refined map (working-mesh indices).
 
     Where the :func:`orientation_field` of ``p2p`` is negative on more than
@@ -284,13 +306,31 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
             continue
         start, keep = q, None
         if trial_samples is None:
-            q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=samples, coarse=coarse,
-                              dense=samples is None, masks=masks)  # fmt: skip
+            q_run, C = refine(
+                q,
+                sa,
+                sb,
+                schedule,
+                nn_method=nn_method,
+                samples=samples,
+                coarse=coarse,
+                dense=samples is None,
+                masks=masks,
+            )
         else:
             # trials on the coarse part of the refinement go on from there if kept
             keep = Checkpoint() if _same_samples(trial_samples, coarse) else None
-            q_run, C = refine(q, sa, sb, schedule, nn_method=nn_method, samples=trial_samples,
-                              dense=False, checkpoint=keep, masks=masks)  # fmt: skip
+            q_run, C = refine(
+                q,
+                sa,
+                sb,
+                schedule,
+                nn_method=nn_method,
+                samples=trial_samples,
+                dense=False,
+                checkpoint=keep,
+                masks=masks,
+            )
         q = q_run if cell is None else q_run[cell]
         _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
         score = map_score(sa, sb, q)
@@ -306,19 +346,36 @@ def correct_flips(shape_a, shape_b, p2p, schedule, nn_method="auto", samples=Non
         start, q_run, out.C, keep = kept
         if trial_samples is not None:
             resume = keep if keep is not None and keep.C is not None else None
-            q_run, out.C = refine(start, sa, sb, schedule, nn_method=nn_method, samples=samples,
-                                  coarse=coarse, dense=samples is None, resume=resume,
-                                  masks=masks)  # fmt: skip
+            q_run, out.C = refine(
+                start,
+                sa,
+                sb,
+                schedule,
+                nn_method=nn_method,
+                samples=samples,
+                coarse=coarse,
+                dense=samples is None,
+                resume=resume,
+                masks=masks,
+            )
         out.p2p = q_run if samples is None else guided_pointmap(out.C, sa, sb, samples, q_run)
     if out.corrected_with == "none":
-        log.info("mirrored part on %.1f%% of the source's area; no symmetric correction "
-                 "helps (mirrored %s, Dirichlet ratio %s of the input's)", 100 * base,
-                 "/".join("stopped on samples" if t.stopped else f"{100 * t.mirrored_share:.1f}%"
-                          for t in out.trials),
-                 "/".join(f"{t.ratio:.3f}" for t in out.trials))  # fmt: skip
+        log.info(
+            "mirrored part on %.1f%% of the source's area; no symmetric correction "
+            "helps (mirrored %s, Dirichlet ratio %s of the input's)",
+            100 * base,
+            "/".join(
+                "stopped on samples" if t.stopped else f"{100 * t.mirrored_share:.1f}%" for t in out.trials
+            ),
+            "/".join(f"{t.ratio:.3f}" for t in out.trials),
+        )
     else:
-        log.info("mirrored part on %.1f%% of the source's area; corrected with the symmetry "
-                 "of %s: %.1f%% left", 100 * base, out.corrected_with, 100 * best_share)  # fmt: skip
+        log.info(
+            "mirrored part on %.1f%% of the source's area; corrected with the symmetry of %s: %.1f%% left",
+            100 * base,
+            out.corrected_with,
+            100 * best_share,
+        )
     return out
 
 
@@ -329,12 +386,31 @@ def _same_samples(s, t):
     return all(np.array_equal(x, y) for x, y in zip(s, t))
 
 
-def unflip(shape_a, shape_b, p2p, C, schedule, nn_method="auto", samples=None, coarse=None,
-           trial_samples=None, masks=None):  # fmt: skip
+def unflip(
+    shape_a,
+    shape_b,
+    p2p,
+    C,
+    schedule,
+    nn_method="auto",
+    samples=None,
+    coarse=None,
+    trial_samples=None,
+    masks=None,
+):
     """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
     for _ in range(FLIP_ROUNDS):
-        fix = correct_flips(shape_a, shape_b, p2p, schedule, nn_method=nn_method, samples=samples,
-                            coarse=coarse, trial_samples=trial_samples, masks=masks)  # fmt: skip
+        fix = correct_flips(
+            shape_a,
+            shape_b,
+            p2p,
+            schedule,
+            nn_method=nn_method,
+            samples=samples,
+            coarse=coarse,
+            trial_samples=trial_samples,
+            masks=masks,
+        )
         if fix.C is None:
             break
         p2p, C = fix.p2p, fix.C

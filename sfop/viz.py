@@ -5,6 +5,8 @@ normalised coordinates as RGB) and the source through the map, so a correct map
 shows the same colour pattern on both, and a flip shows mirrored colours.
 """
 
+import os
+
 import numpy as np
 
 from .errors import InputError
@@ -116,7 +118,8 @@ def render_panels(panels, path, elev=10.0, azim=0.0, size=4.0, dpi=100):
 
 
 def write_colored_ply(path, V, F, colors):
-    """ASCII PLY with one RGB colour (0-255) per vertex, written atomically."""
+    """ASCII PLY with one RGB colour (0-255) per vertex, written atomically; F None
+    for a point cloud (no face element)."""
     from .io import write_atomic
 
     rgb = np.clip(np.round(np.asarray(colors) * 255), 0, 255).astype(np.int64)
@@ -125,11 +128,35 @@ def write_colored_ply(path, V, F, colors):
         fh.write("ply\nformat ascii 1.0\n")
         fh.write(f"element vertex {len(V)}\nproperty float x\nproperty float y\nproperty float z\n")
         fh.write("property uchar red\nproperty uchar green\nproperty uchar blue\n")
-        fh.write(f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n")
+        if F is not None:
+            fh.write(f"element face {len(F)}\nproperty list uchar int vertex_indices\n")
+        fh.write("end_header\n")
         np.savetxt(fh, np.c_[V, rgb], fmt=["%.7g"] * 3 + ["%d"] * 3)
-        np.savetxt(fh, np.c_[np.full(len(F), 3), F], fmt="%d")
+        if F is not None:
+            np.savetxt(fh, np.c_[np.full(len(F), 3), F], fmt="%d")
 
     write_atomic(path, write)
+
+
+def colored_paths(folder, source, target):
+    """The two PLY files of :func:`write_colored_pair` in ``folder``: ``STEM.ply`` of
+    each input (``STEM_source.ply`` and ``STEM_target.ply`` when the stems are equal)."""
+
+    def stem(p):
+        return os.path.splitext(os.path.basename(os.fspath(p)))[0]
+
+    na, nb = stem(source), stem(target)
+    if na == nb:
+        na, nb = na + "_source", nb + "_target"
+    return os.path.join(folder, na + ".ply"), os.path.join(folder, nb + ".ply")
+
+
+def write_colored_pair(paths, Va, Fa, Vb, Fb, p2p):
+    """The target coloured by position and the source through the map ``p2p`` (n_a,),
+    as two PLY files ``paths`` (meshes or point clouds: F None), for MeshLab or Blender."""
+    cb = position_colors(Vb)
+    write_colored_ply(paths[0], Va, Fa, transfer_colors(p2p, cb))
+    write_colored_ply(paths[1], Vb, Fb, cb)
 
 
 def penalty_mask(H):

@@ -113,8 +113,13 @@ def test_self_symmetry_kept_beside_the_cached_shape(tmp_path, example_paths, cap
     with np.load(entry) as z:
         assert str(z["settings"]) == sym._symmetry_settings() and np.array_equal(z["symmetry"], q3)
     # an entry that is not a map of the shape's vertices: reported and computed again
-    np.savez(entry, format=cache.FORMAT, key=s1.cache_entry[1] + sym.SYMMETRY_ENTRY,
-             symmetry=q1[:10], settings=sym._symmetry_settings())  # fmt: skip
+    np.savez(
+        entry,
+        format=cache.FORMAT,
+        key=s1.cache_entry[1] + sym.SYMMETRY_ENTRY,
+        symmetry=q1[:10],
+        settings=sym._symmetry_settings(),
+    )
     s4 = sfop.prepare(example_paths[0], k=60, cache_dir=d)
     assert np.array_equal(sym.symmetry_map(s4), q3)
     assert "unreadable (not a map of this shape's vertices)" in caplog.text

@@ -76,8 +76,9 @@ def test_orientation_operators_in_blocks_equal_the_definition(mesh_a):
     grad_d, _, _ = face_gradients(V, F, D)
     # per face and descriptor f: <n x grad f, grad phi_k>, averaged to the face's vertices
     rot = np.cross(normals[:, :, None], grad_d, axis=1)
-    Fv = scipy.sparse.coo_matrix((np.repeat(areas / 3, 3), (F.ravel(), np.repeat(np.arange(len(F)), 3))),
-                                 shape=(len(V), len(F))).tocsr()  # fmt: skip
+    Fv = scipy.sparse.coo_matrix(
+        (np.repeat(areas / 3, 3), (F.ravel(), np.repeat(np.arange(len(F)), 3))), shape=(len(V), len(F))
+    ).tocsr()
     ref = np.stack([E.T @ (Fv @ np.einsum("tc,tck->tk", rot[:, :, f], grad_phi)) for f in range(5)])
     for block in (7, 1000, 10**6):  # a remainder block, several, one
         Q = orientation_operators(V, F, E, D, block=block)
@@ -105,8 +106,11 @@ def test_point_map_from_kept_queries_is_the_nearest_row(dtype):
     Y = Eb[:, :30] @ C.T
     ref = np.argmin(((Ea[:, None, :30] - Y[None]) ** 2).sum(-1), axis=1)
     q = _queries(Ea)
-    for got in (pointmap_from_fmap(C, Ea, Eb), pointmap_from_fmap(C, Ea, Eb, queries=q),
-                pointmap_from_fmap(C, Ea, Eb, method="kdtree")):  # fmt: skip
+    for got in (
+        pointmap_from_fmap(C, Ea, Eb),
+        pointmap_from_fmap(C, Ea, Eb, queries=q),
+        pointmap_from_fmap(C, Ea, Eb, method="kdtree"),
+    ):
         np.testing.assert_array_equal(got, ref)
 
 

@@ -280,8 +280,9 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
     h0, h1 = both.hypotheses
     assert len(one.hypotheses) == 1
     assert one.merged == [Merged(h1.direction, h1.k0, h1.orientation, 0)]
-    assert one.report()["merged"] == [{"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation,
-                                       "same_as": 0}]  # fmt: skip
+    assert one.report()["merged"] == [
+        {"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation, "same_as": 0}
+    ]
     # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
     ia = h0.warm.samples[0]
     area = np.bincount(cKDTree(Va[ia]).query(Va)[1], weights=A.spectrum.mass, minlength=len(ia))
@@ -397,8 +398,14 @@ def test_refinement_stopped_after_a_stage_goes_on_exactly(example_start):
     n1 = len(sched.stages[0].sizes) * sched.stages[0].iterations
     assert ck.step == n1 and np.array_equal(ck.cur, first) and first.shape == (400,) and ck.C is C1
     assert C1.shape == (max(sched.stages[0].sizes),) * 2 and np.isin(first, samples[1]).all()
-    alone = refine(start, A.spectrum, B.spectrum, dataclasses.replace(sched, stages=sched.stages[:1]),
-                   samples=samples, dense=False)  # fmt: skip
+    alone = refine(
+        start,
+        A.spectrum,
+        B.spectrum,
+        dataclasses.replace(sched, stages=sched.stages[:1]),
+        samples=samples,
+        dense=False,
+    )
     assert (alone[0] == first).mean() > 0.99  # the first stage alone (its own Gram matrix: round-off)
     whole = refine(start, A.spectrum, B.spectrum, sched, samples=samples)
     resumed = refine(None, A.spectrum, B.spectrum, sched, samples=samples, resume=ck)

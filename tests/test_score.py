@@ -92,9 +92,18 @@ def _hypothesis(p2p, dirichlet, coverage, flipped=False, direction="a->b"):
     from sfop.contest import Hypothesis
     from sfop.score import MapScore
 
-    return Hypothesis(direction=direction, k0=20, orientation=1.0, flipped=flipped,
-                      quality=MapScore(dirichlet, coverage), stretch=1.0, p2p=p2p, C=None, C0=None,
-                      start=p2p)  # fmt: skip
+    return Hypothesis(
+        direction=direction,
+        k0=20,
+        orientation=1.0,
+        flipped=flipped,
+        quality=MapScore(dirichlet, coverage),
+        stretch=1.0,
+        p2p=p2p,
+        C=None,
+        C0=None,
+        start=p2p,
+    )
 
 
 def test_doubts_say_when_two_different_maps_score_alike(pair):

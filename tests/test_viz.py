@@ -93,6 +93,40 @@ def test_colored_ply_one_colour_per_vertex(tmp_path, example_paths):
     assert len(np.unique(cb, axis=0)) > 100  # a real colour field, not one colour
 
 
+def test_colored_from_a_cloud_and_checked_before_matching(tmp_path, example_paths, mesh_a, monkeypatch):
+    import trimesh
+
+    import sfop
+
+    V = mesh_a[0][::4]
+    np.savetxt(tmp_path / "a.xyz", V)
+    out, m = tmp_path / "col", tmp_path / "m.txt"
+    args = [
+        "match",
+        str(tmp_path / "a.xyz"),
+        example_paths[1],
+        "-o",
+        str(m),
+        "-p",
+        "fast",
+        "--colored",
+        str(out),
+    ]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    p2p = np.loadtxt(m, dtype=int)
+    a = trimesh.load(str(out / "a.ply"), process=False)  # a cloud: vertices, no faces
+    b = trimesh.load(str(out / "b.ply"), process=False)
+    assert isinstance(a, trimesh.PointCloud) and len(a.vertices) == len(V)
+    np.testing.assert_array_equal(a.colors[:, :3], b.visual.vertex_colors[p2p, :3])
+    # a colored output that cannot be written fails before any matching: no map written
+    m.unlink()
+    monkeypatch.setattr(sfop, "match", lambda *a, **kw: pytest.fail("matched"))
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 1 and f"{out / 'a.ply'}: output exists; use --force" in r.output
+    assert not m.exists()
+
+
 def test_filters_plot_values_equal_bank(tmp_path):
     import sfop
     from sfop.viz import plot_bank

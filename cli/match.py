@@ -1,0 +1,124 @@
+"""``sfop match``: one pair."""
+
+import json
+import logging
+import os
+import time
+
+import click
+
+import sfop
+from sfop import io, viz
+from sfop.errors import InputError
+from sfop.shape import load_surface
+
+from .common import (
+    STARTED,
+    cache_option,
+    check_output,
+    force_option,
+    match_options,
+    one_based_option,
+    shape_jobs_option,
+    user_errors,
+    verbosity,
+)
+
+log = logging.getLogger("sfop")
+
+
+@click.command("match")
+@click.argument("source", type=click.Path(dir_okay=False))
+@click.argument("target", type=click.Path(dir_okay=False))
+@click.option(
+    "-o",
+    "--output",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="Map file: line i holds the vertex of TARGET matched to vertex i of SOURCE.",
+)
+@one_based_option
+@cache_option
+@shape_jobs_option
+@click.option(
+    "--colored",
+    "colored_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Also write SOURCE and TARGET as PLY with vertex colours (target by position, "
+    "source through the map) into this folder, for MeshLab or Blender.",
+)
+@click.option(
+    "--fmap",
+    "fmap_out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also write the final functional map (k x k, text).",
+)
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print a JSON report on stdout: the hypotheses with their scores, the one chosen, "
+    "'unsure' (why the map may be wrong, empty when nothing is suspicious), the candidates "
+    "'merged' into an earlier hypothesis (the same map after the first stage) and the timings.",
+)
+@force_option
+@user_errors
+@verbosity
+@match_options
+def match_cmd(
+    source,
+    target,
+    output,
+    one_based,
+    cache_dir,
+    jobs,
+    colored_dir,
+    fmap_out,
+    as_json,
+    force,
+    options,
+    verbose,
+    quiet,
+):
+    """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
+
+    Either may be a point cloud (a PLY without faces, or XYZ: "x y z [nx ny nz]" per
+    line), matched with the point-cloud Laplacian (pip install 'sfop[robust]').
+
+    \b
+    Examples:
+      sfop match examples/a.off examples/b.off -o map.txt
+      sfop match scan_points.ply template.off -o map.txt --colored colored/
+      sfop match a.ply b.ply -o map.txt --preset meyer -k 128 --fmap C.txt -v
+      sfop match a.off b.off -o map.txt --filters my_bank.json --one-based
+      sfop match scan.ply template.off -o map.txt --json > report.json
+
+    A map sfop is unsure of (scores close between different maps, or every map
+    poor) is said on stderr ("unsure: ...") and in the --json report.
+    """
+    surfaces = [load_surface(source), load_surface(target)]
+    outputs = [output] + ([fmap_out] if fmap_out else [])
+    if colored_dir:
+        try:
+            os.makedirs(colored_dir, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{colored_dir}: cannot create folder ({exc.strerror})") from None
+        colored = viz.colored_paths(colored_dir, source, target)
+        outputs += list(colored)
+    for path in outputs:  # every output checked before any computation
+        check_output(path, force)
+    res = sfop.match(*surfaces, cache_dir=cache_dir, jobs=jobs, options=options)
+    with res.timings.stage("write"):
+        io.write_map(output, res.p2p, one_based=one_based)
+        if fmap_out:
+            io.write_matrix(fmap_out, res.fmap)
+        if colored_dir:
+            (a, b) = surfaces
+            viz.write_colored_pair(colored, a.vertices, a.faces, b.vertices, b.faces, res.p2p)
+    if as_json:
+        click.echo(json.dumps(dict(res.report(), source=source, target=target, output=output), indent=1))
+    for name, sec in res.timings.items():
+        log.info("%-11s %7.3f s", name, sec)
+    log.info("%-11s %7.3f s (since the command started)", "wall", time.perf_counter() - STARTED)
