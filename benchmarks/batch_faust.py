@@ -24,6 +24,8 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
 
 
 def run(pairs_file, out, cache, corres, jobs, preset="default"):
@@ -47,7 +49,6 @@ def run(pairs_file, out, cache, corres, jobs, preset="default"):
         + gt,
         capture_output=True,
         text=True,
-        env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"),
     )
     wall = time.perf_counter() - t
     with open(os.path.join(out, "summary.jsonl")) as fh:
@@ -59,7 +60,7 @@ def run(pairs_file, out, cache, corres, jobs, preset="default"):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=None, help="cache folder (default: a new temporary one)")
     ap.add_argument("--warm-only", action="store_true", help="skip the cold run (cache already filled)")
@@ -82,7 +83,7 @@ def main():
             fh.write(f"{os.path.join(root, 'off', a + '.off')} {os.path.join(root, 'off', b + '.off')}\n")
     print(
         f"# {time.strftime('%Y-%m-%d')}, 190 pairs, --jobs {args.jobs}, --preset {args.preset}, "
-        "OMP_NUM_THREADS=1"
+        "as a user runs it (no thread variables set)"
     )
     print("| run | wall s | s / pair | matched | failed | mean error x100 |")
     print("|---|---|---|---|---|---|")

@@ -28,18 +28,15 @@ import pickle
 import sys
 import time
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
 import sfop.symmetry  # noqa: E402
-from sfop.evaluate import Geodesics  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import accuracy  # noqa: E402
+import harness  # noqa: E402
 import remeshed  # noqa: E402
 
 POLICIES = ("iso", "qes", "mc", "dense")
@@ -80,20 +77,17 @@ _DISTANCES = {}
 def errors_of(maps, tgt, ia, ib):
     """Mean geodesic error x100 of each (n_a,) map onto mesh ``tgt``.
 
-    The distances from every vertex of the target that ground truth may name are
-    solved once per target and process (the jobs come sorted by target).
+    Through :class:`harness.Errors` (the library's geodesic_error, distances from each
+    ground-truth point solved once per target and process; the jobs come sorted by target).
     """
     if tgt not in _DISTANCES:
         _DISTANCES.clear()
-        V, F = sfop.read_mesh(tgt)
-        geo = Geodesics(V, F)
-        blocks = [np.arange(s, min(s + 256, len(V))) for s in range(0, len(V), 256)]
-        rows = [geo.distances(b).astype(np.float32) for b in blocks]
-        _DISTANCES[tgt] = (np.vstack(rows), np.sqrt(geo.area))
-    D, scale = _DISTANCES[tgt]
-    return np.array([100 * D[ib, p2p[ia]].mean() / scale for p2p in maps])
+        _DISTANCES[tgt] = sfop.read_mesh(tgt)
+    V, F = _DISTANCES[tgt]
+    return np.array([_ERRORS.error(p2p, tgt, V, F, ia, ib) for p2p in maps])
 
 
+_ERRORS = harness.Errors()
 _FLIPS = []
 
 
@@ -200,7 +194,7 @@ def summary(records):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--sets", nargs="+", default=["faust", *POLICIES, "tosca_noniso"])
     ap.add_argument("--every", type=int, default=6)
     ap.add_argument("--pairs", type=int, default=10)

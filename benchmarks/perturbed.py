@@ -25,6 +25,8 @@ from sfop.evaluate import Geodesics
 from sfop.geometry import icosphere
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
 
 
 def damage(V, F, rng):
@@ -53,7 +55,7 @@ def error(p2p, geo, ga, gb, n_body, diameter):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--pairs", nargs="+", default=["080-081", "082-090", "085-097", "091-099"])
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")

@@ -8,6 +8,7 @@ symmetry (:func:`sfop.symmetry.symmetry_map`): what a symmetric flip looks like.
 
 import argparse
 import os
+import sys
 
 import sfop
 from sfop import viz
@@ -15,11 +16,13 @@ from sfop.geometry import unit_area
 from sfop.symmetry import symmetry_map
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--out", default=os.path.join(HERE, "..", "docs"))
     args = ap.parse_args()
     off = os.path.join(args.data, "FAUST_r", "off")

@@ -16,15 +16,13 @@ and to the (first) vertex labelled t of another remeshed shape. The error is the
 geodesic error x100 on the target (heat-method geodesics, sqrt-area), as in
 ``benchmarks/accuracy.py``; on a remeshed target, on its working mesh (small components
 and welded vertices as sfop matches it). Seconds are the whole ``sfop.match`` (both
-spectra included), one BLAS thread per process.
+spectra included), pairs one after another. Writes ``benchmarks/results/NAME.json``.
 """
 
 import argparse
 import os
+import sys
 import time
-
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
@@ -33,7 +31,9 @@ from sfop.evaluate import geodesic_error  # noqa: E402
 from sfop.repair import repair_mesh  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-DATA = os.path.join(HERE, "..", "..", "shared", "data")
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
+
 POSES = [f"{i:03d}" for i in range(80, 100)]
 
 
@@ -121,13 +121,13 @@ def run_pair(job):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--data", default=DATA)
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--policies", nargs="+", default=list(POLICIES), help="and cloud (to_faust only)")
     ap.add_argument("--kinds", nargs="+", default=["to_faust"], choices=KINDS)
     ap.add_argument("--pairs", type=int, default=10, help="pairs per policy")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--preset", default="default")
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--name", default="remeshed", help="results file name")
     ap.add_argument(
         "--laplacian", default="auto", help="operator of both shapes (see sfop match --laplacian)"
     )
@@ -141,31 +141,33 @@ def main():
                 p, q = pair[:2]
                 pa, pb = {"to_faust": (pol, "faust"), "from_faust": ("faust", pol)}.get(kind, (pol, pair[-1]))
                 jobs.append((args.data, kind, pa, p, pb, q, args.preset, args.laplacian))
-    print(
-        f"# {time.strftime('%Y-%m-%d')}, preset {args.preset}, laplacian {args.laplacian}, seed {args.seed}, "
-        f"{len(jobs)} pairs"
-    )
-    print("| pairs | source -> target | vertices | error | s |")
-    print("|---|---|---|---|---|")
-    if args.jobs > 1:
-        import multiprocessing
-
-        results = multiprocessing.get_context("spawn").Pool(args.jobs).imap(run_pair, jobs)
-    else:
-        results = map(run_pair, jobs)
-    per = {}
+    meta = harness.stamp("python benchmarks/remeshed.py " + " ".join(sys.argv[1:]))
+    print(f"# {meta['date']}, {meta['commit']}, preset {args.preset}, seed {args.seed}, {len(jobs)} pairs")
+    results = map(run_pair, jobs)  # one pair after another, as a user's script runs them
+    per, records = {}, []
     for kind, pa, a, pb, b, n, err, sec in results:
         group = f"{kind} {pb if kind == 'from_faust' else pa}"
-        print(f"| {group} | {pa} {a} -> {pb} {b} | {n} | {err:.2f} | {sec:.1f} |", flush=True)
-        per.setdefault(group, []).append((err, sec))
-    print("\n| pairs | pairs | mean | median | pairs > 10 | s / pair |")
-    print("|---|---|---|---|---|---|")
-    for pol, rows in per.items():
-        e, s = np.array(rows).T
         print(
-            f"| {pol} | {len(e)} | {e.mean():.2f} | {np.median(e):.2f} | {100 * (e > 10).mean():.0f}% "
-            f"| {s.mean():.1f} |"
+            f"{group}: {pa} {a} -> {pb} {b} ({n} vertices): {err:.2f} ({sec:.1f} s)",
+            file=sys.stderr,
+            flush=True,
         )
+        per.setdefault(group, ([], []))
+        per[group][0].append(err)
+        per[group][1].append(sec)
+        records.append(
+            {
+                "set": group,
+                "source": f"{pa} {a}",
+                "target": f"{pb} {b}",
+                "vertices": n,
+                "error": round(err, 3),
+                "seconds": round(sec, 2),
+            }
+        )
+    groups = {g: harness.summary(e, s) for g, (e, s) in per.items()}
+    harness.print_groups(groups)
+    print("#", harness.write_results(args.name, meta, groups, records))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import argparse
 import os
 import re
 import subprocess
+import sys
 import tempfile
 
 import igl
@@ -29,6 +30,8 @@ import numpy as np
 import sfop
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
 
 
 def write_off(path, V, F):
@@ -51,7 +54,7 @@ def error(a, b, m, gts):
 
 def main():
     ap = argparse.ArgumentParser(description="sfop scale curve")
-    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--levels", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument(
         "--gt-every",

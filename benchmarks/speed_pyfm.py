@@ -31,6 +31,9 @@ import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
+
 # the console script of this interpreter's environment, as pyFM runs on sys.executable: a
 # `sfop` found on PATH may be a version manager's shim (pyenv's adds ~0.1 s to each run)
 _HERE_SFOP = os.path.join(os.path.dirname(sys.executable), "sfop")
@@ -77,7 +80,7 @@ def evaluate(a, b, m, corres):
 
 def main():
     ap = argparse.ArgumentParser(description="sfop vs pyFM speed")
-    ap.add_argument("--data", default=os.path.join(HERE, "..", "..", "shared", "data"))
+    ap.add_argument("--data", default=harness.DATA)
     ap.add_argument(
         "--pairs",
         nargs="+",

@@ -227,8 +227,8 @@ class Resolution(enum.Enum):
 class Run:
     """What every refinement of one :func:`sfop.match` call shares.
 
-    samples : the match's (idx_a, idx_b) samples, None to refine at every vertex.
-    contest_samples : the contest's fewer samples, None when the contest runs at the
+    pairs : the match's :class:`sfop.sampling.SamplePairs`, None to refine at every vertex.
+    contest_pairs : the contest's fewer sample pairs, None when the contest runs at the
         match's resolution.
     coarse_to_fine : refinements at the match's resolution run their steps below the
         schedule's largest size on the contest's samples (when there are any).
@@ -241,24 +241,24 @@ class Run:
     unflip: bool
     timings: object
     settings: ContestSettings
-    samples: tuple = None
-    contest_samples: tuple = None
+    pairs: tuple = None
+    contest_pairs: tuple = None
     coarse_to_fine: bool = True
     masks: dict = dataclasses.field(default_factory=dict)
     merged: list = dataclasses.field(default_factory=list)
 
     def level(self, res):
         """``res``, or MATCH where the contest has no samples of its own."""
-        return res if self.contest_samples is not None else Resolution.MATCH
+        return res if self.contest_pairs is not None else Resolution.MATCH
 
-    def samples_at(self, res):
-        """The (idx_a, idx_b) samples of a resolution (None: every vertex)."""
-        return self.contest_samples if self.level(res) is Resolution.CONTEST else self.samples
+    def pairs_at(self, res):
+        """The :class:`sfop.sampling.SamplePairs` of a resolution (None: every vertex)."""
+        return self.contest_pairs if self.level(res) is Resolution.CONTEST else self.pairs
 
     @property
     def coarse(self):
         """The coarse part of a refinement at the match's resolution (None: none)."""
-        return self.contest_samples if self.coarse_to_fine else None
+        return self.contest_pairs if self.coarse_to_fine else None
 
 
 def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=None, resume=None):
@@ -266,7 +266,7 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
     correct partial flips (:func:`sfop.symmetry.unflip`): (dense p2p, C).
     ``checkpoint``, ``resume``: as in :func:`sfop.refine.refine`."""
     res = run.level(res)
-    samples = run.samples_at(res)
+    pairs = run.pairs_at(res)
     coarse = run.coarse if res is Resolution.MATCH else None
     with run.timings.stage("refine"):
         p2p, C = refine(
@@ -275,7 +275,7 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
             sb.spectrum,
             run.schedule,
             nn_method=run.nn_method,
-            samples=samples,
+            pairs=pairs,
             coarse=coarse,
             checkpoint=checkpoint,
             resume=resume,
@@ -284,7 +284,7 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
     if run.unflip and flips:
         # at every vertex, the flip candidates are refined and measured on the contest's
         # samples; only the kept one at every vertex
-        trials = run.contest_samples if samples is None else None
+        trials = run.contest_pairs if pairs is None else None
         with run.timings.stage("unflip"):
             p2p, C = unflip(
                 sa,
@@ -293,9 +293,9 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
                 C,
                 run.schedule,
                 nn_method=run.nn_method,
-                samples=samples,
+                pairs=pairs,
                 coarse=coarse,
-                trial_samples=trials,
+                trial_pairs=trials,
                 masks=run.masks,
             )
     return p2p, C
@@ -321,7 +321,7 @@ def contest(sa, sb, init, run):
     Qa, Qb = orientation_operators(sa, sb, init)
     hypotheses = []
     same_map = same_map_test(sa, sb, run)
-    on = run.samples_at(Resolution.CONTEST)
+    on = run.pairs_at(Resolution.CONTEST)
     for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
         if reverse:
             best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
@@ -349,7 +349,7 @@ def contest(sa, sb, init, run):
                         sb.spectrum,
                         run.schedule,
                         nn_method=run.nn_method,
-                        samples=on,
+                        pairs=on,
                         checkpoint=warm,
                         masks=run.masks,
                         stop_after=1,
@@ -396,8 +396,8 @@ def same_map_test(sa, sb, run):
     if max(min(sz, k) for sz in stages[0].sizes) >= min(run.schedule.k_max, k):
         return None
     Va, Vb = sa.spectrum.vertices, sb.spectrum.vertices
-    cells = nearest_neighbors(Va, Va[run.contest_samples[0]], "kdtree")
-    area = np.bincount(cells, weights=sa.spectrum.mass, minlength=len(run.contest_samples[0]))
+    cells = nearest_neighbors(Va, Va[run.contest_pairs[0]], "kdtree")
+    area = np.bincount(cells, weights=sa.spectrum.mass, minlength=len(run.contest_pairs[0]))
     s = run.settings
 
     def same(p, q):
@@ -408,8 +408,10 @@ def same_map_test(sa, sb, run):
 
 def orientation_operators(sa, sb, init):
     """(Qa, Qb): the orientation operators that tell a flipped hypothesis (memoised per shape)."""
-    kq = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
-    return fmap_operators(sa, kq, init.descriptor_step).Q, fmap_operators(sb, kq, init.descriptor_step).Q
+    k0_max = min(max(c.k for c in init.candidates), sa.spectrum.k, sb.spectrum.k)
+    return fmap_operators(sa, k0_max, init.descriptor_step).Q, fmap_operators(
+        sb, k0_max, init.descriptor_step
+    ).Q
 
 
 def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
@@ -429,7 +431,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
     # reversed by its functional map and on most of a's area: a map right but for a
     # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
     mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
-    samples = run.samples_at(res)
+    pairs = run.pairs_at(res)
     h = Hypothesis(
         flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5,
         mirrored=mirrored,
@@ -438,7 +440,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
         p2p=p2p,
         C=C,
         start=start,
-        n_samples=0 if samples is None else len(samples[0]),
+        n_samples=0 if pairs is None else len(pairs[0]),
         checkpoint=keep if keep is not None and keep.C is not None else None,
         **fields,
     )
@@ -491,7 +493,7 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
             start = h.start
         else:
             with run.timings.stage("init"):
-                start = point_map(h.C_start, sa, sb, run.samples, run.nn_method)
+                start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
         fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start", "warm")}
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)

@@ -156,8 +156,8 @@ def initial_fmap(
     ``(fmap_operators(a), fmap_operators(b))`` of size >= k0; ``terms_cache``:
     a dict memoising the energy's terms per (k0, sign, orientation used).
     """
-    sa, sb = shape_a.spectrum, shape_b.spectrum
-    k0 = min(k0, sa.k, sb.k)
+    spec_a, spec_b = shape_a.spectrum, shape_b.spectrum
+    k0 = min(k0, spec_a.k, spec_b.k)
     w = dict(weights or {})
     w["orientation"] = abs(orientation)
     if operators is None:
@@ -176,8 +176,8 @@ def initial_fmap(
     terms = None if terms_cache is None else terms_cache.get(key)
     if terms is None:
         terms = fmap_terms(
-            sa.evals[:k0],
-            sb.evals[:k0],
+            spec_a.evals[:k0],
+            spec_b.evals[:k0],
             oa.P[:k0],
             ob.P[:k0],
             cut(oa.X),
@@ -209,11 +209,11 @@ def orientation_ratio(C, Qa, Qb):
 def point_map(C, shape_a, shape_b, targets=None, nn_method="auto"):
     """Point map of a functional map C (coefficients on b -> on a): dense (n_a,),
     or with ``targets=(idx_a, idx_b)`` for the vertices idx_a only, searched among idx_b."""
-    sa, sb = shape_a.spectrum, shape_b.spectrum
+    spec_a, spec_b = shape_a.spectrum, shape_b.spectrum
     if targets is None:
-        return pointmap_from_fmap(C, sa.evecs, sb.evecs, method=nn_method)
+        return pointmap_from_fmap(C, spec_a.evecs, spec_b.evecs, method=nn_method)
     ta, tb = targets
-    return tb[pointmap_from_fmap(C, sa.evecs[ta], sb.evecs[tb], method=nn_method)]
+    return tb[pointmap_from_fmap(C, spec_a.evecs[ta], spec_b.evecs[tb], method=nn_method)]
 
 
 @dataclasses.dataclass
@@ -257,18 +257,18 @@ def rank_initial_maps(
     Returns a list of :class:`Candidate`, best first (ties keep the given order).
     """
     candidates = [CandidateSpec(*c) if not isinstance(c, CandidateSpec) else c for c in candidates]
-    sa, sb = shape_a.spectrum, shape_b.spectrum
-    kmax = min(max(c.k for c in candidates), sa.k, sb.k)
+    spec_a, spec_b = shape_a.spectrum, shape_b.spectrum
+    k0_max = min(max(c.k for c in candidates), spec_a.k, spec_b.k)
     w = dict(weights or {})
     use_comm = _uses_commutativity(w)
     ops = (
-        fmap_operators(shape_a, kmax, descriptor_step, True, use_comm),
-        fmap_operators(shape_b, kmax, descriptor_step, True, use_comm),
+        fmap_operators(shape_a, k0_max, descriptor_step, True, use_comm),
+        fmap_operators(shape_b, k0_max, descriptor_step, True, use_comm),
     )
     n_samples = n_samples or PROBE_SAMPLES
     samples = (shape_a.fps(n_samples), shape_b.fps(n_samples))
     probe = get_schedule(PROBE_SCHEDULE)
-    ea, eb = (sa.evecs[samples[0]].astype(np.float32), sb.evecs[samples[1]].astype(np.float32))
+    ea, eb = (spec_a.evecs[samples[0]].astype(np.float32), spec_b.evecs[samples[1]].astype(np.float32))
 
     def sign_of(c):
         return float(np.sign(c.orientation) or 1.0), bool(c.orientation)
@@ -276,10 +276,10 @@ def rank_initial_maps(
     # the energy's terms for every candidate size at once (nested blocks), per orientation sign
     cache = {}
     for sign, use_o in {sign_of(c) for c in candidates}:
-        sizes = sorted({min(c.k, kmax) for c in candidates if sign_of(c) == (sign, use_o)})
+        sizes = sorted({min(c.k, k0_max) for c in candidates if sign_of(c) == (sign, use_o)})
         nested = nested_fmap_terms(
-            sa.evals,
-            sb.evals,
+            spec_a.evals,
+            spec_b.evals,
             ops[0].P,
             ops[1].P,
             ops[0].X,
@@ -298,7 +298,9 @@ def rank_initial_maps(
         )
         ia, ib = samples
         p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
-        _, C = refine(p2p_s, sa, sb, probe, nn_method=nn_method, samples=samples, dense=False, masks=masks)
+        _, C = refine(
+            p2p_s, spec_a, spec_b, probe, nn_method=nn_method, pairs=samples, dense=False, masks=masks
+        )
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
@@ -307,7 +309,7 @@ def rank_initial_maps(
     # one BLAS thread each, shared between processes (the same results) for meshes refined
     # densely; a larger process may cost more to fork than the ~0.2 s this saves (FAUST_r 080
     # -> 081 at 320K vertices: 157.8 s forked against 148.3 s in this process, one run each)
-    small = max(sa.n_vertices, sb.n_vertices) <= SAMPLE_THRESHOLD
+    small = max(spec_a.n_vertices, spec_b.n_vertices) <= SAMPLE_THRESHOLD
     ranked = share_small(solve_and_probe, candidates, processes=None if small else 1)
     ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
     return ranked

@@ -21,6 +21,7 @@ from .init import initial_fmap, point_map
 from .options import MatchOptions, contest_count, options_doc, sample_count
 from .parallel import jobs_count
 from .result import MatchResult, Timings
+from .sampling import SamplePairs
 from .shape import Shape, Surface, load_surface, prepare_timed
 
 log = logging.getLogger("sfop")
@@ -97,8 +98,8 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
     if p2p_init is not None:
         with timings.stage("init"):
             start = sb.repair.nearest[p2p_init[sa.repair.original]]
-            if run.samples is not None:
-                start = start[run.samples[0]]  # on the samples of a, as refine expects
+            if run.pairs is not None:
+                start = start[run.pairs[0]]  # on the samples of a, as refine expects
         C0 = None
         p2p, C = refine_map(sa, sb, start, run)
     elif settings.candidates:
@@ -117,10 +118,10 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
                 weights=settings.weights,
                 orientation=settings.orientation,
             )
-            start = point_map(C0, sa, sb, run.samples, opts.nn_method)
+            start = point_map(C0, sa, sb, run.pairs, opts.nn_method)
         p2p, C = refine_map(sa, sb, start, run)
     p2p = sa.repair.pull_map(p2p, sb.repair)
-    start = sa.repair.pull_map(start, sb.repair) if run.samples is None else None
+    start = sa.repair.pull_map(start, sb.repair) if run.pairs is None else None
     timings.total = time.perf_counter() - t0
     return MatchResult(
         p2p=p2p,
@@ -172,11 +173,11 @@ def _run(sa, sb, opts, timings, contested):
         n_samples = sample_count(opts.samples, sa.spectrum.n_vertices, sb.spectrum.n_vertices)
         samples = None
         if n_samples:
-            samples = (sa.fps(n_samples), sb.fps(n_samples))
+            samples = SamplePairs(sa.fps(n_samples), sb.fps(n_samples))
             log.info("refining on %d samples per shape", len(samples[0]))
         sizes = tuple(map(len, samples)) if samples else (sa.spectrum.n_vertices, sb.spectrum.n_vertices)
         n_contest = contest_count(opts.contest_samples, sizes) if contested else 0
-        contest_samples = (sa.fps(n_contest), sb.fps(n_contest)) if n_contest else None
+        contest_samples = SamplePairs(sa.fps(n_contest), sb.fps(n_contest)) if n_contest else None
         if n_contest:
             log.info("contest on %d samples per shape", n_contest)
     return Run(
@@ -185,8 +186,8 @@ def _run(sa, sb, opts, timings, contested):
         unflip=opts.unflip,
         timings=timings,
         settings=opts.contest,
-        samples=samples,
-        contest_samples=contest_samples,
+        pairs=samples,
+        contest_pairs=contest_samples,
     )
 
 

@@ -108,7 +108,7 @@ def fmap_from_pointmap(p2p, evecs_a, mass_a, evecs_b, k_a=None, k_b=None):
     return (evecs_a[:, :k_a] * mass_a[:, None]).T @ evecs_b[p2p, :k_b]
 
 
-def invert_map(q, spec_a, spec_b, samples=None, method="auto"):
+def invert_map(q, spec_a, spec_b, pairs=None, method="auto"):
     """A point map a -> b (n_a,) from a map ``q`` (n_b,) b -> a, through functional maps.
 
     A helper for users who hold a map in the other direction; :func:`sfop.match`
@@ -117,13 +117,13 @@ def invert_map(q, spec_a, spec_b, samples=None, method="auto"):
     ``q``'s functional map ``C_q = Phi_b^+ Pi_q Phi_a`` (coefficients on a to
     coefficients on b) is, for a near-isometry, orthogonal, so its transpose is
     the functional map of the inverse; the point map is read from it as usual.
-    With ``samples=(idx_a, idx_b)`` only the vertices idx_a are mapped, among
+    With ``pairs=(idx_a, idx_b)`` only the vertices idx_a are mapped, among
     idx_b (the result then holds vertex indices of b for idx_a).
     """
     Cq = fmap_from_pointmap(np.asarray(q, dtype=np.int64), spec_b.evecs, spec_b.mass, spec_a.evecs)
-    if samples is None:
+    if pairs is None:
         return pointmap_from_fmap(Cq.T, spec_a.evecs, spec_b.evecs, method=method)
-    ia, ib = samples
+    ia, ib = pairs
     return ib[pointmap_from_fmap(Cq.T, spec_a.evecs[ia], spec_b.evecs[ib], method=method)]
 
 

@@ -90,27 +90,27 @@ class Checkpoint:
     after its first stages (``refine(..., stop_after=)``).
 
     cur : the map of the samples of a then (vertex indices of b). C : the last
-    functional map. samples : the (idx_a, idx_b) it ran on. step : how many of the
+    functional map. pairs : the :class:`sfop.sampling.SamplePairs` it ran on. step : how many of the
     schedule's steps it had run. Filled in by :func:`refine` (``checkpoint=``); a
     refinement with the same schedule on the same samples (as ``coarse``, or as
-    ``samples`` when there is no coarse part) resumes from it (``resume=``)
+    ``pairs`` when there is no coarse part) resumes from it (``resume=``)
     instead of repeating those steps.
     """
 
     cur: np.ndarray = None
     C: np.ndarray = None
-    samples: tuple = None
+    pairs: tuple = None
     step: int = 0
 
 
-def _level(spec_a, spec_b, samples, k_top):
+def _level(spec_a, spec_b, pairs, size_max):
     Ea, Eb = spec_a.evecs, spec_b.evecs
-    if samples is None:
+    if pairs is None:
         return _Level(None, None, _queries(Ea), _queries(Eb))
-    ia, ib = (np.asarray(s, dtype=np.int64) for s in samples)
+    ia, ib = (np.asarray(s, dtype=np.int64) for s in pairs)
     # least squares on the sampled rows at every size from one Gram matrix (the samples
     # are well spread, so it is well conditioned): leading blocks serve every smaller size
-    Es = Ea[ia, :k_top]
+    Es = Ea[ia, :size_max]
     return _Level(ia, ib, _queries(Ea[ia]), _queries(Eb[ib]), Es, Es.T @ Es)
 
 
@@ -135,7 +135,7 @@ def refine(
     spec_b,
     schedule,
     nn_method="auto",
-    samples=None,
+    pairs=None,
     dense=True,
     guided=True,
     coarse=None,
@@ -152,7 +152,8 @@ def refine(
     spec_a, spec_b : :class:`sfop.spectrum.Spectrum` with at least
         ``schedule.k_max`` eigenpairs (larger sizes are clipped).
     schedule : :class:`sfop.filters.Schedule`.
-    samples : optional (idx_a, idx_b) vertex subsets. The iterations then run on
+    pairs : optional (idx_a, idx_b) sample pairs (:class:`sfop.sampling.SamplePairs`).
+        The iterations then run on
         the samples only (``C_pi`` by least squares on the sampled rows, nearest
         neighbours among the samples of b), and ``p2p`` may be given either
         dense (n_a,) or on the samples (len(idx_a),); the map returned is
@@ -160,9 +161,9 @@ def refine(
         the samples of a, as vertex indices of b). With samples, the dense map
         is searched near the samples' matches (``guided``, linear cost, see
         :func:`sfop.pointmap.guided_pointmap`) or among all of b.
-    coarse : optional (idx_a, idx_b), fewer samples than ``samples``: coarse to
+    coarse : optional (idx_a, idx_b), fewer samples than ``pairs``: coarse to
         fine. Every step below the schedule's largest spectral size runs on
-        these samples, the steps at that size at the resolution of ``samples``;
+        these samples, the steps at that size at the resolution of ``pairs``;
         the map passes from one to the other through the guided search. Samples
         that resolve the largest size's eigenfunctions find the map; the last
         steps settle it on the finer resolution.
@@ -170,7 +171,7 @@ def refine(
         the first step at the largest size (left empty when no step comes before),
         or with ``stop_after`` where the refinement stopped.
     resume : optional filled :class:`Checkpoint` of a refinement with the same
-        schedule on ``coarse`` (or on ``samples`` when ``coarse`` is None): the
+        schedule on ``coarse`` (or on ``pairs`` when ``coarse`` is None): the
         steps it had run are skipped and the refinement goes on from its state.
     stop_after : optional number of the schedule's stages to run: the refinement
         stops after them and returns the map of the samples it ran on (as with
@@ -185,16 +186,16 @@ def refine(
     """
     k_avail = min(spec_a.k, spec_b.k)
     Ea, Eb = spec_a.evecs, spec_b.evecs
-    k_top = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
-    fine = _level(spec_a, spec_b, samples, k_top)
+    size_max = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
+    fine = _level(spec_a, spec_b, pairs, size_max)
     lv, until = fine, 0
     if coarse is not None:
-        until = k_top - 1
+        until = size_max - 1
         lv = _level(spec_a, spec_b, coarse, until)
     if resume is not None:
-        on = coarse if coarse is not None else samples
-        if on is None or any(not np.array_equal(r, c) for r, c in zip(resume.samples, on)):
-            raise ValueError("resume: a checkpoint on other samples than coarse (or samples)")
+        on = coarse if coarse is not None else pairs
+        if on is None or any(not np.array_equal(r, c) for r, c in zip(resume.pairs, on)):
+            raise ValueError("resume: a checkpoint on other samples than coarse (or pairs)")
         cur, C = resume.cur, resume.C
     else:
         p2p = np.asarray(p2p, dtype=np.int64)
@@ -223,7 +224,7 @@ def refine(
         n_stop = sum(len(st.sizes) * st.iterations for st in schedule.stages[:stop_after])
 
     def keep(step):  # the state now, before step ``step``
-        checkpoint.cur, checkpoint.C, checkpoint.samples, checkpoint.step = cur, C, (lv.ia, lv.ib), step
+        checkpoint.cur, checkpoint.C, checkpoint.pairs, checkpoint.step = cur, C, (lv.ia, lv.ib), step
 
     for step, (stage, size) in enumerate(schedule.steps()):
         size = min(size, k_avail)
@@ -231,7 +232,7 @@ def refine(
             continue
         if step == n_stop:
             break
-        if checkpoint is not None and size >= k_top and checkpoint.C is None and C is not None:
+        if checkpoint is not None and size >= size_max and checkpoint.C is None and C is not None:
             keep(step)
         if lv is not fine and size > until:
             cur, lv = finer(cur, C), fine

@@ -1,7 +1,18 @@
 """Well-spread vertex samples, for refinement on a subset of vertices."""
 
+from typing import NamedTuple
+
 import numpy as np
 from scipy.spatial import cKDTree
+
+
+class SamplePairs(NamedTuple):
+    """Samples of both shapes of a pair: ``a`` (n_a_samples,) vertex indices of the source,
+    ``b`` of the target. A refinement on them runs on the rows of these vertices only;
+    it unpacks as ``idx_a, idx_b``."""
+
+    a: np.ndarray
+    b: np.ndarray
 
 
 def farthest_point_sampling(V, n_samples, start=None):

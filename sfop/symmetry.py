@@ -224,10 +224,10 @@ def correct_flips(
     p2p,
     schedule,
     nn_method="auto",
-    samples=None,
+    pairs=None,
     share=FLIP_SHARE,
     coarse=None,
-    trial_samples=None,
+    trial_pairs=None,
     masks=None,
 ):
     """Undo a partial left/right flip of a refined map (working-mesh indices).
@@ -249,25 +249,25 @@ def correct_flips(
     energy of the map (:mod:`sfop.score`); "correcting" a part mirrored in place
     sends it to the other side and opens such a seam.
 
-    With ``samples`` (the refinement's, ``coarse`` its coarse part) the candidates
+    With ``pairs`` (the refinement's, ``coarse`` its coarse part) the candidates
     are refined on them and measured, like the input, as the samples' maps with
     every vertex taking its nearest sample's image; the one kept is then searched
     densely (:func:`sfop.pointmap.guided_pointmap`).
 
-    With ``trial_samples`` (fewer samples than the refinement's resolution, e.g.
+    With ``trial_pairs`` (fewer samples than the refinement's resolution, e.g.
     the contest's) every candidate is refined with the whole schedule on them and
     measured there (the input too), as above; only the kept one is refined at the
     refinement's resolution, going on from its state before the schedule's largest
-    size when ``trial_samples`` is ``coarse`` (a rejected candidate costs a
+    size when ``trial_pairs`` are ``coarse`` (a rejected candidate costs a
     refinement on the samples instead of one to the vertex).
 
     ``masks``: as in :func:`sfop.refine.refine`, shared by every refinement here.
 
     Returns a :class:`FlipCorrection`.
     """
-    sa, sb = shape_a.spectrum, shape_b.spectrum
+    spec_a, spec_b = shape_a.spectrum, shape_b.spectrum
     masks = {} if masks is None else masks
-    R, base = flip_region(orientation_field(sa, sb, p2p), sa.mass)
+    R, base = flip_region(orientation_field(spec_a, spec_b, p2p), spec_a.mass)
     out = FlipCorrection(mirrored_share=base, p2p=p2p)
     if base <= share:
         return out
@@ -275,9 +275,11 @@ def correct_flips(
     # with samples the candidates refined in full stay maps of the samples, measured with
     # every vertex taking its nearest sample's image, and so is the input: only a kept
     # candidate is searched densely (an 80K pair: 1.4 s per candidate)
-    measure = samples if trial_samples is None else trial_samples
-    cell = None if measure is None else nearest_neighbors(sa.vertices, sa.vertices[measure[0]], "kdtree")
-    out.score = map_score(sa, sb, p2p if cell is None else p2p[measure[0]][cell])
+    measure = pairs if trial_pairs is None else trial_pairs
+    cell = (
+        None if measure is None else nearest_neighbors(spec_a.vertices, spec_a.vertices[measure[0]], "kdtree")
+    )
+    out.score = map_score(spec_a, spec_b, p2p if cell is None else p2p[measure[0]][cell])
     # each candidate is refined first on a few samples (a tenth of the cost), where a
     # candidate that opens a clear seam stops. Samples can only say "worse": a sampled
     # refinement may leave a flip that the dense one undoes (FAUST_r 088 -> 094: 1.00
@@ -285,11 +287,11 @@ def correct_flips(
     few = (shape_a.fps(PROBE_SAMPLES), shape_b.fps(PROBE_SAMPLES))
     # scored as the map of the samples, each vertex taking its nearest sample's image:
     # no dense search (an 80K pair: 2 s each), and a score of the samples' map alone
-    cells = nearest_neighbors(sa.vertices, sa.vertices[few[0]], "kdtree")
+    cells = nearest_neighbors(spec_a.vertices, spec_a.vertices[few[0]], "kdtree")
 
     def probe_score(q):
-        q = refine(q, sa, sb, schedule, nn_method=nn_method, samples=few, dense=False, masks=masks)[0]
-        return map_score(sa, sb, q[cells])
+        q = refine(q, spec_a, spec_b, schedule, nn_method=nn_method, pairs=few, dense=False, masks=masks)[0]
+        return map_score(spec_a, spec_b, q[cells])
 
     probe_base = probe_score(p2p)
     kept = None  # the best candidate so far: (its start, its refined map and C, its checkpoint)
@@ -305,35 +307,35 @@ def correct_flips(
             out.trials.append(FlipTrial(side, float("nan"), probe, None, stopped=True, ratio=ratio))
             continue
         start, keep = q, None
-        if trial_samples is None:
+        if trial_pairs is None:
             q_run, C = refine(
                 q,
-                sa,
-                sb,
+                spec_a,
+                spec_b,
                 schedule,
                 nn_method=nn_method,
-                samples=samples,
+                pairs=pairs,
                 coarse=coarse,
-                dense=samples is None,
+                dense=pairs is None,
                 masks=masks,
             )
         else:
             # trials on the coarse part of the refinement go on from there if kept
-            keep = Checkpoint() if _same_samples(trial_samples, coarse) else None
+            keep = Checkpoint() if _same_samples(trial_pairs, coarse) else None
             q_run, C = refine(
                 q,
-                sa,
-                sb,
+                spec_a,
+                spec_b,
                 schedule,
                 nn_method=nn_method,
-                samples=trial_samples,
+                pairs=trial_pairs,
                 dense=False,
                 checkpoint=keep,
                 masks=masks,
             )
         q = q_run if cell is None else q_run[cell]
-        _, s = flip_region(orientation_field(sa, sb, q), sa.mass)
-        score = map_score(sa, sb, q)
+        _, s = flip_region(orientation_field(spec_a, spec_b, q), spec_a.mass)
+        score = map_score(spec_a, spec_b, q)
         trial = FlipTrial(side, s, score, q, ratio=score.dirichlet / out.score.dirichlet)
         out.trials.append(trial)
         if s <= best_share and trial.removes_seam(out.score):
@@ -344,21 +346,21 @@ def correct_flips(
         # only the candidate kept in the end is taken to the refinement's resolution (the
         # choice between the two sides rests on the trials alone)
         start, q_run, out.C, keep = kept
-        if trial_samples is not None:
+        if trial_pairs is not None:
             resume = keep if keep is not None and keep.C is not None else None
             q_run, out.C = refine(
                 start,
-                sa,
-                sb,
+                spec_a,
+                spec_b,
                 schedule,
                 nn_method=nn_method,
-                samples=samples,
+                pairs=pairs,
                 coarse=coarse,
-                dense=samples is None,
+                dense=pairs is None,
                 resume=resume,
                 masks=masks,
             )
-        out.p2p = q_run if samples is None else guided_pointmap(out.C, sa, sb, samples, q_run)
+        out.p2p = q_run if pairs is None else guided_pointmap(out.C, spec_a, spec_b, pairs, q_run)
     if out.corrected_with == "none":
         log.info(
             "mirrored part on %.1f%% of the source's area; no symmetric correction "
@@ -393,9 +395,9 @@ def unflip(
     C,
     schedule,
     nn_method="auto",
-    samples=None,
+    pairs=None,
     coarse=None,
-    trial_samples=None,
+    trial_pairs=None,
     masks=None,
 ):
     """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
@@ -406,9 +408,9 @@ def unflip(
             p2p,
             schedule,
             nn_method=nn_method,
-            samples=samples,
+            pairs=pairs,
             coarse=coarse,
-            trial_samples=trial_samples,
+            trial_pairs=trial_pairs,
             masks=masks,
         )
         if fix.C is None:

@@ -135,7 +135,7 @@ def test_invert_map_recovers_the_inverse_of_an_isometry(mesh_a):
     # on samples: only the sampled vertices of a, among the samples of b
     ia = np.arange(0, len(V), 3)
     ib = inv[ia]  # the images of a's samples are b's samples
-    ps = invert_map(perm, A.spectrum, B.spectrum, samples=(ia, ib))
+    ps = invert_map(perm, A.spectrum, B.spectrum, pairs=(ia, ib))
     assert ps.shape == ia.shape and (ps == inv[ia]).mean() > 0.95
 
 
@@ -246,10 +246,10 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     torn_and_apart = ContestSettings(suspect_dirichlet=0.0, same_share=-1.0)  # no candidate merged
     calls, real = [], contest.refine
 
-    def spy(*args, samples=None, coarse=None, resume=None, stop_after=None, **kw):
-        kind = "sampled" if samples is not None else "coarse" if coarse is not None else "dense"
+    def spy(*args, pairs=None, coarse=None, resume=None, stop_after=None, **kw):
+        kind = "sampled" if pairs is not None else "coarse" if coarse is not None else "dense"
         calls.append(kind + (" resumed" if resume is not None else "") + (" stage 1" if stop_after else ""))
-        return real(*args, samples=samples, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
+        return real(*args, pairs=pairs, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
 
     monkeypatch.setattr(contest, "refine", spy)
     res = sfop.match(A, B, contest_samples=400, directions="forward", contest=torn_and_apart)
@@ -284,7 +284,7 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
         {"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation, "same_as": 0}
     ]
     # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
-    ia = h0.warm.samples[0]
+    ia = h0.warm.pairs[0]
     area = np.bincount(cKDTree(Va[ia]).query(Va)[1], weights=A.spectrum.mass, minlength=len(ia))
     apart = np.linalg.norm(Vb[h0.warm.cur] - Vb[h1.warm.cur], axis=1) > limits.apart
     assert area[apart].sum() <= limits.same_share
@@ -368,11 +368,11 @@ def test_coarse_to_finer_samples_by_an_exact_search_among_them(mesh_a, monkeypat
     coarse = (fine[0][:300], fine[1][:300])
     guided, searched = rf.guided_pointmap, []
     monkeypatch.setattr(rf, "guided_pointmap", lambda *a: searched.append(len(a[3][0])) or guided(*a))
-    p2p, C = refine(start, A.spectrum, B.spectrum, sched, samples=fine, coarse=coarse)
+    p2p, C = refine(start, A.spectrum, B.spectrum, sched, pairs=fine, coarse=coarse)
     assert searched == [1200]
     np.testing.assert_array_equal(p2p, inv)
     # on the fine samples alone, the map of the samples: only samples of b
-    on_fine, _ = refine(start, A.spectrum, B.spectrum, sched, samples=fine, coarse=coarse, dense=False)
+    on_fine, _ = refine(start, A.spectrum, B.spectrum, sched, pairs=fine, coarse=coarse, dense=False)
     assert searched == [1200] and np.isin(on_fine, fine[1]).all()
     np.testing.assert_array_equal(on_fine, inv[fine[0]])
 
@@ -394,7 +394,7 @@ def test_refinement_stopped_after_a_stage_goes_on_exactly(example_start):
     A, B, start, sched = example_start
     samples = (A.fps(400), B.fps(400))
     ck = Checkpoint()
-    first, C1 = refine(start, A.spectrum, B.spectrum, sched, samples=samples, checkpoint=ck, stop_after=1)
+    first, C1 = refine(start, A.spectrum, B.spectrum, sched, pairs=samples, checkpoint=ck, stop_after=1)
     n1 = len(sched.stages[0].sizes) * sched.stages[0].iterations
     assert ck.step == n1 and np.array_equal(ck.cur, first) and first.shape == (400,) and ck.C is C1
     assert C1.shape == (max(sched.stages[0].sizes),) * 2 and np.isin(first, samples[1]).all()
@@ -403,16 +403,16 @@ def test_refinement_stopped_after_a_stage_goes_on_exactly(example_start):
         A.spectrum,
         B.spectrum,
         dataclasses.replace(sched, stages=sched.stages[:1]),
-        samples=samples,
+        pairs=samples,
         dense=False,
     )
     assert (alone[0] == first).mean() > 0.99  # the first stage alone (its own Gram matrix: round-off)
-    whole = refine(start, A.spectrum, B.spectrum, sched, samples=samples)
-    resumed = refine(None, A.spectrum, B.spectrum, sched, samples=samples, resume=ck)
+    whole = refine(start, A.spectrum, B.spectrum, sched, pairs=samples)
+    resumed = refine(None, A.spectrum, B.spectrum, sched, pairs=samples, resume=ck)
     np.testing.assert_array_equal(resumed[0], whole[0])
     np.testing.assert_array_equal(resumed[1], whole[1])
     with pytest.raises(ValueError, match="other samples"):
-        refine(None, A.spectrum, B.spectrum, sched, samples=(A.fps(300), B.fps(300)), resume=ck)
+        refine(None, A.spectrum, B.spectrum, sched, pairs=(A.fps(300), B.fps(300)), resume=ck)
 
 
 def test_coarse_to_fine_resumes_from_a_checkpoint(example_start):
@@ -423,7 +423,7 @@ def test_coarse_to_fine_resumes_from_a_checkpoint(example_start):
     A, B, start, sched = example_start
     coarse = (A.fps(400), B.fps(400))
     ck = Checkpoint()
-    refine(start, A.spectrum, B.spectrum, sched, samples=coarse, checkpoint=ck)
+    refine(start, A.spectrum, B.spectrum, sched, pairs=coarse, checkpoint=ck)
     top = min(sched.k_max, A.spectrum.k, B.spectrum.k)
     below = max(min(sz, top) for _, sz in sched.steps() if min(sz, top) < top)
     assert ck.cur.shape == (400,) and ck.C.shape == (below, below)

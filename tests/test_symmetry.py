@@ -153,7 +153,7 @@ def test_flip_probes_score_the_samples_map(pair, monkeypatch):
     real_refine, real_score = sym.refine, sym.map_score
 
     def spy(*a, **kw):
-        calls.append((kw.get("samples"), kw.get("dense", True)))
+        calls.append((kw.get("pairs"), kw.get("dense", True)))
         return real_refine(*a, **kw)
 
     monkeypatch.setattr(sym, "refine", spy)
@@ -184,13 +184,13 @@ def test_flip_trials_on_samples_search_densely_only_the_kept_one(pair, monkeypat
     real_refine, real_guided = sym.refine, sym.guided_pointmap
 
     def spy(*a, **kw):
-        if kw.get("samples") is samples:
+        if kw.get("pairs") is samples:
             refined.append(kw.get("dense", True))
         return real_refine(*a, **kw)
 
     monkeypatch.setattr(sym, "refine", spy)
     monkeypatch.setattr(sym, "guided_pointmap", lambda *a: searched.append(a) or real_guided(*a))
-    fix = correct_flips(A, B, bad, sched, samples=samples)
+    fix = correct_flips(A, B, bad, sched, pairs=samples)
     full = [t for t in fix.trials if not t.stopped]
     assert full and refined == [False] * len(full)
     cell = cKDTree(V[samples[0]]).query(V)[1]
@@ -228,7 +228,7 @@ def _corrected_start(A, B, bad, side):
 
 
 def test_flip_trials_measured_on_fewer_samples_refine_only_the_kept_one_fully(pair, monkeypatch):
-    # trial_samples: every candidate refined in full runs the whole schedule on them
+    # trial_pairs: every candidate refined in full runs the whole schedule on them
     # (dense=False) and is measured as their map; only the kept one is refined again at
     # the refinement's resolution, resuming from the trial's state when they are its
     # coarse part: the same map as the coarse-to-fine refinement of its start
@@ -238,14 +238,14 @@ def test_flip_trials_measured_on_fewer_samples_refine_only_the_kept_one_fully(pa
     bad, sched = _partial_flip(truth, S, V)
     trial = (A.fps(800), B.fps(800))
     calls = _spy_refine(monkeypatch)
-    fix = correct_flips(A, B, bad, sched, coarse=trial, trial_samples=trial)
+    fix = correct_flips(A, B, bad, sched, coarse=trial, trial_pairs=trial)
     full = [t for t in fix.trials if not t.stopped]
-    on_trial = [kw for _, kw in calls if kw.get("samples") is trial]
+    on_trial = [kw for _, kw in calls if kw.get("pairs") is trial]
     assert full and len(on_trial) == len(full) and not any(kw["dense"] for kw in on_trial)
     cell = cKDTree(V[trial[0]]).query(V)[1]
     assert all(np.array_equal(t.p2p, t.p2p[trial[0]][cell]) for t in full)
     assert fix.corrected_with in ("a", "b")
-    kept = [kw for _, kw in calls if kw.get("samples") is None and kw.get("coarse") is trial]
+    kept = [kw for _, kw in calls if kw.get("pairs") is None and kw.get("coarse") is trial]
     assert len(kept) == 1 and kept[0]["resume"] is not None
     start = _corrected_start(A, B, bad, fix.corrected_with)
     direct = refine(start, A.spectrum, B.spectrum, sched, coarse=trial)
@@ -267,11 +267,11 @@ def test_both_sides_kept_only_the_last_is_refined_at_the_resolution(pair, monkey
     trial = (A.fps(800), B.fps(800))
     monkeypatch.setattr(sym, "FLIP_CLEAN", -1.0)  # never clean enough
     calls = _spy_refine(monkeypatch)
-    fix = correct_flips(A, B, bad, sched, coarse=trial, trial_samples=trial)
+    fix = correct_flips(A, B, bad, sched, coarse=trial, trial_pairs=trial)
     assert [t.side for t in fix.trials] == ["b", "a"] and not any(t.stopped for t in fix.trials)
     assert all(t.mirrored_share <= 0.5 * fix.mirrored_share and t.removes_seam(fix.score) for t in fix.trials)
     assert fix.corrected_with == "a"
-    kept = [(q, kw) for q, kw in calls if kw.get("samples") is None]
+    kept = [(q, kw) for q, kw in calls if kw.get("pairs") is None]
     assert len(kept) == 1 and kept[0][1]["resume"] is not None
     start = _corrected_start(A, B, bad, "a")
     assert np.array_equal(kept[0][0], start)

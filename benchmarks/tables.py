@@ -1,0 +1,84 @@
+"""Write the benchmark tables of README.md and docs/*.md from benchmarks/results/*.json.
+
+    python benchmarks/tables.py [--check]
+
+Every block between ``<!-- results:NAME[,NAME...] -->`` and ``<!-- /results -->`` is
+replaced by one table of the groups of those results files, followed by the command,
+commit, date and machine of each. ``--check`` changes nothing and exits 1 when a
+block is out of date.
+"""
+
+import argparse
+import glob
+import json
+import os
+import re
+import sys
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+BLOCK = re.compile(r"(<!-- results:([\w,.-]+) -->\n)(.*?)(<!-- /results -->)", re.S)
+
+
+def table(names):
+    """The markdown of one block: the groups of every named results file, then their stamps."""
+    rows = [
+        "| set | pairs | mean | median | pairs > 10 | max | s / pair |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    stamps = []
+    for name in names:
+        with open(os.path.join(HERE, "results", name + ".json")) as fh:
+            res = json.load(fh)
+        if "groups" not in res:  # the evaluator's rows
+            return _evaluator(res)
+        for label, g in res["groups"].items():
+            rows.append(
+                f"| {label} | {g['pairs']} | {g['mean']:.2f} | {g['median']:.2f} | {100 * g['over_10']:.1f}% "
+                f"| {g['max']:.1f} | {g['seconds']:.2f} |"
+            )
+        m = res["meta"]
+        stamps.append(f"`{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}")
+    return "\n".join(rows) + "\n\n" + "\n".join(f"- {s}" for s in stamps) + "\n"
+
+
+def _evaluator(res):
+    rows = [
+        "| pair | sfop eval, all rows | sfop eval | exact (libigl) | Dijkstra on edges |",
+        "|---|---|---|---|---|",
+    ]
+    for r in res["pairs"]:
+        rows.append(
+            f"| {r['pair']} | {r['all_rows']:.2f} | {r['sfop']:.2f} | {r['exact']:.2f} "
+            f"| {r['dijkstra']:.2f} |"
+        )
+    m = res["meta"]
+    n = res["pairs"][0]["rows"] if res["pairs"] else 0
+    return (
+        "\n".join(rows)
+        + f"\n\n(the last three columns on {n} rows)\n\n"
+        + f"- `{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}\n"
+    )
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true", help="only report blocks that are out of date")
+    args = ap.parse_args()
+    stale = []
+    for path in [os.path.join(ROOT, "README.md"), *sorted(glob.glob(os.path.join(ROOT, "docs", "*.md")))]:
+        with open(path) as fh:
+            text = fh.read()
+        new = BLOCK.sub(lambda m: m.group(1) + table(m.group(2).split(",")) + m.group(4), text)
+        if new != text:
+            stale.append(os.path.relpath(path, ROOT))
+            if not args.check:
+                with open(path, "w") as fh:
+                    fh.write(new)
+    for p in stale:
+        print(("out of date: " if args.check else "written: ") + p)
+    sys.exit(1 if args.check and stale else 0)
+
+
+if __name__ == "__main__":
+    main()
