@@ -208,7 +208,7 @@ def main():
     pairs = sorted(jobs_for(args.data, args.sets, args.every, args.pairs), key=lambda j: (j[0], j[2]))
     if args.out:  # resume: the pairs already recorded are not matched again
         done = [os.path.join(args.out, f"{s}_{a}_{b}.pkl") for s, _, _, a, b in pairs]
-        pairs = [j for j, f in zip(pairs, done) if not os.path.exists(f)]
+        pairs = [j for j, f in zip(pairs, done, strict=True) if not os.path.exists(f)]
     jobs = [(args.data, args.cache, j, args.out) for j in pairs]
     print(f"# {time.strftime('%Y-%m-%d')}, default preset, {len(jobs)} pairs")
     print("| set | pair | errors (chosen *) | Dirichlet ratio + coverage defect (f: flipped) | s |")
@@ -221,7 +221,7 @@ def main():
         errs = " ".join(f"{e:.2f}{'*' if i == r['chosen'] else ''}" for i, e in enumerate(r["errors"]))
         st = " ".join(
             f"{d:.3f}+{c:.3f}{'f' if f else ''}"
-            for d, c, f in zip(r["dirichlet"], r["coverage"], r["flipped"])
+            for d, c, f in zip(r["dirichlet"], r["coverage"], r["flipped"], strict=True)
         )
         print(
             f"| {r['set']} | {r['source']} -> {r['target']} | {errs} | {st} | {r['seconds']:.1f} |",

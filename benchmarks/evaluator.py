@@ -34,7 +34,7 @@ def exact(V, F, src, dst):
 
     none = np.array([], dtype=np.int64)
     out = np.empty(len(src))
-    for i, (s, t) in enumerate(zip(src, dst)):
+    for i, (s, t) in enumerate(zip(src, dst, strict=True)):
         out[i] = igl.exact_geodesic(V, F, np.array([s]), none, np.array([t]), none)[0]
     return out
 

@@ -53,7 +53,7 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
         chunk = meshes[i : i + step]
         surfaces = [load_surface(p) for p in chunk]
         prepared = prepare_timed(surfaces, step, k=k, cache_dir=cache_dir, laplacian=laplacian)
-        for path, p in zip(chunk, prepared):
+        for path, p in zip(chunk, prepared, strict=True):
             log.info("%s: %.2f s", path, p.seconds)
 
 

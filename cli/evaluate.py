@@ -108,16 +108,16 @@ def eval_cmd(
     ]
     if plot_out:
         curves = []
-        for f, ev in zip(map_files, evs):
+        for f, ev in zip(map_files, evs, strict=True):
             c = ev.summary()["curve"]
             curves.append((os.path.basename(f), c["thresholds"], c["share"]))
         viz.plot_curves(curves, plot_out)
     if as_json:
-        out = [dict(ev.summary(), map=f) for f, ev in zip(map_files, evs)]
+        out = [dict(ev.summary(), map=f) for f, ev in zip(map_files, evs, strict=True)]
         click.echo(json.dumps(out[0] if len(out) == 1 else out, indent=1))
         return
     unit = "sqrt(area)" if normalize == "area" else "geodesic diameter"
-    for f, ev in zip(map_files, evs):
+    for f, ev in zip(map_files, evs, strict=True):
         prefix = f"{f}: " if len(maps) > 1 else ""
         click.echo(
             f"{prefix}mean geodesic error {100 * ev.mean:.3f} (x100, normalised by {unit}; "

@@ -73,8 +73,10 @@ class Geodesics:
         if self._rows is not None:
             new = [s for s in np.unique(src).tolist() if s not in self._rows]
             for start in range(0, len(new), 256):
-                self._rows.update(zip(new[start : start + 256], self.distances(new[start : start + 256])))
-            return np.array([self._rows[s][d] for s, d in zip(src.tolist(), dst.tolist())])
+                self._rows.update(
+                    zip(new[start : start + 256], self.distances(new[start : start + 256]), strict=True)
+                )
+            return np.array([self._rows[s][d] for s, d in zip(src.tolist(), dst.tolist(), strict=True)])
         uniq, inv = np.unique(src, return_inverse=True)
         out = np.empty(len(src))
         for start in range(0, len(uniq), 256):

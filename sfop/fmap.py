@@ -165,11 +165,6 @@ def commutator_term(Ob, Oa, sign=1.0, cross=None):
     )
 
 
-def commutator_hessian(Ob, Oa, sign=1.0, cross=None):
-    """Hessian of sum_f ||C Ob_f - sign Oa_f C||^2 in row-major vec(C), dense (n, n)."""
-    return commutator_term(Ob, Oa, sign, cross).dense()
-
-
 def _leading_block(cross, k_a, k_b, K_a, K_b):
     """The rows/columns of a (K_a K_b)^2 vec-matrix for the leading (k_a, k_b) block of C."""
     return np.ascontiguousarray(cross.reshape(K_a, K_b, K_a, K_b)[:k_a, :k_b, :k_a, :k_b]).reshape(

@@ -85,7 +85,7 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
         cache_dir=cache_dir,
         laplacian=opts.laplacian,
     )
-    for i, p in zip(todo, prepared):
+    for i, p in zip(todo, prepared, strict=True):
         shapes[i] = p.shape
         setattr(timings, f"spectrum_{'ab'[i]}", p.seconds)
     sa, sb = shapes

@@ -194,7 +194,7 @@ def refine(
         lv = _level(spec_a, spec_b, coarse, until)
     if resume is not None:
         on = coarse if coarse is not None else pairs
-        if on is None or any(not np.array_equal(r, c) for r, c in zip(resume.pairs, on)):
+        if on is None or any(not np.array_equal(r, c) for r, c in zip(resume.pairs, on, strict=True)):
             raise ValueError("resume: a checkpoint on other samples than coarse (or pairs)")
         cur, C = resume.cur, resume.C
     else:

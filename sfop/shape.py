@@ -398,7 +398,7 @@ def prepare_timed(
         jobs_count(jobs, len(todo)),
         what=[w.surface.name for _, w in todo],
     )
-    for (i, _), b in zip(todo, built):
+    for (i, _), b in zip(todo, built, strict=True):
         out[i] = Prepared(b.shape, out[i].seconds + b.seconds)
     return out
 

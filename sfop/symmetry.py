@@ -385,7 +385,7 @@ def _same_samples(s, t):
     """Two (idx_a, idx_b) sample pairs (or None) are the same samples."""
     if s is None or t is None:
         return s is t
-    return all(np.array_equal(x, y) for x, y in zip(s, t))
+    return all(np.array_equal(x, y) for x, y in zip(s, t, strict=True))
 
 
 def unflip(

@@ -104,7 +104,7 @@ def render_panels(panels, path, elev=10.0, azim=0.0, size=4.0, dpi=100):
     total_h = height + 2 * pad + title_h
     fig = plt.figure(figsize=(size * sum(widths) / total_h, size), dpi=dpi)
     left = 0.0
-    for (title, V, F, colors, lo, hi), w in zip(views, widths):
+    for (title, V, F, colors, lo, hi), w in zip(views, widths, strict=True):
         ax = fig.add_axes((left / sum(widths), 0.0, w / sum(widths), 1.0))
         cx = 0.5 * (lo[0] + hi[0])
         ax.set_xlim(cx - w / 2, cx + w / 2)

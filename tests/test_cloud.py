@@ -7,10 +7,10 @@ import pytest
 from click.testing import CliRunner
 
 import sfop
-from cli.main import main
 from sfop import cloud
 from sfop.errors import MeshError
 from sfop.geometry import face_normals_areas, icosphere
+from sfop_cli.main import main
 
 pytest.importorskip("robust_laplacian")
 

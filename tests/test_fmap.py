@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from sfop.descriptors import wks
-from sfop.fmap import commutator_hessian, descriptor_fmap, orientation_operators
+from sfop.fmap import commutator_term, descriptor_fmap, orientation_operators
 from sfop.pointmap import nearest_neighbors
 from sfop.spectrum import spectrum
 
@@ -12,7 +12,7 @@ def test_commutator_hessian_matches_energy(sign):
     rng = np.random.default_rng(3)
     Oa, Ob = rng.normal(size=(3, 5, 5)), rng.normal(size=(3, 4, 4))
     C = rng.normal(size=(5, 4))
-    H = commutator_hessian(Ob, Oa, sign)
+    H = commutator_term(Ob, Oa, sign).dense()  # row-major vec(C)
     direct = sum(np.sum((C @ Ob[f] - sign * Oa[f] @ C) ** 2) for f in range(3))
     assert C.ravel() @ H @ C.ravel() == pytest.approx(direct)
 
@@ -20,8 +20,6 @@ def test_commutator_hessian_matches_energy(sign):
 def test_commutator_applied_from_its_operators_equals_its_matrix():
     # the residuals of the initial map's solve apply the term from its operators,
     # never reading the n x n matrix: the same product (k_a != k_b)
-    from sfop.fmap import commutator_term
-
     rng = np.random.default_rng(13)
     Oa, Ob = rng.normal(size=(3, 5, 5)), rng.normal(size=(3, 4, 4))
     X = rng.normal(size=(5, 4))

@@ -117,7 +117,7 @@ def test_prepare_all_in_processes_equals_one_after_the_other(example_paths, tmp_
     surfaces.append(shape_mod.load_surface(icosphere(3), name="sphere"))
     alone = shape_mod.prepare_all(surfaces, jobs=1, k=30)
     together = shape_mod.prepare_all(surfaces, jobs=2, k=30, cache_dir=str(tmp_path))
-    for s, t in zip(alone, together):
+    for s, t in zip(alone, together, strict=True):
         assert t.name == s.name
         np.testing.assert_allclose(t.spectrum.evals, s.spectrum.evals, rtol=1e-8, atol=1e-9)
         # the same eigenvectors up to sign (the eigenvalues here are simple or in

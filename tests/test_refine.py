@@ -91,7 +91,7 @@ def test_refinements_sharing_masks_evaluate_each_once(mesh_a, monkeypatch):
     masks = {}
     shared = [refine(p, spec, other, sched, masks=masks) for p in starts]
     assert sorted(calls) == [10, 20, 30, 40] and len(masks) == 4
-    for (p1, C1), (p2, C2) in zip(alone, shared):
+    for (p1, C1), (p2, C2) in zip(alone, shared, strict=True):
         assert np.array_equal(p1, p2) and np.array_equal(C1, C2)
     refine(starts[0], other, spec, sched, masks=masks)  # the other direction: its own masks
     assert len(calls) == 8 and len(masks) == 8

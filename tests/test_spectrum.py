@@ -149,7 +149,7 @@ def test_block_lanczos_equals_arpack_and_gives_up_at_its_basis_limit(mesh_a, spe
     work = np.full((len(A), S._basis_columns(20)), np.nan, order="F")
     again = S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1), work)
     fresh = S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1))
-    assert all(np.array_equal(x, y) for x, y in zip(again, fresh))
+    assert all(np.array_equal(x, y) for x, y in zip(again, fresh, strict=True))
     # too small a basis: None, and the slice goes to ARPACK
     monkeypatch.setattr(S, "BLOCK_BASIS", 0)
     assert S._block_lanczos(W, A, 20, 400.0, np.random.default_rng(1)) is None

@@ -133,7 +133,7 @@ def test_filters_plot_values_equal_bank(tmp_path):
 
     sched = sfop.load_preset("default")
     lam, values = plot_bank(sched, str(tmp_path / "bank.png"))
-    for st, H in zip(sched.stages, values):
+    for st, H in zip(sched.stages, values, strict=True):
         np.testing.assert_array_equal(H, st.bank(lam, 1.0))
     assert (tmp_path / "bank.png").stat().st_size > 10000
     r = CliRunner().invoke(main, ["filters", "show", "meyer"])
