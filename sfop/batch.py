@@ -16,10 +16,16 @@ the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
 import dataclasses
 import itertools
 import json
+import multiprocessing
 import os
 import time
 
 from .errors import InputError
+from .evaluate import Geodesics, geodesic_error
+from .io import read_ground_truth, write_map
+from .options import MatchOptions
+from .pipeline import match, spectral_sizes
+from .shape import load_surface, prepare_arrays
 
 SUMMARY = "summary.jsonl"
 
@@ -113,7 +119,6 @@ def _init_worker(options):
 def _prepared(paths):
     """The prepared shapes of ``paths``, memoised per worker; every mesh not yet
     prepared is read and checked before any spectrum is computed."""
-    from .shape import load_surface, prepare_arrays
 
     shapes = _WORKER["shapes"]
     meshes = {p: load_surface(p) for p in dict.fromkeys(paths) if p not in shapes}
@@ -134,8 +139,6 @@ def _prepared(paths):
 
 def _pair_error(pair, p2p, target):
     """Mean geodesic error (x100, sqrt-area) of a pair's map from STEM.vts files in gt_dir."""
-    from .evaluate import Geodesics, geodesic_error
-    from .io import read_ground_truth
 
     gt = _WORKER["gt_dir"]
     ia = read_ground_truth(os.path.join(gt, _stem(pair.source) + ".vts"))[:, 0]
@@ -154,8 +157,6 @@ def _pair_error(pair, p2p, target):
 
 
 def _run_pair(pair):
-    from .io import write_map
-    from .pipeline import match
 
     t = time.perf_counter()
     out = os.path.join(_WORKER["out"], pair.name + ".txt")
@@ -239,8 +240,6 @@ def run_batch(
     Returns ``(records, skipped)``: the summary records of this run, and how
     many pairs were skipped because their map exists.
     """
-    from .options import MatchOptions
-    from .pipeline import spectral_sizes
 
     options = options or MatchOptions()
     sizes = spectral_sizes(options.filters, options.init_settings)
@@ -269,8 +268,6 @@ def run_batch(
         results = map(_run_pair, todo)
         pool = None
     else:
-        import multiprocessing
-
         pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(state,))
         results = pool.imap_unordered(_run_pair, todo)
     try:

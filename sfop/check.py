@@ -3,7 +3,9 @@
 import numpy as np
 
 from . import io
+from .cloud import validate_cloud
 from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
+from .errors import MeshError
 from .geometry import component_labels, edge_table, face_areas, pair_components, prescale
 from .repair import component_area_shares, repeats_vertex, weld_classes
 from .spectrum import laplacian, negative_weight_share
@@ -159,8 +161,6 @@ def cloud_report(V, N=None):
 
     V (n, 3), N (n, 3) or None, as read (not validated).
     """
-    from .cloud import validate_cloud
-    from .errors import MeshError
 
     V = np.asarray(V, dtype=np.float64)
     r = {"points": len(V), "normals": N is not None}

@@ -11,6 +11,7 @@ import numpy as np
 
 from .errors import InputError
 from .geometry import face_cross
+from .io import write_atomic
 
 
 def _pyplot():
@@ -26,7 +27,6 @@ def _pyplot():
 
 
 def _save(fig, path):
-    from .io import write_atomic
 
     write_atomic(path, lambda fh: fig.savefig(fh, format="png"), binary=True)
     _pyplot().close(fig)
@@ -120,7 +120,6 @@ def render_panels(panels, path, elev=10.0, azim=0.0, size=4.0, dpi=100):
 def write_colored_ply(path, V, F, colors):
     """ASCII PLY with one RGB colour (0-255) per vertex, written atomically; F None
     for a point cloud (no face element)."""
-    from .io import write_atomic
 
     rgb = np.clip(np.round(np.asarray(colors) * 255), 0, 255).astype(np.int64)
 
