@@ -70,6 +70,7 @@ def main():
         help="time the matching only (no --gt-dir: no geodesic error per pair)",
     )
     ap.add_argument("--preset", default="default", help="filter preset for every pair")
+    ap.add_argument("--name", default="batch_faust", help="results file name")
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     if not os.path.isdir(root):
@@ -85,8 +86,8 @@ def main():
         f"# {time.strftime('%Y-%m-%d')}, 190 pairs, --jobs {args.jobs}, --preset {args.preset}, "
         "as a user runs it (no thread variables set)"
     )
-    print("| run | wall s | s / pair | matched | failed | mean error x100 |")
-    print("|---|---|---|---|---|---|")
+    meta = harness.stamp("python benchmarks/batch_faust.py " + " ".join(sys.argv[1:]))
+    table = harness.Table(["run", "wall s", "s / pair", "matched", "failed", "mean error x100"])
     for label in ["warm"] if args.warm_only else ["cold", "warm"]:
         wall, ok, bad, err, rc = run(
             pairs,
@@ -97,11 +98,9 @@ def main():
             args.preset,
         )
         err = "-" if err is None else f"{err:.2f}"
-        print(
-            f"| {label} cache{'' if args.no_gt else ', with --gt-dir'} | {wall:.0f} | {wall / 190:.2f} | "
-            f"{ok} | {bad} | {err} |",
-            flush=True,
-        )
+        label = f"{label} cache{'' if args.no_gt else ', with --gt-dir'}, --preset {args.preset}"
+        table.add(label, f"{wall:.0f}", f"{wall / 190:.2f}", ok, bad, err)
+    table.write(args.name, meta)
 
 
 if __name__ == "__main__":

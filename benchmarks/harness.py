@@ -130,3 +130,30 @@ def print_groups(groups):
             f"| {label} | {g['pairs']} | {g['mean']:.2f} | {g['median']:.2f} | {100 * g['over_10']:.1f}% "
             f"| {g['max']:.1f} | {g['seconds']:.2f} |"
         )
+
+
+class Table:
+    """A benchmark's table: printed row by row as markdown, then written as
+    ``results/NAME.json`` (``columns``, ``rows``) for ``benchmarks/tables.py``."""
+
+    def __init__(self, columns):
+        self.columns = list(columns)
+        self.rows = []
+        print("| " + " | ".join(self.columns) + " |")
+        print("|" + "---|" * len(self.columns), flush=True)
+
+    def add(self, *cells):
+        """One row: its cells as they are printed (strings or numbers)."""
+        row = [c if isinstance(c, (int, float, str)) or c is None else str(c) for c in cells]
+        self.rows.append(row)
+        print("| " + " | ".join("" if c is None else str(c) for c in row) + " |", flush=True)
+
+    def write(self, name, meta):
+        path = os.path.join(RESULTS, name + ".json")
+        os.makedirs(RESULTS, exist_ok=True)
+        with open(path + ".tmp", "w") as fh:
+            json.dump({"meta": meta, "columns": self.columns, "rows": self.rows}, fh, indent=1)
+            fh.write("\n")
+        os.replace(path + ".tmp", path)
+        print("#", path)
+        return path

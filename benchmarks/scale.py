@@ -64,11 +64,12 @@ def main():
     )
     ap.add_argument("--pair", nargs=2, default=["tr_reg_080", "tr_reg_081"], help="FAUST_r stems")
     ap.add_argument("--jobs", default="auto", help="`sfop match --jobs` (processes for the two spectra)")
+    ap.add_argument("--name", default="scale", help="results file name")
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     tmp = tempfile.mkdtemp()
-    print("| vertices (a / b) | wall s | peak MB | error x100 | 5K map here x100 |")
-    print("|---|---|---|---|---|")
+    meta = harness.stamp("python benchmarks/scale.py " + " ".join(sys.argv[1:]))
+    table = harness.Table(["vertices (a / b)", "wall s", "peak MB", "error x100", "5K map here x100"])
     base = None  # (level-0 a path, its map), when level 0 is run
     for level in sorted(args.levels):
         paths = []
@@ -114,11 +115,9 @@ def main():
         if level == 0:
             base = (paths[0][0], out)
         here = f"{error(base[0], paths[1][0], base[1], gts):.2f}" if base else "-"
-        print(
-            f"| {paths[0][1]} / {paths[1][1]} | {float(wall):.1f} | {mb:.0f} | "
-            f"{error(paths[0][0], paths[1][0], out, gts):.2f} | {here} |",
-            flush=True,
-        )
+        err = f"{error(paths[0][0], paths[1][0], out, gts):.2f}"
+        table.add(f"{paths[0][1]} / {paths[1][1]}", f"{float(wall):.1f}", f"{mb:.0f}", err, here)
+    table.write(args.name, meta)
 
 
 if __name__ == "__main__":

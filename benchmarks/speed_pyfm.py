@@ -95,11 +95,12 @@ def main():
         default=1,
         help="runs of each method per pair, taking turns; the table gives medians",
     )
+    ap.add_argument("--name", default="speed_pyfm", help="results file name")
     args = ap.parse_args()
     off = os.path.join(args.data, "FAUST_r", "off")
     corres = lambda p: os.path.join(args.data, "FAUST_r", "corres", os.path.basename(p)[:-4] + ".vts")  # noqa: E731
-    print("| pair | method | cold s | MB | error | warm s |")
-    print("|---|---|---|---|---|---|")
+    meta = harness.stamp("python benchmarks/speed_pyfm.py " + " ".join(sys.argv[1:]))
+    table = harness.Table(["pair", "method", "cold s", "MB", "error", "warm s"])
     tmp = tempfile.mkdtemp()
     for pair in args.pairs:
         a, b = (f"tr_reg_{int(x):03d}" for x in pair.split("-"))
@@ -137,10 +138,10 @@ def main():
             cold, mb = statistics.median(r[0] for r in rows), max(r[1] for r in rows)
             warm = "" if tool == "pyFM" else f"{statistics.median(r[2] for r in rows):.1f}"
             name = f"pyFM ZoomOut step {what}" if tool == "pyFM" else f"sfop {what}"
-            print(
-                f"| {a}-{b} | {name} | {cold:.1f} | {mb:.0f} | {evaluate(pa, pb, m, corres):.2f} | {warm} |",
-                flush=True,
+            table.add(
+                f"{a}-{b}", name, f"{cold:.1f}", f"{mb:.0f}", f"{evaluate(pa, pb, m, corres):.2f}", warm
             )
+    table.write(args.name, meta)
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ def table(names):
     for name in names:
         with open(os.path.join(HERE, "results", name + ".json")) as fh:
             res = json.load(fh)
+        if "columns" in res:  # a table of its own
+            return _rows(res)
         if "groups" not in res:  # the evaluator's rows
             return _evaluator(res)
         for label, g in res["groups"].items():
@@ -40,6 +42,13 @@ def table(names):
         m = res["meta"]
         stamps.append(f"`{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}")
     return "\n".join(rows) + "\n\n" + "\n".join(f"- {s}" for s in stamps) + "\n"
+
+
+def _rows(res):
+    m = res["meta"]
+    lines = ["| " + " | ".join(res["columns"]) + " |", "|" + "---|" * len(res["columns"])]
+    lines += ["| " + " | ".join("" if c is None else str(c) for c in row) + " |" for row in res["rows"]]
+    return "\n".join(lines) + f"\n\n- `{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}\n"
 
 
 def _evaluator(res):
