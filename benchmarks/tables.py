@@ -5,7 +5,7 @@
 Every block between ``<!-- results:NAME[,NAME...] -->`` and ``<!-- /results -->`` is
 replaced by one table of the groups of those results files, followed by the command,
 commit, date and machine of each. ``--check`` changes nothing and exits 1 when a
-block is out of date.
+block is out of date. A block whose results file is missing is left as it is.
 """
 
 import argparse
@@ -74,11 +74,20 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="only report blocks that are out of date")
     args = ap.parse_args()
-    stale = []
+    stale, missing = [], []
+
+    def block(m):
+        names = m.group(2).split(",")
+        absent = [n for n in names if not os.path.exists(os.path.join(HERE, "results", n + ".json"))]
+        if absent:
+            missing.extend(absent)
+            return m.group(0)  # left as it is
+        return m.group(1) + table(names) + m.group(4)
+
     for path in [os.path.join(ROOT, "README.md"), *sorted(glob.glob(os.path.join(ROOT, "docs", "*.md")))]:
         with open(path) as fh:
             text = fh.read()
-        new = BLOCK.sub(lambda m: m.group(1) + table(m.group(2).split(",")) + m.group(4), text)
+        new = BLOCK.sub(block, text)
         if new != text:
             stale.append(os.path.relpath(path, ROOT))
             if not args.check:
@@ -86,7 +95,9 @@ def main():
                     fh.write(new)
     for p in stale:
         print(("out of date: " if args.check else "written: ") + p)
-    sys.exit(1 if args.check and stale else 0)
+    for n in sorted(set(missing)):
+        print(f"no results file benchmarks/results/{n}.json: its tables are left as they are")
+    sys.exit(1 if (args.check and stale) or missing else 0)
 
 
 if __name__ == "__main__":

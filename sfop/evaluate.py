@@ -67,22 +67,24 @@ class Geodesics:
     def pair_distances(self, src, dst):
         """d(src[i], dst[i]) for arrays of vertex indices, solved from each distinct
         ``src`` vertex once (the heat method is not exactly symmetric: a pair is
-        always measured from the same side)."""
+        always measured from the same side); a pair of one vertex is at 0 unsolved."""
         src = np.asarray(src, dtype=np.int64)
         dst = np.asarray(dst, dtype=np.int64)
+        out = np.zeros(len(src))
+        todo = np.flatnonzero(src != dst)
+        src, dst = src[todo], dst[todo]
         if self._rows is not None:
             new = [s for s in np.unique(src).tolist() if s not in self._rows]
             for start in range(0, len(new), 256):
-                self._rows.update(
-                    zip(new[start : start + 256], self.distances(new[start : start + 256]), strict=True)
-                )
-            return np.array([self._rows[s][d] for s, d in zip(src.tolist(), dst.tolist(), strict=True)])
+                block = new[start : start + 256]
+                self._rows.update(zip(block, self.distances(block), strict=True))
+            out[todo] = [self._rows[s][d] for s, d in zip(src.tolist(), dst.tolist(), strict=True)]
+            return out
         uniq, inv = np.unique(src, return_inverse=True)
-        out = np.empty(len(src))
         for start in range(0, len(uniq), 256):
             rows = self.distances(uniq[start : start + 256])
             sel = (inv >= start) & (inv < start + 256)
-            out[sel] = rows[inv[sel] - start, dst[sel]]
+            out[todo[sel]] = rows[inv[sel] - start, dst[sel]]
         return out
 
     def diameter(self, sweeps=3):

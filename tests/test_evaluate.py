@@ -29,6 +29,19 @@ def test_identity_map_has_zero_error(ellipsoid):
     assert ev.mean == 0.0 and ev.summary()["share_under"]["0.01"] == 1.0
 
 
+def test_pair_distances_with_and_without_memo_agree(ellipsoid):
+    V, F = ellipsoid
+    rng = np.random.default_rng(5)
+    src, dst = rng.integers(0, len(V), 300), rng.integers(0, len(V), 300)
+    dst[:20] = src[:20]  # pairs of one vertex: 0
+    plain = Geodesics(V, F).pair_distances(src, dst)
+    memo = Geodesics(V, F, memo=True)
+    np.testing.assert_array_equal(memo.pair_distances(src, dst), plain)
+    np.testing.assert_array_equal(memo.pair_distances(src[::-1], dst[::-1]), plain[::-1])  # from memory
+    assert (plain[:20] == 0).all() and (plain[20:] > 0).all()
+    np.testing.assert_allclose(plain[20:], Geodesics(V, F).distances(src[20:])[np.arange(280), dst[20:]])
+
+
 def test_shift_to_known_vertex_gives_that_distance(ellipsoid):
     V, F = ellipsoid
     i = 17
@@ -138,9 +151,10 @@ def test_geodesics_on_tosca_meet_dijkstra(name):
 def test_mirrored_map_is_flagged(ellipsoid):
     V, F = ellipsoid
     mirror = cKDTree(V).query(V * [-1.0, 1.0, 1.0])[1]
-    idx = np.arange(len(V))
-    flipped = geodesic_error(mirror, V, F, idx, idx, gt_b_sym=mirror)
-    right = geodesic_error(idx, V, F, idx, idx, gt_b_sym=mirror)
+    idx = np.arange(0, len(V), 3)
+    geo = Geodesics(V, F, memo=True)  # both maps measured from the same rows
+    flipped = geodesic_error(mirror, V, F, idx, idx, gt_b_sym=mirror[idx], geo=geo)
+    right = geodesic_error(np.arange(len(V)), V, F, idx, idx, gt_b_sym=mirror[idx], geo=geo)
     assert flipped.is_flip and flipped.summary()["symmetric_flip"] is True
     assert not right.is_flip and flipped.mean > 0.1
 
