@@ -43,3 +43,17 @@ def faust_shape(faust_dir):
         return V, F, sfop.read_ground_truth(os.path.join(faust_dir, "corres", name + ".vts"))[:, 0]
 
     return load
+
+
+@pytest.fixture(scope="session")
+def example_error(example_paths, example_gt):
+    """The mean geodesic error of a map of the example pair (a -> b) on every ground-truth
+    point, through one memoised solver for the whole session (each point's distances
+    solved once); normalised by sqrt(area), so the same on b's unit-area working copy."""
+    import sfop
+    from sfop.evaluate import Geodesics
+
+    Vb, Fb = sfop.read_mesh(example_paths[1])
+    geo = Geodesics(Vb, Fb, memo=True)
+    idx = np.arange(len(example_gt))
+    return lambda p2p: sfop.geodesic_error(p2p, Vb, Fb, idx, example_gt, geo=geo).mean

@@ -27,15 +27,14 @@ PRESET_ERROR = {"default": 3.1, "fast": 3.1, "heat": 3.2, "jacobi": 3.2, "meyer"
 
 
 @pytest.mark.parametrize("preset", sfop.preset_names())
-def test_each_preset_end_to_end(runner, tmp_path, example_paths, example_gt, preset):
+def test_each_preset_end_to_end(runner, tmp_path, example_paths, example_error, preset):
     out = tmp_path / "map.txt"
     r = run(runner, "match", *example_paths, "-o", out, "--preset", preset)
     assert r.exit_code == 0, r.output
     n_a = len(sfop.read_mesh(example_paths[0])[0])
     Vb, Fb = sfop.read_mesh(example_paths[1])
     p2p = sfop.read_map(out, n_a, len(Vb))
-    err = sfop.geodesic_error(p2p, Vb, Fb, np.arange(len(example_gt)), example_gt)
-    assert 100 * err.mean < PRESET_ERROR[preset]
+    assert 100 * example_error(p2p) < PRESET_ERROR[preset]
 
 
 @pytest.fixture

@@ -39,11 +39,9 @@ def test_rigid_motion_and_bend(mesh_a):
     assert err.mean < 0.01
 
 
-def test_example_pair_accuracy(example_paths, example_gt):
-    Vb, Fb = sfop.read_mesh(example_paths[1])
+def test_example_pair_accuracy(example_paths, example_error):
     res = sfop.match(*example_paths)
-    err = geodesic_error(res.p2p, Vb, Fb, np.arange(len(example_gt)), example_gt)
-    assert err.mean < 0.05
+    assert example_error(res.p2p) < 0.05
     t = res.timings
     assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
     assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
@@ -70,14 +68,12 @@ def test_p2p_init_restarts_the_winning_refinement(example_paths):
     assert sfop.match(A, B, "meyer", samples=800).p2p_init is None
 
 
-def test_sampled_refinement_close_to_dense(example_paths, example_gt):
-    Vb, Fb = sfop.read_mesh(example_paths[1])
+def test_sampled_refinement_close_to_dense(example_paths, example_error):
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    idx = np.arange(len(example_gt))
-    dense = geodesic_error(sfop.match(A, B, "meyer", samples=0).p2p, Vb, Fb, idx, example_gt).mean
+    dense = example_error(sfop.match(A, B, "meyer", samples=0).p2p)
     res = sfop.match(A, B, "meyer", samples=800)
     assert res.p2p.shape == (2562,)  # always a dense map
-    sampled = geodesic_error(res.p2p, Vb, Fb, idx, example_gt).mean
+    sampled = example_error(res.p2p)
     assert sampled < 1.2 * dense and sampled < 0.05
     # the dense map at the end is searched near the samples' matches: the same as a
     # search over all of b for (almost) every vertex
@@ -207,7 +203,7 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     assert err(sfop.match(A, B).p2p) < 0.04
 
 
-def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_gt):
+def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_error):
     # the hypotheses refined on 400 samples per shape, then again at full resolution,
     # best first, until one is not suspect: as accurate as the contest at full
     # resolution; the winner is one of those refined again and its map is returned;
@@ -215,15 +211,13 @@ def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, exam
     from sfop.contest import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    Vb, Fb = B.spectrum.vertices, B.spectrum.faces
     full = sfop.match(A, B, contest_samples=0)
     never_merge = ContestSettings(same_share=-1.0)  # no candidate merged: two hypotheses
     cheap = sfop.match(A, B, contest_samples=400, contest=never_merge)
     assert [h.n_samples for h in full.hypotheses] == [0, 0] and not full.merged and not cheap.merged
     assert sorted(h.n_samples for h in cheap.hypotheses) == [0, 400]  # the best was not suspect
-    gt = (np.arange(len(example_gt)), example_gt)
-    e_full = geodesic_error(full.p2p, Vb, Fb, *gt).mean
-    e_cheap = geodesic_error(cheap.p2p, Vb, Fb, *gt).mean
+    e_full = example_error(full.p2p)
+    e_cheap = example_error(cheap.p2p)
     assert e_cheap < max(1.2 * e_full, e_full + 0.005)
     best = cheap.winner
     assert best is cheap.hypotheses[cheap.chosen] and best.n_samples == 0
@@ -261,7 +255,7 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     assert any("torn or folded" in u for u in res.unsure)
 
 
-def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_gt):
+def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_error):
     # the example pair's two candidates are the same map after the schedule's first stage
     # on the contest's samples: only the first goes on; the other is reported as merged.
     # The first's first stage is the one it had with both refined, and the map is as
@@ -272,7 +266,7 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
 
     limits = ContestSettings()
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    Va, Vb, Fb = A.spectrum.vertices, B.spectrum.vertices, B.spectrum.faces
+    Va, Vb = A.spectrum.vertices, B.spectrum.vertices
     one = sfop.match(A, B, contest_samples=400, directions="forward")
     never_merge = ContestSettings(same_share=-1.0)
     both = sfop.match(A, B, contest_samples=400, directions="forward", contest=never_merge)
@@ -290,23 +284,20 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
     assert area[apart].sum() <= limits.same_share
     assert h0.warm.step == len(sfop.get_schedule("default").stages[0].sizes)
     assert np.array_equal(one.hypotheses[0].warm.cur, h0.warm.cur)
-    gt = (np.arange(len(example_gt)), example_gt)
-    e_one, e_both = (geodesic_error(r.p2p, Vb, Fb, *gt).mean for r in (one, both))
+    e_one, e_both = (example_error(r.p2p) for r in (one, both))
     assert e_one < max(1.1 * e_both, e_both + 0.003)
     # a contest at the run's resolution merges nothing
     assert not sfop.match(A, B, contest_samples=0, directions="forward").merged
 
 
-def test_contest_and_refinement_both_on_samples(example_paths, example_gt):
+def test_contest_and_refinement_both_on_samples(example_paths, example_error):
     # refinement on 1,200 samples, the contest and the coarse steps on 400 of them: a
     # dense map, as accurate as the refinement on samples with the contest at its resolution
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    Vb, Fb = B.spectrum.vertices, B.spectrum.faces
-    gt = (np.arange(len(example_gt)), example_gt)
-    plain = geodesic_error(sfop.match(A, B, samples=1200, contest_samples=0).p2p, Vb, Fb, *gt).mean
+    plain = example_error(sfop.match(A, B, samples=1200, contest_samples=0).p2p)
     res = sfop.match(A, B, samples=1200, contest_samples=400)
     assert res.p2p.shape == (A.spectrum.n_vertices,)
-    assert geodesic_error(res.p2p, Vb, Fb, *gt).mean < max(1.2 * plain, plain + 0.005)
+    assert example_error(res.p2p) < max(1.2 * plain, plain + 0.005)
 
 
 _ZOOMOUT_10_60 = sfop.get_schedule(
@@ -329,7 +320,7 @@ def _shuffled_copy(mesh, perm_seed, start_seed):
     return A, B, perm, inv, start
 
 
-def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
+def test_coarse_to_fine_refinement(example_paths, mesh_a, example_error):
     # the steps below the largest size on samples, the last ones dense: an isometric
     # copy with shuffled vertices is matched back exactly, and on the example pair the
     # map is as accurate as the dense refinement's
@@ -344,13 +335,11 @@ def test_coarse_to_fine_refinement(example_paths, example_gt, mesh_a):
     np.testing.assert_array_equal(p2p, inv)
     assert C.shape == (60, 60)
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    Vb, Fb = B.spectrum.vertices, B.spectrum.faces
-    gt = (np.arange(len(example_gt)), example_gt)
     start = sfop.match(A, B, contest_samples=0).p2p_init
     sched = sfop.get_schedule("default")
-    dense = geodesic_error(refine(start, A.spectrum, B.spectrum, sched)[0], Vb, Fb, *gt).mean
+    dense = example_error(refine(start, A.spectrum, B.spectrum, sched)[0])
     cf = refine(start, A.spectrum, B.spectrum, sched, coarse=(A.fps(400), B.fps(400)))[0]
-    assert geodesic_error(cf, Vb, Fb, *gt).mean < max(1.2 * dense, dense + 0.005)
+    assert example_error(cf) < max(1.2 * dense, dense + 0.005)
 
 
 def test_coarse_to_finer_samples_by_an_exact_search_among_them(mesh_a, monkeypatch):
