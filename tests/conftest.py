@@ -48,7 +48,7 @@ def faust_shape(faust_dir):
 @pytest.fixture(scope="session")
 def example_error(example_paths, example_gt):
     """The mean geodesic error of a map of the example pair (a -> b) on every ground-truth
-    point, through one memoised solver for the whole session (each point's distances
+    point, through one memoised solver for the whole test run (each point's distances
     solved once); normalised by sqrt(area), so the same on b's unit-area working copy."""
     import sfop
     from sfop.evaluate import Geodesics
