@@ -71,7 +71,7 @@ def truth(data, job):
     return ia, ib
 
 
-_DISTANCES = {}
+_MESHES = {}
 
 
 def errors_of(maps, tgt, ia, ib):
@@ -80,10 +80,10 @@ def errors_of(maps, tgt, ia, ib):
     Through :class:`harness.Errors` (the library's geodesic_error, distances from each
     ground-truth point solved once per target and process; the jobs come sorted by target).
     """
-    if tgt not in _DISTANCES:
-        _DISTANCES.clear()
-        _DISTANCES[tgt] = sfop.read_mesh(tgt)
-    V, F = _DISTANCES[tgt]
+    if tgt not in _MESHES:
+        _MESHES.clear()
+        _MESHES[tgt] = sfop.read_mesh(tgt)
+    V, F = _MESHES[tgt]
     return np.array([_ERRORS.error(p2p, tgt, V, F, ia, ib) for p2p in maps])
 
 

@@ -13,7 +13,6 @@ polyhedral geodesics and Dijkstra on the mesh edges (an upper bound), both on
 """
 
 import argparse
-import json
 import os
 import sys
 
@@ -22,6 +21,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 import sfop
+from sfop.evaluate import Geodesics
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -57,39 +57,27 @@ def main():
     ap.add_argument("--points", type=int, default=200, help="ground-truth rows for the exact geodesics")
     args = ap.parse_args()
     meta = harness.stamp("python benchmarks/evaluator.py " + " ".join(sys.argv[1:]))
-    rows = []
-    print("| pair | sfop eval, all rows | sfop eval | exact (libigl) | Dijkstra on edges |")
-    print("|---|---|---|---|---|")
+    table = None
     for spec in args.pairs:
         kind, a, b = spec.split(":")
         root = harness.require(os.path.join(harness.DATA, "TOSCA_r", kind))
         (Va, Fa), (Vb, Fb) = (sfop.read_mesh(os.path.join(root, "off", n + ".off")) for n in (a, b))
         ga, gb = (sfop.read_ground_truth(os.path.join(root, "corres", n + ".vts"))[:, 0] for n in (a, b))
         p2p = sfop.match((Va, Fa), (Vb, Fb)).p2p
-        scale = np.sqrt(sfop.evaluate.Geodesics(Vb, Fb).area)
-        full = 100 * sfop.geodesic_error(p2p, Vb, Fb, ga, gb).mean
+        geo = Geodesics(Vb, Fb, memo=True)  # the rows' distances solved once for both scores
+        scale = np.sqrt(geo.area)
+        full = 100 * sfop.geodesic_error(p2p, Vb, Fb, ga, gb, geo=geo).mean
         rows_k = np.linspace(0, len(ga) - 1, min(args.points, len(ga))).astype(int)
         ia, ib = ga[rows_k], gb[rows_k]
-        ours = 100 * sfop.geodesic_error(p2p, Vb, Fb, ia, ib).mean
+        ours = 100 * sfop.geodesic_error(p2p, Vb, Fb, ia, ib, geo=geo).mean
         ex = 100 * exact(Vb, Fb, ib, p2p[ia]).mean() / scale
         dj = 100 * edge_paths(Vb, Fb, ib, p2p[ia]).mean() / scale
-        rows.append(
-            {
-                "pair": f"{kind} {a} -> {b}",
-                "all_rows": round(full, 3),
-                "rows": len(rows_k),
-                "sfop": round(ours, 3),
-                "exact": round(ex, 3),
-                "dijkstra": round(dj, 3),
-            }
-        )
-        print(f"| {kind} {a} -> {b} | {full:.2f} | {ours:.2f} | {ex:.2f} | {dj:.2f} |", flush=True)
-    path = os.path.join(harness.RESULTS, "evaluator.json")
-    os.makedirs(harness.RESULTS, exist_ok=True)
-    with open(path, "w") as fh:
-        json.dump({"meta": meta, "pairs": rows}, fh, indent=1)
-        fh.write("\n")
-    print("#", path)
+        if table is None:
+            n = len(rows_k)
+            columns = ["pair", "sfop eval, all rows", f"sfop eval, {n} rows", f"exact (libigl), {n} rows"]
+            table = harness.Table(columns + [f"Dijkstra on edges, {n} rows"])
+        table.add(f"{kind} {a} -> {b}", f"{full:.2f}", f"{ours:.2f}", f"{ex:.2f}", f"{dj:.2f}")
+    table.write("evaluator", meta)
 
 
 if __name__ == "__main__":

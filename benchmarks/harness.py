@@ -108,28 +108,41 @@ def summary(errors, seconds):
     }
 
 
+def write_json(name, payload):
+    """Write ``results/NAME.json`` atomically; returns its path."""
+    os.makedirs(RESULTS, exist_ok=True)
+    path = os.path.join(RESULTS, name + ".json")
+    with open(path + ".tmp", "w") as fh:
+        json.dump(payload, fh, indent=1)
+        fh.write("\n")
+    os.replace(path + ".tmp", path)
+    return path
+
+
 def write_results(name, meta, groups, pairs):
     """Write ``results/NAME.json``: the stamp ``meta``, ``groups`` (label -> summary) and
     the per-pair records; returns its path."""
-    os.makedirs(RESULTS, exist_ok=True)
-    path = os.path.join(RESULTS, name + ".json")
-    tmp = path + ".tmp"
-    with open(tmp, "w") as fh:
-        json.dump({"meta": meta, "groups": groups, "pairs": pairs}, fh, indent=1)
-        fh.write("\n")
-    os.replace(tmp, path)
-    return path
+    return write_json(name, {"meta": meta, "groups": groups, "pairs": pairs})
+
+
+GROUPS_HEADER = [
+    "| set | pairs | mean | median | pairs > 10 | max | s / pair |",
+    "|---|---|---|---|---|---|---|",
+]
+
+
+def group_rows(groups):
+    """The markdown rows of ``groups`` (label -> :func:`summary`), under :data:`GROUPS_HEADER`."""
+    return [
+        f"| {label} | {g['pairs']} | {g['mean']:.2f} | {g['median']:.2f} | {100 * g['over_10']:.1f}% "
+        f"| {g['max']:.1f} | {g['seconds']:.2f} |"
+        for label, g in groups.items()
+    ]
 
 
 def print_groups(groups):
     """The groups as a markdown table on stdout."""
-    print("| set | pairs | mean | median | pairs > 10 | max | s / pair |")
-    print("|---|---|---|---|---|---|---|")
-    for label, g in groups.items():
-        print(
-            f"| {label} | {g['pairs']} | {g['mean']:.2f} | {g['median']:.2f} | {100 * g['over_10']:.1f}% "
-            f"| {g['max']:.1f} | {g['seconds']:.2f} |"
-        )
+    print("\n".join(GROUPS_HEADER + group_rows(groups)))
 
 
 class Table:
@@ -149,11 +162,6 @@ class Table:
         print("| " + " | ".join("" if c is None else str(c) for c in row) + " |", flush=True)
 
     def write(self, name, meta):
-        path = os.path.join(RESULTS, name + ".json")
-        os.makedirs(RESULTS, exist_ok=True)
-        with open(path + ".tmp", "w") as fh:
-            json.dump({"meta": meta, "columns": self.columns, "rows": self.rows}, fh, indent=1)
-            fh.write("\n")
-        os.replace(path + ".tmp", path)
+        path = write_json(name, {"meta": meta, "columns": self.columns, "rows": self.rows})
         print("#", path)
         return path

@@ -17,57 +17,28 @@ import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
+
 BLOCK = re.compile(r"(<!-- results:([\w,.-]+) -->\n)(.*?)(<!-- /results -->)", re.S)
 
 
 def table(names):
-    """The markdown of one block: the groups of every named results file, then their stamps."""
-    rows = [
-        "| set | pairs | mean | median | pairs > 10 | max | s / pair |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    stamps = []
+    """The markdown of one block: the rows of every named results file, then their stamps."""
+    rows, stamps = [], []
     for name in names:
         with open(os.path.join(HERE, "results", name + ".json")) as fh:
             res = json.load(fh)
-        if "columns" in res:  # a table of its own
-            return _rows(res)
-        if "groups" not in res:  # the evaluator's rows
-            return _evaluator(res)
-        for label, g in res["groups"].items():
-            rows.append(
-                f"| {label} | {g['pairs']} | {g['mean']:.2f} | {g['median']:.2f} | {100 * g['over_10']:.1f}% "
-                f"| {g['max']:.1f} | {g['seconds']:.2f} |"
-            )
+        if "columns" in res:  # a table of its own (harness.Table)
+            cells = ["" if c is None else str(c) for c in res["columns"]]
+            rows = ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
+            rows += ["| " + " | ".join("" if c is None else str(c) for c in r) + " |" for r in res["rows"]]
+        else:  # groups of pairs (harness.write_results)
+            rows = rows or list(harness.GROUPS_HEADER)
+            rows += harness.group_rows(res["groups"])
         m = res["meta"]
-        stamps.append(f"`{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}")
-    return "\n".join(rows) + "\n\n" + "\n".join(f"- {s}" for s in stamps) + "\n"
-
-
-def _rows(res):
-    m = res["meta"]
-    lines = ["| " + " | ".join(res["columns"]) + " |", "|" + "---|" * len(res["columns"])]
-    lines += ["| " + " | ".join("" if c is None else str(c) for c in row) + " |" for row in res["rows"]]
-    return "\n".join(lines) + f"\n\n- `{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}\n"
-
-
-def _evaluator(res):
-    rows = [
-        "| pair | sfop eval, all rows | sfop eval | exact (libigl) | Dijkstra on edges |",
-        "|---|---|---|---|---|",
-    ]
-    for r in res["pairs"]:
-        rows.append(
-            f"| {r['pair']} | {r['all_rows']:.2f} | {r['sfop']:.2f} | {r['exact']:.2f} "
-            f"| {r['dijkstra']:.2f} |"
-        )
-    m = res["meta"]
-    n = res["pairs"][0]["rows"] if res["pairs"] else 0
-    return (
-        "\n".join(rows)
-        + f"\n\n(the last three columns on {n} rows)\n\n"
-        + f"- `{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}\n"
-    )
+        stamps.append(f"- `{m['command']}` at `{m['commit']}`, {m['date']}, {m['machine']}")
+    return "\n".join(rows) + "\n\n" + "\n".join(stamps) + "\n"
 
 
 def main():

@@ -14,6 +14,7 @@ rivals) are then refined again at the match's resolution (:func:`settle`).
 
 import dataclasses
 import enum
+import functools
 import logging
 
 import numpy as np
@@ -156,7 +157,7 @@ class Ranking:
         """h and g are different maps: apart on more than ``settings.share`` of a."""
         return self.apart_share(h, g) > self.settings.share
 
-    @property
+    @functools.cached_property
     def winner(self):
         """The winning :class:`Hypothesis` (see the class docstring)."""
         best = min(self.hypotheses, key=self.key)  # the first of equal keys

@@ -3,7 +3,7 @@
 :class:`MatchOptions` is the one declaration: each field carries its default, its
 check (:meth:`MatchOptions.__post_init__`) and, in its metadata, its help text
 and how the command line spells it (:class:`Flag`). ``sfop match`` and ``sfop
-batch`` build their options from these fields (``sfop_cli.options``), and
+batch`` build their options from these fields (``sfop_cli.common``), and
 :func:`sfop.match` takes them as keywords: a new option is one new field.
 """
 

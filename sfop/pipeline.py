@@ -139,7 +139,8 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
 def _options(filters, options, kwargs):
     """The :class:`MatchOptions` of one call: ``options`` (or the defaults) updated by
     ``filters`` (when not the default) and the keywords, each checked."""
-    unknown = sorted(set(kwargs) - set(MatchOptions.names()))
+    cls = type(options) if isinstance(options, MatchOptions) else MatchOptions
+    unknown = sorted(set(kwargs) - set(cls.names()))
     if unknown:
         raise TypeError(f"match() got an unexpected keyword argument {unknown[0]!r}")
     if options is None:
@@ -148,7 +149,8 @@ def _options(filters, options, kwargs):
         raise InputError(f"options must be a MatchOptions, got {type(options).__name__}")
     if filters != "default":
         kwargs = dict(kwargs, filters=filters)
-    return MatchOptions(**dict(options.kwargs(), **kwargs)) if kwargs else options
+    # replace() checks the result again (__post_init__) and keeps a subclass's fields
+    return dataclasses.replace(options, **kwargs) if kwargs else options
 
 
 def _checked_start(p2p_init, n_a, n_b):
