@@ -99,6 +99,13 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
     help="Run the pairs on a Dask distributed scheduler (e.g. tcp://10.0.0.5:8786; "
     "needs pip install 'sfop[dask]'); --out and --cache must be visible to its workers.",
 )
+@click.option(
+    "--consistent",
+    is_flag=True,
+    help="After the pairwise maps, check them against each other over the shapes they share "
+    "and replace the maps that disagree with the rest of the collection (re-derived through "
+    "another shape, refined); the summary says which and why. Runs here, after the pairs.",
+)
 @user_errors
 @verbosity
 @match_options
@@ -114,6 +121,7 @@ def batch_cmd(
     gt_dir,
     force,
     scheduler,
+    consistent,
     options,
     verbose,
     quiet,
@@ -164,20 +172,33 @@ def batch_cmd(
         gt_dir=gt_dir,
         force=force,
         scheduler=scheduler,
+        consistent=consistent,
     )
     if show:
         click.echo("", err=True)
-    failed = [r for r in records if r["status"] != "ok"]
+    matched = [r for r in records if r["status"] in ("ok", "failed")]
+    failed = [r for r in matched if r["status"] == "failed"]
+    replaced = {r["pair"]: r for r in records if r["status"] == "replaced"}
     for r in failed:
         click.echo(f"sfop: failed {r['pair']}: {r['error']}", err=True)
-    for r in records:
+    for r in matched:
         for line in r.get("unsure", []):
             click.echo(f"sfop: unsure {r['pair']}: {line}", err=True)
+    for r in records:
+        if r["status"] == "replaced":
+            click.echo(f"sfop: replaced {r['pair']}: {r['reason']}", err=True)
+        elif r["status"] == "kept":
+            click.echo(f"sfop: kept {r['pair']}: {r['reason']}", err=True)
+        elif r["status"] == "undecided":
+            click.echo(f"sfop: undecided {r['shape']}: {r.get('error') or r['reason']}", err=True)
     if not quiet:
-        errs = [r["geodesic_error"] for r in records if r.get("geodesic_error") is not None]
+        # each pair's last map: a replaced map's error is the replacement's
+        last = {r["pair"]: r for r in matched if r["status"] == "ok"} | replaced
+        errs = [r["geodesic_error"] for r in last.values() if r.get("geodesic_error") is not None]
         mean = f"; mean geodesic error {sum(errs) / len(errs):.3f} over {len(errs)} pairs" if errs else ""
+        fixed = f", {len(replaced)} replaced by --consistent" if consistent else ""
         click.echo(
-            f"{len(records) - len(failed)} matched, {len(failed)} failed, {skipped} already done; "
-            f"summary in {os.path.join(out_dir, batch.SUMMARY)}{mean}"
+            f"{len(matched) - len(failed)} matched, {len(failed)} failed, {skipped} already done"
+            f"{fixed}; summary in {os.path.join(out_dir, batch.SUMMARY)}{mean}"
         )
     sys.exit(1 if failed else 0)

@@ -20,9 +20,10 @@ import multiprocessing
 import os
 import time
 
+from .collection import check_collection
 from .errors import InputError
 from .evaluate import Geodesics, geodesic_error
-from .io import read_ground_truth, write_map
+from .io import read_ground_truth, read_map, write_map
 from .options import MatchOptions
 from .pipeline import match, spectral_sizes
 from .shape import load_surface, prepare_arrays
@@ -116,15 +117,15 @@ def _init_worker(options):
     _WORKER["geodesics"] = {}
 
 
-def _prepared(paths):
-    """The prepared shapes of ``paths``, memoised per worker; every mesh not yet
-    prepared is read and checked before any spectrum is computed."""
+def _prepared(paths, keep=32):
+    """The prepared shapes of ``paths``, memoised per worker (the last ``keep``; None:
+    all); every mesh not yet prepared is read and checked before any spectrum is computed."""
 
     shapes = _WORKER["shapes"]
     meshes = {p: load_surface(p) for p in dict.fromkeys(paths) if p not in shapes}
     opts, (k_default, k_min) = _WORKER["options"], _WORKER["sizes"]
     for path, mesh in meshes.items():
-        if len(shapes) >= 32:
+        if keep is not None and len(shapes) >= keep:
             shapes.pop(next(iter(shapes)))
         shapes[path] = prepare_arrays(
             mesh,
@@ -225,6 +226,7 @@ def run_batch(
     gt_dir=None,
     force=False,
     scheduler=None,
+    consistent=False,
 ):
     """Match every pair whose output is missing (every pair with ``force``).
 
@@ -237,6 +239,14 @@ def run_batch(
     ``scheduler``: address of a Dask distributed scheduler (``tcp://host:8786``)
     to run the pairs on instead of local processes; the output and cache
     folders must then be shared with the workers.
+    ``consistent``: after the pairwise maps, check them against each other
+    (:func:`sfop.collection.check_collection`, on this machine, over every pair
+    whose map exists, earlier runs' included) and replace those that disagree; each
+    replacement is a summary record with status ``replaced`` (the shape it disagreed
+    at, the shape it was re-derived through, the scores before and after, the reason;
+    ``geodesic_error`` again with ``gt_dir``), and shapes the collection could not
+    decide on one with status ``undecided``; a map that disagrees but whose re-derived
+    map scores worse is kept, with status ``kept``.
     Returns ``(records, skipped)``: the summary records of this run, and how
     many pairs were skipped because their map exists.
     """
@@ -283,4 +293,81 @@ def run_batch(
     finally:
         if pool is not None:
             pool.terminate()
+    if consistent:
+        if scheduler or jobs > 1:
+            _init_worker(state)  # the check runs here, with this process's prepared shapes
+        with open(summary, "a") as fh:
+            for rec in _consistency(pairs):
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                records.append(rec)
     return records, skipped
+
+
+def _consistency(pairs):
+    """Summary records of :func:`sfop.collection.check_collection` over the pairs whose
+    map exists; replaced maps are written over the old ones (atomically)."""
+    out_dir, one_based, opts = _WORKER["out"], _WORKER["one_based"], _WORKER["options"]
+    done = [p for p in pairs if os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
+    paths = list(dict.fromkeys(x for p in done for x in (p.source, p.target)))
+    try:
+        shapes = dict(zip(paths, _prepared(paths, keep=None), strict=True))
+    except InputError as exc:
+        return [{"status": "undecided", "shape": None, "error": f"--consistent: {exc}"}]
+    by_key = {(p.source, p.target): p for p in done}
+    maps = {}
+    for key, p in by_key.items():
+        na, nb = shapes[key[0]].n_input, shapes[key[1]].n_input
+        maps[key] = read_map(os.path.join(out_dir, p.name + ".txt"), na, nb, one_based=one_based)
+
+    def refine(a, b, p2p):
+        return match(shapes[a], shapes[b], options=opts, p2p_init=p2p).p2p
+
+    result = check_collection(shapes, maps, refine=refine)
+    records = []
+    for r in result.replaced:
+        pair = by_key[r.pair]
+        out = os.path.join(out_dir, pair.name + ".txt")
+        write_map(out, r.p2p, one_based=one_based)
+        rec = {
+            "pair": pair.name,
+            "source": pair.source,
+            "target": pair.target,
+            "status": "replaced",
+            "output": out,
+            "shape": r.shape,
+            "through": r.through,
+            "score_before": round(r.before, 4),
+            "score_after": round(r.after, 4),
+            "reason": r.reason,
+        }
+        if _WORKER.get("gt_dir"):
+            try:
+                rec["geodesic_error"] = _pair_error(pair, r.p2p, shapes[pair.target])
+            except InputError as exc:
+                rec["geodesic_error"], rec["geodesic_error_note"] = None, str(exc)
+        records.append(rec)
+    for r in result.kept:
+        pair = by_key[r.pair]
+        records.append(
+            {
+                "pair": pair.name,
+                "source": pair.source,
+                "target": pair.target,
+                "status": "kept",
+                "reason": r.reason,
+            }
+        )
+    for x in result.undecided:
+        v = result.verdicts[x]
+        records.append(
+            {
+                "status": "undecided",
+                "shape": x,
+                "clusters": v.clusters,
+                "medians": [round(m, 4) for m in v.medians],
+                "reason": "its maps fall into clusters that disagree, and the collection's "
+                "scores do not say which is right (another shape or a few landmarks would)",
+            }
+        )
+    return records

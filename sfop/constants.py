@@ -98,3 +98,10 @@ SAME_SHARE = 0.01  # two contest candidates apart (UNSURE_APART) on at most this
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none
 CLOUD_FAN = 8  # neighbours joined into the tangent fan around each point (about one ring
 #                and a half of a uniform sampling, so that every direction is covered)
+
+# --- a collection checks itself (sfop.collection, sfop batch --consistent) ---------
+CONSISTENCY_SAMPLES = 300  # samples per shape where two maps of it are compared (a spacing of
+#                            ~0.06 sqrt(area): parts the size of a hand; the compared share is 20%)
+CONSISTENCY_QUANTILE = 0.9  # a shape's largest cluster of maps is doubted when its median score is
+#                            above this quantile of the collection's other maps: a statistic of the
+#                            collection itself, not a constant of one data set

@@ -1,0 +1,293 @@
+"""Step 6: a collection of maps checks itself (``sfop batch --consistent``).
+
+One pair's scores cannot tell a right map from a wrong one that is just as smooth
+(a body turned front to back scores like the right map). A collection can: the
+maps of a shape x to the other shapes, carried on through the maps between
+those, must agree. When x's maps are all wrong the same way, they agree with each
+other too (a wrong x composed with right maps elsewhere is wrong the same way), so
+agreement alone does not say which is right; the collection's scores do, as
+statistics over many maps.
+
+:func:`check_collection`, over the maps of a collection (each given in one
+direction; the other is read from it, :func:`sfop.pointmap.invert_map`):
+
+1. per shape x, its maps out of x (inverses of the maps into x included) are grouped
+   into clusters: two maps x -> y and x -> z are in one cluster when the map y -> z
+   carries the first onto the second, on x's samples (apart, as the contest measures
+   it, on at most :attr:`ConsistencySettings.share` of them);
+2. x's largest cluster is right, unless its maps' median score
+   (:attr:`sfop.score.MapScore.value`) is above the collection's
+   :attr:`ConsistencySettings.quantile` of the scores of the maps not touching x, plus
+   the contest's margin; then the cluster with the lowest median score is right, if that
+   median is below that limit; else (or when x's maps form one cluster above it) x is
+   undecided: its maps are kept and reported;
+3. every map in another cluster of x is re-derived through a shape w whose two maps
+   (x's side and the other side) are both trusted, the best-scored such composition
+   refined with the schedule (:func:`sfop.match` from ``p2p_init``), and replaced.
+
+Everything is measured on samples (:attr:`ConsistencySettings.samples` per shape)
+but the compositions and refinements of the maps replaced.
+"""
+
+import dataclasses
+import logging
+
+import numpy as np
+
+from .constants import (
+    CONSISTENCY_QUANTILE,
+    CONSISTENCY_SAMPLES,
+    UNSURE_APART,
+    UNSURE_MARGIN,
+    UNSURE_SHARE,
+)
+from .pointmap import invert_map
+from .score import map_score
+
+log = logging.getLogger("sfop")
+
+MAX_ROUNDS = 4  # rounds of verdicts, each testing agreement without the last round's suspects
+
+
+@dataclasses.dataclass(frozen=True)
+class ConsistencySettings:
+    """samples : per shape, where maps are compared. apart, share : two maps of x apart
+    (on the target, sqrt-area units) on more than ``share`` of x's samples disagree.
+    quantile, margin : a cluster whose median score is above this quantile of the
+    collection's scores plus the margin looks wrong."""
+
+    samples: int = CONSISTENCY_SAMPLES
+    apart: float = UNSURE_APART
+    share: float = UNSURE_SHARE
+    quantile: float = CONSISTENCY_QUANTILE
+    margin: float = UNSURE_MARGIN
+
+
+@dataclasses.dataclass
+class Replacement:
+    """A map the collection replaced. ``pair``: its key (source, target); ``shape``: the
+    shape whose maps it disagreed with; ``through``: the shape w of the composition;
+    ``before``, ``after``: score values (:attr:`sfop.score.MapScore.value`) of the
+    old and the new map; ``p2p``: the new map (input vertices of the source)."""
+
+    pair: tuple
+    shape: str
+    through: str
+    before: float
+    after: float
+    p2p: np.ndarray
+    reason: str
+
+
+@dataclasses.dataclass
+class ShapeVerdict:
+    """What the collection found for one shape: its clusters (lists of the other
+    shapes, largest first), the median score of each, and the right one's index
+    (None: undecided)."""
+
+    shape: str
+    clusters: list
+    medians: list
+    right: int = None
+
+
+@dataclasses.dataclass
+class Consistency:
+    """The result of :func:`check_collection`: a :class:`ShapeVerdict` per shape checked,
+    the :class:`Replacement` maps, the shapes left undecided, and the re-derived maps
+    not taken (they scored worse than the old map and than the collection's maps)."""
+
+    verdicts: dict
+    replaced: list
+    undecided: list
+    kept: list = dataclasses.field(default_factory=list)
+
+
+class _Maps:
+    """The collection's maps on working meshes, both directions (the missing one
+    inverted on demand), and their scores."""
+
+    def __init__(self, shapes, maps, settings):
+        self.shapes, self.settings = shapes, settings
+        self.work = {}
+        for (a, b), p2p in maps.items():
+            sa, sb = shapes[a], shapes[b]
+            self.work[(a, b)] = sb.repair.nearest[np.asarray(p2p)[sa.repair.original]]
+        self.given = set(self.work)
+        self.score = {
+            k: map_score(shapes[k[0]].spectrum, shapes[k[1]].spectrum, m).value for k, m in self.work.items()
+        }
+        self._inv = {}
+
+    def samples(self, x):
+        return self.shapes[x].fps(self.settings.samples)
+
+    def has(self, a, b):
+        return (a, b) in self.work or (b, a) in self.work
+
+    def value(self, a, b):
+        """The score of the map between a and b (whichever direction was given)."""
+        return self.score[(a, b)] if (a, b) in self.score else self.score[(b, a)]
+
+    def on(self, a, b, idx=None):
+        """The map a -> b at working vertices ``idx`` of a (None: every vertex)."""
+        if (a, b) in self.work:
+            m = self.work[(a, b)]
+            return m if idx is None else m[idx]
+        if (a, b) not in self._inv:
+            sa, sb = self.shapes[a].spectrum, self.shapes[b].spectrum
+            self._inv[(a, b)] = invert_map(self.work[(b, a)], sa, sb)
+        m = self._inv[(a, b)]
+        return m if idx is None else m[idx]
+
+    def neighbours(self, x):
+        return sorted({b for a, b in self.work if a == x} | {a for a, b in self.work if b == x})
+
+
+def _apart_share(Vz, p, q, apart):
+    return float(np.mean(np.linalg.norm(Vz[p] - Vz[q], axis=1) > apart))
+
+
+def _clusters(x, maps, distrust):
+    """x's neighbours grouped by agreement (union-find over agreeing pairs), largest
+    first, through the maps between them not in ``distrust``; and the neighbours
+    that no such map could test (left out of the clusters)."""
+    s = maps.settings
+    nb = maps.neighbours(x)
+    idx = maps.samples(x)
+    on = {y: maps.on(x, y, idx) for y in nb}
+    parent = {y: y for y in nb}
+    tested = set()
+
+    def find(y):
+        while parent[y] != y:
+            parent[y] = parent[parent[y]]
+            y = parent[y]
+        return y
+
+    for i, y in enumerate(nb):
+        for z in nb[i + 1 :]:
+            if not maps.has(y, z) or frozenset((y, z)) in distrust:
+                continue
+            tested.update((y, z))
+            Vz = maps.shapes[z].spectrum.vertices
+            if _apart_share(Vz, maps.on(y, z, on[y]), on[z], s.apart) <= s.share:
+                parent[find(y)] = find(z)
+    groups = {}
+    for y in nb:
+        if y in tested:
+            groups.setdefault(find(y), []).append(y)
+    return sorted(groups.values(), key=lambda g: (-len(g), g)), sorted(set(nb) - tested)
+
+
+def _verdict(x, maps, distrust):
+    clusters, _ = _clusters(x, maps, distrust)
+    medians = [float(np.median([maps.value(x, y) for y in g])) for g in clusters]
+    v = ShapeVerdict(shape=x, clusters=clusters, medians=medians)
+    others = [val for (a, b), val in maps.score.items() if x not in (a, b)]
+    if not clusters or not others:
+        return v  # nothing tested, or nothing to compare with: undecided
+    # scores within the contest's margin of each other cannot be told apart
+    limit = float(np.quantile(others, maps.settings.quantile)) + maps.settings.margin
+    if medians[0] <= limit:
+        v.right = 0
+        return v
+    if len(clusters) == 1:
+        return v  # all of x's maps agree and all score worse than the others: undecided
+    best = int(np.argmin(medians))
+    if medians[best] <= limit:
+        v.right = best
+    return v
+
+
+def _suspects(verdicts):
+    """pair (frozenset) -> (the shape at which it fell outside the right cluster, why)."""
+    out = {}
+    for x, v in verdicts.items():
+        if v.right is None:
+            continue
+        for i, g in enumerate(v.clusters):
+            if i == v.right:
+                continue
+            if v.right == 0:
+                why = f"it disagrees with most maps of {x}"
+            else:
+                why = (
+                    f"at {x} it agrees with {len(g) - 1} other map(s), but their median score "
+                    f"{v.medians[i]:.3f} is worse than the collection's and than the "
+                    f"{len(v.clusters[v.right])} map(s) it disagrees with ({v.medians[v.right]:.3f})"
+                )
+            for y in g:
+                out.setdefault(frozenset((x, y)), (x, why))
+    return out
+
+
+def check_collection(shapes, maps, refine=None, settings=None):
+    """Check a collection's maps against each other; re-derive the ones that disagree.
+
+    shapes : name -> :class:`sfop.Shape` (prepared). maps : (source, target) ->
+        (n_source,) point map on input vertices; a pair in one direction only.
+    refine : ``refine(source, target, p2p_init) -> p2p`` (input vertices), e.g. a
+        :func:`sfop.match` from ``p2p_init`` with the batch's options; None: the
+        compositions are taken as they are.
+
+    A map that a shape's verdict puts outside its right cluster is not used to test
+    the others' agreement in the next round (a wrong shape's maps would make the
+    right maps into it look wrong); the rounds stop when the suspects stay the same.
+    Returns a :class:`Consistency` (shapes with at least three neighbours are checked).
+    """
+    settings = settings or ConsistencySettings()
+    m = _Maps(shapes, maps, settings)
+    checked = [x for x in shapes if len(m.neighbours(x)) >= 3]
+    suspect, verdicts = {}, {}
+    for _ in range(MAX_ROUNDS):
+        verdicts = {x: _verdict(x, m, suspect) for x in checked}
+        found = _suspects(verdicts)
+        if found == suspect:
+            break
+        suspect = found
+    undecided = [x for x, v in verdicts.items() if v.right is None and v.clusters]
+    replaced, kept = [], []
+    # a re-derived map must score as well as the old one or as the collection's maps do
+    limit = float(np.quantile(list(m.score.values()), settings.quantile)) + settings.margin
+    for key in sorted(m.given):
+        if frozenset(key) not in suspect:
+            continue
+        r = _rederive(*key, *suspect[frozenset(key)], m, suspect, refine)
+        if r is None:
+            continue
+        if r.after <= max(r.before + settings.margin, limit):
+            replaced.append(r)
+        else:
+            r.reason += f", but scores {r.after:.3f} against the old map's {r.before:.3f}: old map kept"
+            log.warning("%s -> %s: %s", *key, r.reason)
+            kept.append(r)
+    return Consistency(verdicts=verdicts, replaced=replaced, undecided=undecided, kept=kept)
+
+
+def _rederive(a, b, x, why, m, suspect, refine):
+    """The best-scored composition a -> w -> b over trusted legs, refined; None: none."""
+    sa, sb = m.shapes[a], m.shapes[b]
+    best = None
+    for w in m.shapes:
+        if w in (a, b) or not (m.has(a, w) and m.has(w, b)):
+            continue
+        if frozenset((a, w)) in suspect or frozenset((w, b)) in suspect:
+            continue
+        p = m.on(w, b, m.on(a, w))
+        val = map_score(sa.spectrum, sb.spectrum, p).value
+        if best is None or val < best[0]:
+            best = (val, w, p)
+    if best is None:
+        log.warning("%s -> %s: %s; no trusted path to re-derive it", a, b, why)
+        return None
+    _, w, p = best
+    p2p = sa.repair.pull_map(p, sb.repair)
+    if refine is not None:
+        p2p = np.asarray(refine(a, b, p2p))
+    work = sb.repair.nearest[p2p[sa.repair.original]]
+    after = map_score(sa.spectrum, sb.spectrum, work).value
+    reason = f"{why}; re-derived through {w}"
+    return Replacement(
+        pair=(a, b), shape=x, through=w, before=m.score[(a, b)], after=after, p2p=p2p, reason=reason
+    )

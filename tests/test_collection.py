@@ -1,0 +1,131 @@
+"""A collection of maps checks itself: sfop.collection and ``sfop batch --consistent``."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from scipy.spatial import cKDTree
+
+import sfop
+from sfop.collection import check_collection
+from sfop.geometry import icosphere
+from sfop.io import read_map, write_map, write_off
+from sfop_cli.main import main
+
+# a lobed, asymmetric blob (as examples/make_pair.py): no self-map of it is an isometry
+LOBES = [
+    ((0.0, 0.0, 1.0), 0.9, 0.35),
+    ((0.9, 0.1, -0.4), 0.6, 0.30),
+    ((-0.5, 0.8, -0.3), 0.45, 0.28),
+    ((-0.3, -0.9, -0.2), 0.7, 0.25),
+]
+STRETCH = [(1.0, 1.0, 1.0), (1.05, 0.95, 1.0), (0.95, 1.0, 1.05), (1.0, 1.05, 0.95), (1.03, 1.0, 0.97)]
+
+
+def blob(D, stretch):
+    r = np.ones(len(D))
+    for d, h, w in LOBES:
+        d = np.asarray(d) / np.linalg.norm(d)
+        r += h * np.exp(-(1 - D @ d) / (w * w))
+    return D * r[:, None] * stretch
+
+
+@pytest.fixture(scope="module")
+def collection():
+    """Five blobs, one sphere triangulation in five vertex orders; ``truth[i][j]``: the exact map i -> j."""
+    D, F = icosphere(3)
+    rng = np.random.default_rng(7)
+    perms = [rng.permutation(len(D)) for _ in STRETCH]  # vertex v of shape i is D[perm[v]]
+    meshes, where = [], []
+    for perm, s in zip(perms, STRETCH, strict=True):
+        inv = np.argsort(perm)
+        meshes.append((blob(D[perm], s), inv[F]))
+        where.append(inv)  # direction d -> vertex of the shape
+    truth = [[where[j][perm_i] for j in range(len(perms))] for perm_i in perms]
+    # a wrong self-map of shape 0: its directions turned by 90 degrees about the x axis
+    R = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    turn = where[0][cKDTree(D).query(D[perms[0]] @ R.T)[1]]
+    shapes = {str(i): sfop.prepare(m, k=60) for i, m in enumerate(meshes)}
+    return shapes, truth, turn, meshes
+
+
+def maps_of(truth, planted=()):
+    """The maps i -> j (i < j), exact except the ``planted`` ones (given as (i, j, p2p))."""
+    out = {(str(i), str(j)): truth[i][j] for i in range(len(truth)) for j in range(i + 1, len(truth))}
+    for i, j, p in planted:
+        out[(str(i), str(j))] = p
+    return out
+
+
+def mean_distance(V, p, q):
+    return float(np.linalg.norm(V[p] - V[q], axis=1).mean() / np.linalg.norm(np.ptp(V, axis=0)))
+
+
+def test_a_consistent_collection_is_left_alone(collection):
+    shapes, truth, _, _ = collection
+    res = check_collection(shapes, maps_of(truth))
+    assert res.replaced == [] and res.undecided == []
+    assert all(len(v.clusters) == 1 for v in res.verdicts.values())
+
+
+def test_a_shape_wrong_in_all_but_one_map_is_found_and_corrected(collection):
+    """Shape 0's maps to 1, 2, 3 are all turned the same way (so they agree with each
+    other through the right maps between 1, 2, 3); its map to 4 is right. The turned
+    cluster scores worse than the collection's other maps, so the right one is the
+    single map 0 -> 4, and the three are re-derived through shape 4."""
+    shapes, truth, turn, meshes = collection
+    planted = [(0, j, truth[0][j][turn]) for j in (1, 2, 3)]
+    res = check_collection(shapes, maps_of(truth, planted))
+    v = res.verdicts["0"]
+    assert [sorted(g) for g in v.clusters] == [["1", "2", "3"], ["4"]] and v.right == 1
+    assert sorted(r.pair for r in res.replaced) == [("0", "1"), ("0", "2"), ("0", "3")]
+    for r in res.replaced:
+        j = int(r.pair[1])
+        V = meshes[j][0]
+        assert r.through == "4" and r.after < r.before
+        assert mean_distance(V, r.p2p, truth[0][j]) < 0.02
+        assert mean_distance(V, truth[0][j][turn], truth[0][j]) > 0.2
+
+
+def test_a_collection_that_cannot_decide_says_so(collection):
+    """Every map of shape 0 turned the same way: they agree with each other through the
+    right maps (one cluster), nothing to re-derive from; but they all score worse than
+    the collection's other maps, so shape 0 is reported undecided and nothing replaced."""
+    shapes, truth, turn, _ = collection
+    planted = [(0, j, truth[0][j][turn]) for j in (1, 2, 3, 4)]
+    res = check_collection(shapes, maps_of(truth, planted))
+    assert res.replaced == [] and res.undecided == ["0"]
+    assert len(res.verdicts["0"].clusters) == 1 and res.verdicts["0"].right is None
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_batch_consistent_replaces_a_planted_map(tmp_path, collection):
+    """``sfop batch --all-pairs --consistent``: maps of shape 0 overwritten with turned
+    ones are found, replaced and reported in the summary; the others are kept."""
+    _, truth, turn, meshes = collection
+    paths = [write_off(tmp_path / f"s{i}.off", V, F) for i, (V, F) in enumerate(meshes)]
+    out = tmp_path / "out"
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60, "--quiet")
+    assert r.exit_code == 0, r.output
+    for j in (1, 2, 3):
+        write_map(out / f"s0__s{j}.txt", truth[0][j][turn])
+    kept = {f: (out / f).read_text() for f in os.listdir(out) if f.startswith("s1__")}
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60, "--consistent")
+    assert r.exit_code == 0, r.output
+    assert "0 matched, 0 failed, 10 already done, 3 replaced by --consistent" in r.output
+    with open(out / "summary.jsonl") as fh:
+        recs = [json.loads(ln) for ln in fh]
+    replaced = [x for x in recs if x["status"] == "replaced"]
+    assert sorted(x["pair"] for x in replaced) == ["s0__s1", "s0__s2", "s0__s3"]
+    assert all(x["shape"] == paths[0] and x["through"] == paths[4] for x in replaced)
+    assert all(x["score_after"] < x["score_before"] for x in replaced)
+    assert f"sfop: replaced s0__s1: at {paths[0]} it agrees with 2 other map(s), but their median" in r.stderr
+    for j in (1, 2, 3):
+        p = read_map(out / f"s0__s{j}.txt")
+        assert mean_distance(meshes[j][0], p, truth[0][j]) < 0.02
+    assert {f: (out / f).read_text() for f in kept} == kept
