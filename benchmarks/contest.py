@@ -18,7 +18,8 @@ The thresholds in ``sfop/constants.py`` (``SUSPECT_*``, ``FLIP_DIRICHLET``,
 Sets: ``faust`` (the 190 FAUST_r test pairs, lower -> higher), ``tosca_iso``,
 ``tosca_noniso`` (TOSCA_r bcicp_test_pairs.txt), and the FAUST_remeshed policies
 ``iso qes mc dense`` (a remeshed pose -> another FAUST_r pose, the pairs of
-``benchmarks/remeshed.py``). ``--every N`` keeps every N-th pair of the FAUST_r and
+``benchmarks/remeshed.py``), and ``mixed mixedend`` (a pose -> another pose of the same
+policy, remeshed.py's ``within`` pairs). ``--every N`` keeps every N-th pair of the FAUST_r and
 TOSCA_r lists (``SET:N`` sets it for one set); the remeshed sets take ``--pairs`` pairs each.
 """
 
@@ -32,6 +33,7 @@ import numpy as np  # noqa: E402
 
 import sfop  # noqa: E402
 import sfop.symmetry  # noqa: E402
+from sfop.repair import repair_mesh  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -39,7 +41,9 @@ import accuracy  # noqa: E402
 import harness  # noqa: E402
 import remeshed  # noqa: E402
 
-POLICIES = ("iso", "qes", "mc", "dense")
+POLICIES = ("iso", "qes", "mc", "dense")  # a remeshed pose -> another FAUST_r pose
+# a pose -> another pose of the same policy (ends, front_ends: benchmarks/variants.py)
+WITHIN = ("mixed", "mixedend", "ends", "front_ends")
 
 
 def jobs_for(data, sets, every, pairs):
@@ -48,13 +52,12 @@ def jobs_for(data, sets, every, pairs):
     for s in sets:
         s, _, step = s.partition(":")  # "tosca_iso:6": every 6th pair of that set
         step = int(step) if step else every
-        if s in POLICIES:
-            for p, q in remeshed.pairs_for(s, pairs, 0):
-                src = os.path.join(data, "FAUST_remeshed", s, f"tr_reg_{s}_{p}.ply")
-                tgt = os.path.join(data, "FAUST_r", "off", f"tr_reg_{q}.off")
-                out.append((s, src, tgt, p, q))
+        if s in POLICIES or s in WITHIN:
+            kind, pb = ("to_faust", "faust") if s in POLICIES else ("within", s)
+            for p, q in remeshed.pairs_for(s, pairs, 0, kind):
+                out.append((s, remeshed.mesh_path(data, s, p), remeshed.mesh_path(data, pb, q), p, q))
         else:
-            off, _, prs = accuracy.dataset(data, s)
+            off, _, prs = accuracy.dataset(s)
             for a, b in prs[::step]:
                 out.append((s, os.path.join(off, a + ".off"), os.path.join(off, b + ".off"), a, b))
     return out
@@ -65,6 +68,8 @@ def truth(data, job):
     s, src, tgt, a, b = job
     if s in POLICIES:
         return remeshed.ground_truth(data, s, a, b)
+    if s in WITHIN:
+        return remeshed.correspondences(data, s, a, s, b)
     corres = os.path.join(os.path.dirname(os.path.dirname(src)), "corres")
     ia = sfop.read_ground_truth(os.path.join(corres, a + ".vts"))[:, 0]
     ib = sfop.read_ground_truth(os.path.join(corres, b + ".vts"))[:, 0]
@@ -75,16 +80,19 @@ _MESHES = {}
 
 
 def errors_of(maps, tgt, ia, ib):
-    """Mean geodesic error x100 of each (n_a,) map onto mesh ``tgt``.
+    """Mean geodesic error x100 of each (n_a,) map onto mesh ``tgt`` (input vertices).
 
-    Through :class:`harness.Errors` (the library's geodesic_error, distances from each
-    ground-truth point solved once per target and process; the jobs come sorted by target).
+    On the target's working mesh (welded, small components left out, as in
+    ``benchmarks/remeshed.py``), through :class:`harness.Errors` (the library's
+    geodesic_error, distances from each ground-truth point solved once per target and
+    process; the jobs come sorted by target).
     """
     if tgt not in _MESHES:
         _MESHES.clear()
-        _MESHES[tgt] = sfop.read_mesh(tgt)
-    V, F = _MESHES[tgt]
-    return np.array([_ERRORS.error(p2p, tgt, V, F, ia, ib) for p2p in maps])
+        _MESHES[tgt] = repair_mesh(*sfop.read_mesh(tgt), name=tgt)
+    V, F, rep = _MESHES[tgt]
+    near = rep.nearest
+    return np.array([_ERRORS.error(near[p2p], tgt, V, F, ia, near[ib]) for p2p in maps])
 
 
 _ERRORS = harness.Errors()
@@ -160,6 +168,7 @@ def run_job(args):
         errors=errs[:-1],
         directions=np.array([h.direction for h in hyps]),
         flipped=np.array([h.flipped for h in hyps]),
+        unsure=list(res.unsure),
         stretch=np.array([h.stretch for h in hyps]),
         dirichlet=np.array([h.quality.dirichlet for h in hyps]),
         coverage=np.array([h.quality.coverage for h in hyps]),
@@ -195,7 +204,7 @@ def summary(records):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=harness.DATA)
-    ap.add_argument("--sets", nargs="+", default=["faust", *POLICIES, "tosca_noniso"])
+    ap.add_argument("--sets", nargs="+", default=["faust", *POLICIES, *WITHIN, "tosca_noniso"])
     ap.add_argument("--every", type=int, default=6)
     ap.add_argument("--pairs", type=int, default=10)
     ap.add_argument("--jobs", type=int, default=2)

@@ -2,13 +2,15 @@
 
     python benchmarks/remeshed.py --kinds to_faust --policies iso qes mc dense cloud --pairs 10
     python benchmarks/remeshed.py --kinds between from_faust --policies iso qes mc dense --pairs 10
+    python benchmarks/remeshed.py --kinds within --policies mixed mixedend --pairs 10
 
 Three kinds of fixed, seeded pairs (different poses always):
 - ``to_faust``: a remeshed pose (``FAUST_remeshed/POLICY/tr_reg_POLICY_NNN.ply``; for
   ``cloud`` a point cloud) -> another pose of FAUST_r (``FAUST_r/off/tr_reg_MMM.off``);
 - ``between``: a pose of one policy -> another pose of another policy (POLICY is the
   source's; the target's policy is drawn among the others);
-- ``from_faust``: a FAUST_r pose -> another pose of the policy.
+- ``from_faust``: a FAUST_r pose -> another pose of the policy;
+- ``within``: a pose of the policy -> another pose of the same policy.
 Ground truth through the template labels (``X.txt``, 0-based template vertex per
 vertex) and FAUST_r's ``sampleID.vts``: vertex i of a remeshed shape, labelled t,
 corresponds to vertex ``Y.vts[k] - 1`` of FAUST_r shape Y where ``sampleID[k] - 1 == t``,
@@ -37,8 +39,9 @@ import harness  # noqa: E402
 POSES = [f"{i:03d}" for i in range(80, 100)]
 
 
-POLICIES = ("iso", "qes", "mc", "dense")
-KINDS = ("to_faust", "between", "from_faust")
+POLICIES = ("iso", "qes", "mc", "dense")  # the default policies, and the targets of ``between``
+MIXED = ("mixed", "mixedend")  # resolution varying across the body (FAUST_remeshed README)
+KINDS = ("to_faust", "between", "from_faust", "within")
 
 
 def pairs_for(policy, n, seed, kind="to_faust"):
@@ -122,7 +125,9 @@ def run_pair(job):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=harness.DATA)
-    ap.add_argument("--policies", nargs="+", default=list(POLICIES), help="and cloud (to_faust only)")
+    ap.add_argument(
+        "--policies", nargs="+", default=list(POLICIES), help="also mixed, mixedend and cloud (to_faust only)"
+    )
     ap.add_argument("--kinds", nargs="+", default=["to_faust"], choices=KINDS)
     ap.add_argument("--pairs", type=int, default=10, help="pairs per policy")
     ap.add_argument("--seed", type=int, default=0)
@@ -139,7 +144,9 @@ def main():
                 continue  # geodesics on a cloud target: not measured
             for pair in pairs_for(pol, args.pairs, args.seed, kind):
                 p, q = pair[:2]
-                pa, pb = {"to_faust": (pol, "faust"), "from_faust": ("faust", pol)}.get(kind, (pol, pair[-1]))
+                pa, pb = {"to_faust": (pol, "faust"), "from_faust": ("faust", pol), "within": (pol, pol)}.get(
+                    kind, (pol, pair[-1])
+                )
                 jobs.append((args.data, kind, pa, p, pb, q, args.preset, args.laplacian))
     meta = harness.stamp("python benchmarks/remeshed.py " + " ".join(sys.argv[1:]))
     print(f"# {meta['date']}, {meta['commit']}, preset {args.preset}, seed {args.seed}, {len(jobs)} pairs")
