@@ -1,0 +1,142 @@
+"""A collection matched and checked: ``sfop batch --all-pairs`` with and without ``--consistent``.
+
+    python benchmarks/collection.py --policies mixed mixedend --shapes 11 --jobs 2 [--cache DIR]
+
+For each policy, ``--shapes`` poses of ``FAUST_remeshed/POLICY`` (seeded) are matched
+every pair with the command a user runs (``sfop batch --all-pairs ... --out OUT``, in a
+subprocess, its wall-clock seconds); then, on a copy of OUT, ``sfop batch ... --consistent``
+(the maps exist, so only the check runs). Both sets of maps are scored against the
+template labels (mean geodesic error x100 on the target's working mesh, as in
+``benchmarks/remeshed.py``). Printed per policy and run: mean, median, worst pair, pairs
+above 10, maps replaced, seconds. Writes ``benchmarks/results/NAME.json`` (default
+``collection``). A policy may be a folder made by ``benchmarks/variants.py``
+(``--data`` then points at its parent).
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+import sfop
+from sfop.repair import repair_mesh
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import harness  # noqa: E402
+import remeshed  # noqa: E402
+
+
+def poses_for(policy, n, seed):
+    rng = np.random.default_rng([seed, sum(map(ord, policy))])
+    return sorted(str(p) for p in rng.choice(remeshed.POSES, n, replace=False))
+
+
+def sfop_batch(paths, out, jobs, cache, extra=()):
+    """``sfop batch --all-pairs`` as a user runs it: (seconds, summary records)."""
+    cmd = ["sfop", "batch", "--all-pairs", *paths, "--out", out, "--jobs", str(jobs), "--quiet", *extra]
+    if cache:
+        cmd += ["--cache", cache]
+    t = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    sec = time.perf_counter() - t
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd[:3])} failed: {r.stderr.strip()[-500:]}")
+    with open(os.path.join(out, "summary.jsonl")) as fh:
+        return sec, [json.loads(ln) for ln in fh]
+
+
+def errors(data, policy, poses, out, errs):
+    """pair name -> mean geodesic error x100 of every map in OUT."""
+    res = {}
+    for i, a in enumerate(poses):
+        for b in poses[i + 1 :]:
+            name = f"tr_reg_{policy}_{a}__tr_reg_{policy}_{b}"
+            p2p = sfop.read_map(os.path.join(out, name + ".txt"))
+            tgt = remeshed.mesh_path(data, policy, b)
+            V, F, rep = repair_mesh(*sfop.read_mesh(tgt), name=tgt)
+            ia, ib = remeshed.correspondences(data, policy, a, policy, b)
+            res[name] = errs.error(rep.nearest[p2p], tgt, V, F, ia, rep.nearest[ib])
+    return res
+
+
+def describe(errs, seconds, replaced):
+    e = np.array(list(errs.values()))
+    worst = max(errs, key=errs.get)
+    return {
+        "mean": round(float(e.mean()), 3),
+        "median": round(float(np.median(e)), 3),
+        "above_10": int((e > 10).sum()),
+        "worst": worst,
+        "worst_error": round(float(errs[worst]), 2),
+        "replaced": replaced,
+        "seconds": round(seconds, 1),
+        "pairs": len(e),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=harness.DATA)
+    ap.add_argument("--policies", nargs="+", default=["mixed", "mixedend"])
+    ap.add_argument("--shapes", type=int, default=11)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--cache", default=None)
+    ap.add_argument("--name", default="collection")
+    args = ap.parse_args()
+    meta = harness.stamp("python benchmarks/collection.py " + " ".join(sys.argv[1:]))
+    table = harness.Table(
+        ["set", "run", "pairs", "mean", "median", "> 10", "worst pair", "replaced", "seconds"]
+    )
+    records = []
+    for policy in args.policies:
+        poses = poses_for(policy, args.shapes, args.seed)
+        paths = [remeshed.mesh_path(args.data, policy, p) for p in poses]
+        for p in paths:
+            harness.require(p)
+        errs = harness.Errors(keep=args.shapes)
+        with tempfile.TemporaryDirectory() as tmp:
+            plain, checked = os.path.join(tmp, "plain"), os.path.join(tmp, "checked")
+            sec, _ = sfop_batch(paths, plain, args.jobs, args.cache)
+            before = errors(args.data, policy, poses, plain, errs)
+            shutil.copytree(plain, checked)
+            sec_c, recs = sfop_batch(paths, checked, args.jobs, args.cache, ["--consistent"])
+            after = errors(args.data, policy, poses, checked, errs)
+        rep = [r for r in recs if r["status"] == "replaced"]
+        undecided = [os.path.basename(r["shape"] or "") for r in recs if r["status"] == "undecided"]
+        for run, e, s, n in (("batch", before, sec, 0), ("--consistent", after, sec_c, len(rep))):
+            d = describe(e, s, n)
+            worst = d["worst"].replace(f"tr_reg_{policy}_", "")
+            table.add(
+                policy,
+                run,
+                d["pairs"],
+                d["mean"],
+                d["median"],
+                d["above_10"],
+                f"{worst} {d['worst_error']}",
+                n,
+                d["seconds"],
+            )
+            records.append(dict(d, set=policy, run=run, poses=poses, undecided=undecided))
+        for r in rep:
+            print(
+                f"{policy}: replaced {r['pair']}: {before[r['pair']]:.2f} -> "
+                f"{after[r['pair']]:.2f} ({r['reason']})",
+                file=sys.stderr,
+                flush=True,
+            )
+        for name in sorted(before, key=before.get, reverse=True)[:5]:
+            print(f"{policy}: {name}: {before[name]:.2f} -> {after[name]:.2f}", file=sys.stderr, flush=True)
+    table.write(args.name, dict(meta, runs=records))
+
+
+if __name__ == "__main__":
+    main()
