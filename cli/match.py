@@ -60,7 +60,8 @@ log = logging.getLogger("sfop")
     "as_json",
     is_flag=True,
     help="Print a JSON report on stdout: the hypotheses with their scores, the one chosen, "
-    "'unsure' (why the map may be wrong, empty when nothing is suspicious), the candidates "
+    "'unsure' (why the map may be wrong, empty when nothing is suspicious), 'confidence' "
+    "(0-1, a level high/medium/low, and the scores behind it), the candidates "
     "'merged' into an earlier hypothesis (the same map after the first stage) and the timings.",
 )
 @force_option
@@ -96,7 +97,8 @@ def match_cmd(
       sfop match scan.ply template.off -o map.txt --json > report.json
 
     A map sfop is unsure of (scores close between different maps, or every map
-    poor) is said on stderr ("unsure: ...") and in the --json report.
+    poor) is said on stderr ("unsure: ...") and in the --json report, with the
+    map's confidence (also shown with -v).
     """
     surfaces = [load_surface(source), load_surface(target)]
     outputs = [output] + ([fmap_out] if fmap_out else [])
@@ -119,6 +121,16 @@ def match_cmd(
             viz.write_colored_pair(colored, a.vertices, a.faces, b.vertices, b.faces, res.p2p)
     if as_json:
         click.echo(json.dumps(dict(res.report(), source=source, target=target, output=output), indent=1))
+    if res.confidence is not None:
+        c = res.confidence
+        log.info(
+            "confidence %s (%.2f): Dirichlet ratio %.3f, coverage defect %.3f, rival gap %s",
+            c.level,
+            c.value,
+            c.dirichlet,
+            c.coverage,
+            "none" if c.gap is None else f"{c.gap:.3f}",
+        )
     for name, sec in res.timings.items():
         log.info("%-11s %7.3f s", name, sec)
     log.info("%-11s %7.3f s (since the command started)", "wall", time.perf_counter() - STARTED)

@@ -9,6 +9,7 @@ resumes where it stopped. Every finished pair appends one JSON line to
 ``OUT/summary.jsonl``: pair, source, target, status, seconds, output, and
 ``error`` (the message) for a failed pair; for a matched one ``unsure`` (the
 reasons the map may be wrong, see :meth:`sfop.contest.Ranking.doubts`; empty when none),
+``confidence`` (:class:`sfop.contest.Confidence`: value, level and the scores behind it),
 the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
 ``geodesic_error`` (x100) when ground truth is given.
 """
@@ -173,6 +174,7 @@ def _run_pair(pair):
                 coverage=round(res.winner.quality.coverage, 4),
             )
         rec["unsure"] = list(res.unsure)
+        rec["confidence"] = None if res.confidence is None else res.confidence.report()
         if _WORKER.get("gt_dir"):
             try:
                 rec["geodesic_error"] = _pair_error(pair, res.p2p, target)

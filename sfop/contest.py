@@ -176,20 +176,23 @@ class Ranking:
             if h is not of and self.alike(h, of) and self.different(h, of)
         ]
 
-    def doubts(self, winner=None):
+    def doubts(self, winner=None, rivals_only=False):
         """Why the winner (``winner``, or :attr:`winner`) may be wrong: sentences, [] when none.
 
         - every hypothesis reverses orientation;
         - the winner is :meth:`suspect` (torn, or not covering b);
         - an orientation-preserving hypothesis scores within the margin of it and is a
           different map (:meth:`different`): two maps the scores cannot tell apart.
+        With ``rivals_only`` the last only (the winner's own scores judged elsewhere).
         """
         if not self.hypotheses:
             return []
         best = winner or self.winner
         q, s = best.quality, self.settings
         out = []
-        if best.flipped:
+        if rivals_only:
+            pass
+        elif best.flipped:
             out.append("every hypothesis reverses orientation (a mirrored map?)")
         elif self.suspect(best):
             out.append(
@@ -209,6 +212,66 @@ class Ranking:
                 )
                 break
         return out
+
+    def gap(self, winner=None):
+        """How much worse the nearest rival of the winner scores: the least
+        :attr:`sfop.score.MapScore.value` difference to an orientation-preserving
+        hypothesis that is a different map (:meth:`different`); None when there is none."""
+        best = winner or self.winner
+        gaps = [
+            h.quality.value - best.quality.value
+            for h in self.hypotheses
+            if h is not best and not h.flipped and self.different(h, best)
+        ]
+        return min(gaps) if gaps else None
+
+
+@dataclasses.dataclass(frozen=True)
+class Confidence:
+    """How far the returned map is from every reason for doubt, 0 (doubted) to 1.
+
+    ``value`` is the least of three margins, each 1 when clear and 0 at its limit:
+    the Dirichlet ratio below ``suspect_dirichlet`` (1 for an isometry), the
+    coverage defect below ``suspect_coverage`` (0 for an area-preserving map), and
+    the ``gap`` to the nearest different orientation-preserving rival beyond the
+    contest's margin (1 from twice the margin, or with no rival); 0 for a map that
+    reverses orientation. ``level``: "high" (value >= 0.5), "medium" (> 0) or
+    "low" (0: the map is :attr:`sfop.result.MatchResult.unsure`).
+    """
+
+    value: float
+    level: str
+    dirichlet: float
+    coverage: float
+    gap: float = None
+    flipped: bool = False
+
+    @classmethod
+    def of(cls, winner, gap, settings, doubted=False):
+        """The confidence in ``winner`` (a :class:`Hypothesis`) with rival ``gap``
+        (:meth:`Ranking.gap`, None: no rival); ``doubted``: the contest has doubts."""
+        q, s = winner.quality, settings
+
+        def clear(x, lo, hi):
+            return float(np.clip((hi - x) / (hi - lo), 0.0, 1.0))
+
+        parts = [clear(q.dirichlet, 1.0, s.suspect_dirichlet), clear(q.coverage, 0.0, s.suspect_coverage)]
+        if gap is not None:
+            parts.append(clear(-gap, -2 * s.margin, -s.margin))
+        value = 0.0 if winner.flipped or doubted else round(min(parts), 3)
+        level = "high" if value >= 0.5 else "medium" if value > 0 else "low"
+        return cls(
+            value=value,
+            level=level,
+            dirichlet=round(q.dirichlet, 4),
+            coverage=round(q.coverage, 4),
+            gap=None if gap is None else round(gap, 4),
+            flipped=bool(winner.flipped),
+        )
+
+    def report(self):
+        """A JSON-ready dict of the fields."""
+        return dataclasses.asdict(self)
 
 
 def apart_area(p, q, area, Vb, apart):

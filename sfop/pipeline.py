@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .constants import DEFAULT_K
-from .contest import Ranking, Resolution, Run, contest, refine_map, settle
+from .contest import Confidence, Ranking, Resolution, Run, contest, refine_map, settle
 from .errors import InputError
 from .init import initial_fmap, point_map
 from .options import MatchOptions, contest_count, options_doc, sample_count
@@ -94,7 +94,7 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, k, k)
     # a start of the user's is refined coarse to fine too, through the contest's samples
     run = _run(sa, sb, opts, timings, bool(settings.candidates))
-    hypotheses, unsure, chosen = [], [], None
+    hypotheses, unsure, chosen, confidence = [], [], None, None
     if p2p_init is not None:
         with timings.stage("init"):
             start = sb.repair.nearest[p2p_init[sa.repair.original]]
@@ -103,7 +103,7 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
         C0 = None
         p2p, C = refine_map(sa, sb, start, run)
     elif settings.candidates:
-        hypotheses, chosen, unsure = _contest(sa, sb, settings, run)
+        hypotheses, chosen, unsure, confidence = _contest(sa, sb, settings, run)
         best = hypotheses[chosen]
         p2p, C, C0, start = best.p2p, best.C, best.C0, best.start
         for line in unsure:
@@ -131,6 +131,7 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
         p2p_init=start,
         hypotheses=hypotheses,
         unsure=unsure,
+        confidence=confidence,
         chosen=chosen,
         merged=run.merged,
     )
@@ -195,18 +196,33 @@ def _run(sa, sb, opts, timings, contested):
 
 def _contest(sa, sb, settings, run):
     """The contest, settled at the match's resolution when it ran on its own samples:
-    (hypotheses, index of the winner, doubts)."""
+    (hypotheses, index of the winner, doubts, :class:`sfop.contest.Confidence`)."""
     hypotheses = contest(sa, sb, settings, run)
     ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
     if run.level(Resolution.CONTEST) is Resolution.MATCH:
-        return hypotheses, ranking.winner_index, ranking.doubts()
+        w = ranking.winner
+        unsure = ranking.doubts()
+        return (
+            hypotheses,
+            ranking.winner_index,
+            unsure,
+            Confidence.of(w, ranking.gap(), run.settings, bool(unsure)),
+        )
     final, chosen = settle(sa, sb, hypotheses, run, settings)
-    # the scores of one resolution compared: the samples' (a hypothesis refined
-    # again may also be torn at full resolution)
-    unsure = ranking.doubts(winner=hypotheses[chosen])
-    if run.settings.suspect(final[chosen]) and not run.settings.suspect(hypotheses[chosen]):
-        unsure += Ranking([final[chosen]], sa.spectrum, sb.spectrum, run.settings).doubts()
-    return final, chosen, unsure
+    # each score compared at one resolution: the hypotheses refined again at the
+    # match's with the winner's final scores, the others on the contest's samples
+    again = [i for i, h in enumerate(final) if h is not hypotheses[i]]
+    dense = Ranking([final[i] for i in again], sa.spectrum, sb.spectrum, run.settings)
+    coarse = Ranking(
+        [hypotheses[i] for i in range(len(final)) if i == chosen or i not in again],
+        sa.spectrum,
+        sb.spectrum,
+        run.settings,
+    )
+    unsure = dense.doubts(winner=final[chosen]) + coarse.doubts(winner=hypotheses[chosen], rivals_only=True)
+    gaps = [g for g in (dense.gap(final[chosen]), coarse.gap(hypotheses[chosen])) if g is not None]
+    gap = min(gaps) if gaps else None
+    return final, chosen, unsure, Confidence.of(final[chosen], gap, run.settings, bool(unsure))
 
 
 def _signature():

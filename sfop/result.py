@@ -56,6 +56,8 @@ class MatchResult:
         as warnings.
     merged : the :class:`sfop.contest.Merged` candidates of the contest: those that
         had become the same map as an earlier hypothesis after the schedule's first stage.
+    confidence : :class:`sfop.contest.Confidence` of the returned map, with the scores
+        that produced it (None when no contest ran).
     """
 
     p2p: np.ndarray
@@ -67,6 +69,7 @@ class MatchResult:
     unsure: list = dataclasses.field(default_factory=list)
     chosen: int = None
     merged: list = dataclasses.field(default_factory=list)
+    confidence: object = None
 
     @property
     def winner(self):
@@ -74,11 +77,12 @@ class MatchResult:
         return None if self.chosen is None else self.hypotheses[self.chosen]
 
     def report(self):
-        """A JSON-ready dict: ``unsure``, the ``hypotheses`` with their scores (the
-        returned one marked ``chosen``), the ``merged`` candidates and the ``timings``
-        in seconds."""
+        """A JSON-ready dict: ``unsure``, ``confidence`` (None when no contest ran), the
+        ``hypotheses`` with their scores (the returned one marked ``chosen``), the
+        ``merged`` candidates and the ``timings`` in seconds."""
         return {
             "unsure": list(self.unsure),
+            "confidence": None if self.confidence is None else self.confidence.report(),
             "hypotheses": [
                 {
                     "direction": h.direction,
