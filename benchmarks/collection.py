@@ -90,6 +90,7 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=None)
     ap.add_argument("--name", default="collection")
+    ap.add_argument("--keep", default=None, help="keep the maps in KEEP/POLICY/{plain,checked}")
     args = ap.parse_args()
     meta = harness.stamp("python benchmarks/collection.py " + " ".join(sys.argv[1:]))
     table = harness.Table(
@@ -103,7 +104,10 @@ def main():
             harness.require(p)
         errs = harness.Errors(keep=args.shapes)
         with tempfile.TemporaryDirectory() as tmp:
-            plain, checked = os.path.join(tmp, "plain"), os.path.join(tmp, "checked")
+            root = os.path.join(args.keep, policy) if args.keep else tmp
+            plain, checked = os.path.join(root, "plain"), os.path.join(root, "checked")
+            if args.keep:
+                shutil.rmtree(root, ignore_errors=True)
             sec, _ = sfop_batch(paths, plain, args.jobs, args.cache)
             before = errors(args.data, policy, poses, plain, errs)
             shutil.copytree(plain, checked)

@@ -77,6 +77,11 @@ FLIP_ROUNDS = 2  # corrections in a row at most (a second mirrored part may be l
 DIRICHLET_K = 100  # eigenfunctions that low-pass the pulled-back coordinates: shapes at the
 #                    scale of a hand, far above any mesh's edge length
 COVERAGE_K = 30  # eigenfunctions that measure where the map carries a's area on b
+DESCRIPTOR_BAND = 0.3  # the highest 30% of the WKS energies: the local features that tell a
+#                        body's front from its back (the lowest energies see whole limbs)
+DESCRIPTOR_MARGIN = 0.25  # a rival alike in score is no doubt when its descriptor residual is above
+#                          (1 + this) x the winner's: FAUST_r, 5 pairs, the right map against its
+#                          front/back turn (alike in score) 1.36-2.3x
 
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
 # directions "auto": also match b -> a when a -> b's best map is flipped or above either:

@@ -20,6 +20,7 @@ import logging
 import numpy as np
 
 from .constants import (
+    DESCRIPTOR_MARGIN,
     SAME_SHARE,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
@@ -28,10 +29,10 @@ from .constants import (
     UNSURE_SHARE,
 )
 from .init import fmap_operators, orientation_ratio, point_map, rank_initial_maps
-from .pointmap import nearest_neighbors
+from .pointmap import fmap_from_pointmap, nearest_neighbors
 from .refine import Checkpoint, refine
-from .score import MapScore, map_score
-from .symmetry import flip_region, map_stretch, orientation_field, unflip
+from .score import MapScore, descriptor_residual, map_score
+from .symmetry import flip_region, map_stretch, orientation_field, turn_map, unflip
 
 log = logging.getLogger("sfop")
 
@@ -48,6 +49,9 @@ class ContestSettings:
         schedule's first stage are one map (only the first goes on).
     suspect_dirichlet, suspect_coverage : a map above either score looks torn or
         folded (:meth:`Ranking.suspect`).
+    descriptor_margin : a rival alike in score whose descriptor residual
+        (:func:`sfop.score.descriptor_residual`) is above ``1 + descriptor_margin``
+        times the winner's is no doubt (:meth:`Ranking.contender`).
     """
 
     margin: float = UNSURE_MARGIN
@@ -56,6 +60,7 @@ class ContestSettings:
     same_share: float = SAME_SHARE
     suspect_dirichlet: float = SUSPECT_DIRICHLET
     suspect_coverage: float = SUSPECT_COVERAGE
+    descriptor_margin: float = DESCRIPTOR_MARGIN
 
     def suspect(self, h):
         """Hypothesis h is flipped, torn or does not cover b: worth matching in the other
@@ -86,6 +91,9 @@ class Hypothesis:
         :class:`sfop.refine.Checkpoint` its refinement at the run's resolution resumes from.
     warm : there, its refinement's :class:`sfop.refine.Checkpoint` after the schedule's
         first stage (what candidates are compared by, :func:`same_map_test`).
+    descriptor : :func:`sfop.score.descriptor_residual` of the final map.
+    turned : it started from the best map of the others turned front to back
+        (:func:`sfop.symmetry.turn_map`).
     """
 
     direction: str
@@ -103,6 +111,8 @@ class Hypothesis:
     mirrored: float = 0.0
     checkpoint: object = None
     warm: object = None
+    descriptor: float = 0.0
+    turned: bool = False
 
 
 @dataclasses.dataclass
@@ -114,6 +124,7 @@ class Merged:
     k0: int
     orientation: float
     same_as: int
+    turned: bool = False
 
 
 class Ranking:
@@ -168,21 +179,33 @@ class Ranking:
         w = self.winner
         return next(i for i, h in enumerate(self.hypotheses) if h is w)
 
+    def distinct(self, h, of):
+        """h is a different orientation-preserving map than ``of`` whose descriptors
+        it does not clearly move more: its descriptor residual is at most
+        ``1 + settings.descriptor_margin`` times of's."""
+        return (
+            h is not of
+            and not h.flipped
+            and h.descriptor <= (1 + self.settings.descriptor_margin) * of.descriptor
+            and self.different(h, of)
+        )
+
+    def contender(self, h, of):
+        """h scores alike ``of`` and is :meth:`distinct` from it: the scores cannot tell them apart."""
+        return self.alike(h, of) and self.distinct(h, of)
+
     def rivals(self, of):
-        """Indices of the other hypotheses alike in score to ``of`` that are different maps."""
-        return [
-            i
-            for i, h in enumerate(self.hypotheses)
-            if h is not of and self.alike(h, of) and self.different(h, of)
-        ]
+        """Indices of the other hypotheses that are :meth:`contender` of ``of``."""
+        return [i for i, h in enumerate(self.hypotheses) if self.contender(h, of)]
 
     def doubts(self, winner=None, rivals_only=False):
         """Why the winner (``winner``, or :attr:`winner`) may be wrong: sentences, [] when none.
 
         - every hypothesis reverses orientation;
         - the winner is :meth:`suspect` (torn, or not covering b);
-        - an orientation-preserving hypothesis scores within the margin of it and is a
-          different map (:meth:`different`): two maps the scores cannot tell apart.
+        - an orientation-preserving hypothesis scores within the margin of it, is a
+          different map and keeps the descriptors about as well (:meth:`contender`):
+          two maps the scores cannot tell apart.
         With ``rivals_only`` the last only (the winner's own scores judged elsewhere).
         """
         if not self.hypotheses:
@@ -201,28 +224,23 @@ class Ranking:
                 f"(limit {s.suspect_coverage})"
             )
         for h in sorted((h for h in self.hypotheses if h is not best), key=self.key):
-            if h.flipped or not self.within(h, best):
-                continue
-            apart = self.apart_share(h, best)
-            if apart > s.share:
+            if self.contender(h, best):
                 out.append(
-                    f"two different maps score alike: {h.direction} k0={h.k0} scores "
-                    f"{h.quality.value:.3f} against the winner's {q.value:.3f} and differs from "
-                    f"it on {100 * apart:.0f}% of the source's area"
+                    f"two different maps score alike: {h.direction} k0={h.k0}"
+                    f"{' turned' if h.turned else ''} scores {h.quality.value:.3f} against the "
+                    f"winner's {q.value:.3f} (descriptor residual {h.descriptor:.3f} against "
+                    f"{best.descriptor:.3f}) and differs from it on "
+                    f"{100 * self.apart_share(h, best):.0f}% of the source's area"
                 )
                 break
         return out
 
     def gap(self, winner=None):
         """How much worse the nearest rival of the winner scores: the least
-        :attr:`sfop.score.MapScore.value` difference to an orientation-preserving
-        hypothesis that is a different map (:meth:`different`); None when there is none."""
+        :attr:`sfop.score.MapScore.value` difference to a :meth:`distinct` hypothesis;
+        None when there is none."""
         best = winner or self.winner
-        gaps = [
-            h.quality.value - best.quality.value
-            for h in self.hypotheses
-            if h is not best and not h.flipped and self.different(h, best)
-        ]
+        gaps = [h.quality.value - best.quality.value for h in self.hypotheses if self.distinct(h, best)]
         return min(gaps) if gaps else None
 
 
@@ -375,7 +393,10 @@ def contest(sa, sb, init, run):
     never in the reverse one, "auto" (default) only when the best a -> b map is
     :meth:`Ranking.suspect`. A map that sends a part of a to the wrong place tears it
     from its neighbours (more Dirichlet energy), and one that folds a onto part of b
-    leaves the rest of b uncovered: the :class:`Ranking` picks among them.
+    leaves the rest of b uncovered: the :class:`Ranking` picks among them. With
+    ``init.turned``, the best of them composed with a's half turn about its longest
+    axis (:func:`sfop.symmetry.turn_map`) competes too: a body matched front to back
+    scores like the right map, and only the tie-breaks tell them apart.
 
     On the contest's samples of a coarse-to-fine run, each candidate runs the
     schedule's first stage first; one whose map is then the same as an earlier
@@ -386,6 +407,56 @@ def contest(sa, sb, init, run):
     hypotheses = []
     same_map = same_map_test(sa, sb, run)
     on = run.pairs_at(Resolution.CONTEST)
+
+    def compete(C_start, C0, **fields):
+        """Refine one candidate (from its functional map a -> b) into ``hypotheses``."""
+        with run.timings.stage("init"):
+            start = point_map(C_start, sa, sb, on, run.nn_method)
+        warm = None
+        if same_map is not None:
+            # the schedule's first stage, then on only for a map not yet in the contest
+            warm = Checkpoint()
+            with run.timings.stage("refine"):
+                refine(
+                    start,
+                    sa.spectrum,
+                    sb.spectrum,
+                    run.schedule,
+                    nn_method=run.nn_method,
+                    pairs=on,
+                    checkpoint=warm,
+                    masks=run.masks,
+                    stop_after=1,
+                )
+            twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
+            if twin is not None:
+                run.merged.append(Merged(**fields, same_as=twin))
+                log.info(
+                    "candidate %s k0=%d orientation=%g%s: the same map as hypothesis %d after the "
+                    "first stage",
+                    fields["direction"],
+                    fields["k0"],
+                    fields["orientation"],
+                    " turned" if fields.get("turned") else "",
+                    twin,
+                )
+                return
+        h = hypothesis(
+            sa,
+            sb,
+            start,
+            run,
+            Resolution.CONTEST,
+            Qa,
+            Qb,
+            resume=warm,
+            warm=warm,
+            C0=C0,
+            C_start=C_start,
+            **fields,
+        )
+        hypotheses.append(h)
+
     for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
         if reverse:
             best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
@@ -398,53 +469,20 @@ def contest(sa, sb, init, run):
         for r in ranked[: init.refined]:
             # a b -> a hypothesis starts a -> b from its transposed functional map
             # (for a near-isometry, the inverse map's)
-            with run.timings.stage("init"):
-                C_start = r.C.T if reverse else r.C
-                start = point_map(C_start, sa, sb, on, run.nn_method)
-            fields = {"direction": "b->a" if reverse else "a->b", "k0": r.k0, "orientation": r.orientation}
-            warm = None
-            if same_map is not None:
-                # the schedule's first stage, then on only for a map not yet in the contest
-                warm = Checkpoint()
-                with run.timings.stage("refine"):
-                    refine(
-                        start,
-                        sa.spectrum,
-                        sb.spectrum,
-                        run.schedule,
-                        nn_method=run.nn_method,
-                        pairs=on,
-                        checkpoint=warm,
-                        masks=run.masks,
-                        stop_after=1,
-                    )
-                twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
-                if twin is not None:
-                    run.merged.append(Merged(**fields, same_as=twin))
-                    log.info(
-                        "candidate %s k0=%d orientation=%g: the same map as hypothesis %d after "
-                        "the first stage",
-                        fields["direction"],
-                        r.k0,
-                        r.orientation,
-                        twin,
-                    )
-                    continue
-            h = hypothesis(
-                sa,
-                sb,
-                start,
-                run,
-                Resolution.CONTEST,
-                Qa,
-                Qb,
-                resume=warm,
-                warm=warm,
-                C0=r.C0.T if reverse else r.C0,
-                C_start=C_start,
-                **fields,
+            compete(
+                r.C.T if reverse else r.C,
+                r.C0.T if reverse else r.C0,
+                direction="b->a" if reverse else "a->b",
+                k0=r.k0,
+                orientation=r.orientation,
             )
-            hypotheses.append(h)
+    if init.turned and hypotheses:
+        best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
+        with run.timings.stage("init"):
+            turned = best.p2p[turn_map(sa.spectrum)]
+            k0 = best.C_start.shape[0]
+            C = fmap_from_pointmap(turned, sa.spectrum.evecs, sa.spectrum.mass, sb.spectrum.evecs, k0, k0)
+        compete(C, best.C0, direction=best.direction, k0=best.k0, orientation=best.orientation, turned=True)
     return hypotheses
 
 
@@ -501,6 +539,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
         mirrored=mirrored,
         quality=map_score(sa.spectrum, sb.spectrum, p2p),
         stretch=map_stretch(sa.spectrum, sb.spectrum, p2p),
+        descriptor=descriptor_residual(sa, sb, p2p),
         p2p=p2p,
         C=C,
         start=start,
@@ -509,14 +548,17 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
         **fields,
     )
     log.info(
-        "hypothesis %s k0=%d orientation=%g%s: %s, Dirichlet ratio %.3f, coverage defect %.3f",
+        "hypothesis %s k0=%d orientation=%g%s%s: %s, Dirichlet ratio %.3f, coverage defect %.3f, "
+        "descriptor residual %.3f",
         h.direction,
         h.k0,
         h.orientation,
+        " turned" if h.turned else "",
         f" on {h.n_samples} samples" if h.n_samples and res is Resolution.CONTEST else "",
         "flipped" if h.flipped else "orientation kept",
         h.quality.dirichlet,
         h.quality.coverage,
+        h.descriptor,
     )
     return h
 
@@ -558,7 +600,9 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
         else:
             with run.timings.stage("init"):
                 start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
-        fields = {f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start", "warm")}
+        fields = {
+            f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start", "warm", "turned")
+        }
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)
         resume = h.checkpoint if run.coarse is not None else None

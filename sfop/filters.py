@@ -267,7 +267,16 @@ def _keys(d, path, allowed, required=()):
             raise _err(where, f"unknown key (expected one of {', '.join(sorted(allowed))})")
 
 
-INIT_KEYS = {"k", "descriptor_step", "weights", "orientation", "candidates", "directions", "refined"}
+INIT_KEYS = {
+    "k",
+    "descriptor_step",
+    "weights",
+    "orientation",
+    "candidates",
+    "directions",
+    "refined",
+    "turned",
+}
 DIRECTIONS = ("auto", "both", "forward")
 WEIGHT_KEYS = {"descriptor", "laplacian", "commutativity", "orientation"}
 
@@ -294,6 +303,10 @@ def parse_init(d, path="init"):
         out["directions"] = d["directions"]
     if "refined" in d:
         out["refined"] = _integer(d["refined"], f"{path}.refined", 1)
+    if "turned" in d:
+        if not isinstance(d["turned"], bool):
+            raise _err(f"{path}.turned", f"expected true or false, got {json.dumps(d['turned'])[:40]}")
+        out["turned"] = d["turned"]
     if "candidates" in d:
         c = d["candidates"]
         if not isinstance(c, list):

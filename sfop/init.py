@@ -50,6 +50,8 @@ class InitSettings:
     candidates : the candidate initial maps ranked by :func:`rank_initial_maps`.
     refined : how many of the best-ranked candidates are refined fully and compete.
     directions : "auto" (also b -> a when a -> b looks torn or flipped), "both", "forward".
+    turned : the contest's best map turned half a turn about a's longest axis also
+        competes (:func:`sfop.symmetry.turn_map`): a front/back confusion.
     """
 
     k: int = 30
@@ -58,6 +60,7 @@ class InitSettings:
     weights: dict = dataclasses.field(default_factory=dict)
     directions: str = "auto"
     refined: int = 2
+    turned: bool = True
     candidates: tuple = tuple(CandidateSpec(k, o) for k in (20, 30, 40, 50) for o in (0.3, 3.0))
 
     @classmethod

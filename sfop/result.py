@@ -92,6 +92,8 @@ class MatchResult:
                     "mirrored": round(h.mirrored, 4),
                     "dirichlet": round(h.quality.dirichlet, 4),
                     "coverage": round(h.quality.coverage, 4),
+                    "descriptor": round(h.descriptor, 4),
+                    "turned": bool(h.turned),
                     "samples": h.n_samples,
                     "chosen": i == self.chosen,
                 }

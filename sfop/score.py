@@ -26,7 +26,7 @@ import dataclasses
 
 import numpy as np
 
-from .constants import COVERAGE_K, DIRICHLET_K
+from .constants import COVERAGE_K, DESCRIPTOR_BAND, DIRICHLET_K
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +66,31 @@ def coverage_defect(spec_a, spec_b, p2p, k=COVERAGE_K):
     """
     k = min(int(k), spec_b.k)
     return float(np.linalg.norm(spec_b.evecs[np.asarray(p2p, dtype=np.int64), 1:k].T @ spec_a.mass))
+
+
+def descriptor_residual(shape_a, shape_b, p2p, band=DESCRIPTOR_BAND):
+    """How far the map moves each point's local descriptors: 0 when it keeps them.
+
+    The highest ``band`` share of the WKS energies (local features: toes and heels,
+    face and back of the head), each standardised on its own shape (area-weighted
+    mean 0, variance 1); the area-weighted mean squared difference between a's
+    descriptors and those of their images, over 2 (about 1 for a random map). An
+    isometry keeps them, its mirror image too (they are intrinsic); a body turned front
+    to back, nearly as smooth as the right map, does not.
+
+    shape_a, shape_b : :class:`sfop.Shape` (spectra and descriptors); p2p : (n_a,) vertices of b.
+    """
+    E = shape_a.descriptors.shape[1]
+    lo = E - max(1, int(round(band * E)))
+    Da, Db = (_standard(s.descriptors[:, lo:], s.spectrum.mass) for s in (shape_a, shape_b))
+    diff = ((Da - Db[np.asarray(p2p, dtype=np.int64)]) ** 2).mean(axis=1)
+    return float(shape_a.spectrum.mass @ diff / 2)
+
+
+def _standard(D, mass):
+    mu = mass @ D
+    sd = np.sqrt(mass @ (D - mu) ** 2)
+    return (D - mu) / np.where(sd > 0, sd, 1.0)
 
 
 def map_score(spec_a, spec_b, p2p):

@@ -97,6 +97,24 @@ def map_stretch(spec_a, spec_b, p2p):
     return float(image / edge)
 
 
+def turn_map(spec):
+    """(n,) each vertex of a turned half a turn about a's longest principal axis (area
+    weighted, through its centroid), onto its nearest vertex.
+
+    A body matched front to back (turned about its vertical axis) scores like the
+    right map: the turn is nearly an isometry that keeps orientation, so neither the
+    orientation term nor the map scores see it. The contest composes its best map
+    with this turn of a, as one more hypothesis (:func:`sfop.contest.contest`); the
+    turn is a proposal only (extrinsic, rigid-motion equivariant), the decision stays
+    with the scores. A shape with no such near-symmetry gives a poor proposal, which loses.
+    """
+    V, m = spec.vertices, spec.mass
+    c = m @ V
+    axis = np.linalg.svd(np.sqrt(m)[:, None] * (V - c), full_matrices=False)[2][0]
+    R = 2 * np.outer(axis, axis) - np.eye(3)
+    return nearest_neighbors((V - c) @ R.T + c, V, "kdtree")
+
+
 SYMMETRY_ENTRY = "-symmetry"  # a cached shape's self-symmetry: its own entry, beside the shape's
 
 
