@@ -37,9 +37,9 @@ import numpy as np
 from .constants import (
     CONSISTENCY_QUANTILE,
     CONSISTENCY_SAMPLES,
+    CONSISTENCY_SHARE,
     UNSURE_APART,
     UNSURE_MARGIN,
-    UNSURE_SHARE,
 )
 from .pointmap import invert_map
 from .score import map_score
@@ -58,7 +58,7 @@ class ConsistencySettings:
 
     samples: int = CONSISTENCY_SAMPLES
     apart: float = UNSURE_APART
-    share: float = UNSURE_SHARE
+    share: float = CONSISTENCY_SHARE
     quantile: float = CONSISTENCY_QUANTILE
     margin: float = UNSURE_MARGIN
 
@@ -149,35 +149,48 @@ def _apart_share(Vz, p, q, apart):
 
 
 def _clusters(x, maps, distrust):
-    """x's neighbours grouped by agreement (union-find over agreeing pairs), largest
-    first, through the maps between them not in ``distrust``; and the neighbours
-    that no such map could test (left out of the clusters)."""
+    """x's neighbours grouped by agreement, largest first, through the maps between them
+    not in ``distrust``; and the neighbours that no such map could test (left out).
+
+    One agreement is weak evidence (two maps wrong the same way carry a wrong map onto a
+    right one), so a cluster is grown by majority: from the neighbour with the most
+    agreements, a neighbour joins when it agrees with more than half of the members it
+    was tested against, and leaves when it no longer does; then the next cluster from
+    the rest.
+    """
     s = maps.settings
     nb = maps.neighbours(x)
     idx = maps.samples(x)
     on = {y: maps.on(x, y, idx) for y in nb}
-    parent = {y: y for y in nb}
-    tested = set()
-
-    def find(y):
-        while parent[y] != y:
-            parent[y] = parent[parent[y]]
-            y = parent[y]
-        return y
-
+    agree = {}
     for i, y in enumerate(nb):
         for z in nb[i + 1 :]:
             if not maps.has(y, z) or frozenset((y, z)) in distrust:
                 continue
-            tested.update((y, z))
             Vz = maps.shapes[z].spectrum.vertices
-            if _apart_share(Vz, maps.on(y, z, on[y]), on[z], s.apart) <= s.share:
-                parent[find(y)] = find(z)
-    groups = {}
-    for y in nb:
-        if y in tested:
-            groups.setdefault(find(y), []).append(y)
-    return sorted(groups.values(), key=lambda g: (-len(g), g)), sorted(set(nb) - tested)
+            ok = _apart_share(Vz, maps.on(y, z, on[y]), on[z], s.apart) <= s.share
+            agree[(y, z)] = agree[(z, y)] = ok
+    tested = sorted({y for y, _ in agree})
+    untested = sorted(set(nb) - set(tested))
+
+    def support(y, members):
+        votes = [agree[(y, z)] for z in members if z != y and (y, z) in agree]
+        return sum(votes), len(votes)
+
+    clusters, rest = [], list(tested)
+    while rest:
+        seed = max(rest, key=lambda y: (support(y, rest)[0], -rest.index(y)))
+        members = {seed}
+        for _ in range(len(rest)):
+            grown = {seed} | {
+                y for y in rest if y != seed and (lambda a, n: n > 0 and 2 * a > n)(*support(y, members))
+            }
+            if grown == members:
+                break
+            members = grown
+        clusters.append(sorted(members))
+        rest = [y for y in rest if y not in members]
+    return sorted(clusters, key=lambda g: (-len(g), g)), untested
 
 
 def _verdict(x, maps, distrust):

@@ -107,6 +107,9 @@ CLOUD_FAN = 8  # neighbours joined into the tangent fan around each point (about
 # --- a collection checks itself (sfop.collection, sfop batch --consistent) ---------
 CONSISTENCY_SAMPLES = 300  # samples per shape where two maps of it are compared (a spacing of
 #                            ~0.06 sqrt(area): parts the size of a hand; the compared share is 20%)
+CONSISTENCY_SHARE = 0.5  # two maps of x carried onto each other disagree when apart (UNSURE_APART) on
+#                         more than this share of x's samples: FAUST_remeshed/mixed, 11 shapes, right
+#                         maps composed: at most 0.33; a wrong map against right ones: median 0.56-0.94
 CONSISTENCY_QUANTILE = 0.9  # a shape's largest cluster of maps is doubted when its median score is
 #                            above this quantile of the collection's other maps: a statistic of the
 #                            collection itself, not a constant of one data set

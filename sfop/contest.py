@@ -170,9 +170,11 @@ class Ranking:
 
     @functools.cached_property
     def winner(self):
-        """The winning :class:`Hypothesis` (see the class docstring)."""
-        best = min(self.hypotheses, key=self.key)  # the first of equal keys
-        return min((h for h in self.hypotheses if self.alike(h, best)), key=lambda h: h.stretch)
+        """The winning :class:`Hypothesis` (see the class docstring); a turned one
+        never wins (it is a probe for doubt: :meth:`contender`)."""
+        pool = [h for h in self.hypotheses if not h.turned] or self.hypotheses
+        best = min(pool, key=self.key)  # the first of equal keys
+        return min((h for h in pool if self.alike(h, best)), key=lambda h: h.stretch)
 
     @property
     def winner_index(self):
@@ -191,21 +193,22 @@ class Ranking:
         )
 
     def contender(self, h, of):
-        """h scores alike ``of`` and is :meth:`distinct` from it: the scores cannot tell them apart."""
-        return self.alike(h, of) and self.distinct(h, of)
+        """h scores at most the margin worse than ``of`` and is :meth:`distinct` from it:
+        the scores cannot tell them apart, or prefer a map that did not win (a turned one)."""
+        return h.quality.value <= of.quality.value + self.settings.margin and self.distinct(h, of)
 
     def rivals(self, of):
-        """Indices of the other hypotheses that are :meth:`contender` of ``of``."""
-        return [i for i, h in enumerate(self.hypotheses) if self.contender(h, of)]
+        """Indices of the other hypotheses, turned ones aside, that are :meth:`contender` of ``of``."""
+        return [i for i, h in enumerate(self.hypotheses) if not h.turned and self.contender(h, of)]
 
     def doubts(self, winner=None, rivals_only=False):
         """Why the winner (``winner``, or :attr:`winner`) may be wrong: sentences, [] when none.
 
         - every hypothesis reverses orientation;
         - the winner is :meth:`suspect` (torn, or not covering b);
-        - an orientation-preserving hypothesis scores within the margin of it, is a
+        - an orientation-preserving hypothesis scores at most the margin worse, is a
           different map and keeps the descriptors about as well (:meth:`contender`):
-          two maps the scores cannot tell apart.
+          two maps the scores cannot tell apart (or the turned probe scores better).
         With ``rivals_only`` the last only (the winner's own scores judged elsewhere).
         """
         if not self.hypotheses:
@@ -225,11 +228,14 @@ class Ranking:
             )
         for h in sorted((h for h in self.hypotheses if h is not best), key=self.key):
             if self.contender(h, best):
+                what = (
+                    "the map turned front to back (about the source's longest axis) scores as well"
+                    if h.turned
+                    else f"two different maps score alike: {h.direction} k0={h.k0}"
+                )
                 out.append(
-                    f"two different maps score alike: {h.direction} k0={h.k0}"
-                    f"{' turned' if h.turned else ''} scores {h.quality.value:.3f} against the "
-                    f"winner's {q.value:.3f} (descriptor residual {h.descriptor:.3f} against "
-                    f"{best.descriptor:.3f}) and differs from it on "
+                    f"{what}: {h.quality.value:.3f} against the winner's {q.value:.3f} (descriptor "
+                    f"residual {h.descriptor:.3f} against {best.descriptor:.3f}), apart from it on "
                     f"{100 * self.apart_share(h, best):.0f}% of the source's area"
                 )
                 break
@@ -395,8 +401,10 @@ def contest(sa, sb, init, run):
     from its neighbours (more Dirichlet energy), and one that folds a onto part of b
     leaves the rest of b uncovered: the :class:`Ranking` picks among them. With
     ``init.turned``, the best of them composed with a's half turn about its longest
-    axis (:func:`sfop.symmetry.turn_map`) competes too: a body matched front to back
-    scores like the right map, and only the tie-breaks tell them apart.
+    axis (:func:`sfop.symmetry.turn_map`) is refined too, as a probe: a body matched
+    front to back scores like the right map, so the turned map never wins, but when
+    it scores as well and keeps the descriptors as well it is a doubt
+    (:meth:`Ranking.contender`).
 
     On the contest's samples of a coarse-to-fine run, each candidate runs the
     schedule's first stage first; one whose map is then the same as an earlier
@@ -575,7 +583,7 @@ def settle(sa, sb, hypotheses, run, init):
     i_first = ranking.winner_index
     close = ranking.rivals(hypotheses[i_first])
     rest = sorted(
-        (i for i in range(len(hypotheses)) if i != i_first and i not in close),
+        (i for i in range(len(hypotheses)) if i != i_first and i not in close and not hypotheses[i].turned),
         key=lambda i: Ranking.key(hypotheses[i]),
     )
     order = [i_first] + close + rest

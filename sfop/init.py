@@ -50,8 +50,9 @@ class InitSettings:
     candidates : the candidate initial maps ranked by :func:`rank_initial_maps`.
     refined : how many of the best-ranked candidates are refined fully and compete.
     directions : "auto" (also b -> a when a -> b looks torn or flipped), "both", "forward".
-    turned : the contest's best map turned half a turn about a's longest axis also
-        competes (:func:`sfop.symmetry.turn_map`): a front/back confusion.
+    turned : the contest's best map turned half a turn about a's longest axis is
+        refined as a probe for a front/back confusion (:func:`sfop.symmetry.turn_map`):
+        it never wins; it is a doubt when it scores as well.
     """
 
     k: int = 30

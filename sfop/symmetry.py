@@ -104,9 +104,9 @@ def turn_map(spec):
     A body matched front to back (turned about its vertical axis) scores like the
     right map: the turn is nearly an isometry that keeps orientation, so neither the
     orientation term nor the map scores see it. The contest composes its best map
-    with this turn of a, as one more hypothesis (:func:`sfop.contest.contest`); the
-    turn is a proposal only (extrinsic, rigid-motion equivariant), the decision stays
-    with the scores. A shape with no such near-symmetry gives a poor proposal, which loses.
+    with this turn of a and refines it as a probe (:func:`sfop.contest.contest`): when
+    it scores as well, the match is doubted. The turn is extrinsic (rigid-motion
+    equivariant); a shape with no such near-symmetry gives a poor probe, which scores badly.
     """
     V, m = spec.vertices, spec.mass
     c = m @ V

@@ -45,10 +45,13 @@ def test_example_pair_accuracy(example_paths, example_error):
     t = res.timings
     assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
     assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
-    # the contest: the two best candidates refined a -> b; the winner is the Ranking's
+    # the contest: the two best candidates refined a -> b, then the best of them turned
+    # about a's longest axis (a poor map on this blob, which has no such near-symmetry);
+    # the winner is the Ranking's
     from sfop.contest import Ranking
 
-    assert [h.direction for h in res.hypotheses] == ["a->b", "a->b"]
+    assert [(h.direction, h.turned) for h in res.hypotheses] == [("a->b", False)] * 2 + [("a->b", True)]
+    assert not res.winner.turned and res.hypotheses[2].quality.value > res.winner.quality.value + 0.1
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     best = Ranking(res.hypotheses, A.spectrum, B.spectrum).winner
     assert res.hypotheses[res.chosen] is best
@@ -177,7 +180,7 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         "rank_initial_maps",
         lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k),
     )
-    res = sfop.match(A, B, init={"directions": directions, "refined": 1})
+    res = sfop.match(A, B, init={"directions": directions, "refined": 1, "turned": False})
     if directions == "forward":
         assert ranks == ["a"] and calls == [0] and np.array_equal(res.p2p, bad)
     else:
