@@ -140,6 +140,7 @@ def batch_cmd(
       sfop batch --all-pairs shapes/*.off --out maps/ --cache spectra/ --preset fast
       sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
       sfop batch --all-pairs FAUST_r/off/tr_reg_08*.off --out maps/ --gt-dir FAUST_r/corres
+      sfop batch --all-pairs scans/*.ply --out maps/ --jobs 2 --consistent
       sfop batch pairs.txt --out /shared/maps --cache /shared/spectra --scheduler tcp://head:8786
     """
     if all_pairs and template:

@@ -6,10 +6,12 @@ its own, for those who compose the steps themselves::
     io.read_mesh -> shape.prepare (repair, spectrum, descriptors.wks)
     -> init.rank_initial_maps (fmap, pointmap) -> refine.refine (filters.Schedule)
     -> symmetry.correct_flips -> pipeline.match (the hypothesis contest) -> io.write_map
+    -> collection.check_collection (a batch's maps checked against each other)
 
-``sfop.match`` runs it all.
+``sfop.match`` runs it all for one pair.
 """
 
+from .collection import check_collection
 from .errors import FilterBankError, InputError, MeshError, SpectrumError
 from .evaluate import geodesic_error
 from .filters import Schedule, get_schedule, load_preset, load_schedule, preset_names
@@ -28,6 +30,7 @@ __all__ = [
     "Schedule",
     "Shape",
     "SpectrumError",
+    "check_collection",
     "geodesic_error",
     "get_schedule",
     "load_preset",

@@ -80,7 +80,7 @@ COVERAGE_K = 30  # eigenfunctions that measure where the map carries a's area on
 DESCRIPTOR_BAND = 0.3  # the highest 30% of the WKS energies: the local features that tell a
 #                        body's front from its back (the lowest energies see whole limbs)
 DESCRIPTOR_MARGIN = 0.25  # a rival alike in score is no doubt when its descriptor residual is above
-#                          (1 + this) x the winner's: FAUST_r, 5 pairs, the right map against its
+#                          (1 + this) x the winner's: FAUST_r, 4 pairs, the right map against its
 #                          front/back turn (alike in score) 1.36-2.3x
 
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
