@@ -8,7 +8,8 @@ subprocess, its wall-clock seconds); then, on a copy of OUT, ``sfop batch ... --
 (the maps exist, so only the check runs). Both sets of maps are scored against the
 template labels (mean geodesic error x100 on the target's working mesh, as in
 ``benchmarks/remeshed.py``). Printed per policy and run: mean, median, worst pair, pairs
-above 10, maps replaced, seconds. Writes ``benchmarks/results/NAME.json`` (default
+above 10 and at most 5 (for the plain batch, with how many of each its summary marks
+unsure), maps replaced, seconds. Writes ``benchmarks/results/NAME.json`` (default
 ``collection``). A policy may be a folder made by ``benchmarks/variants.py``
 (``--data`` then points at its parent).
 """
@@ -66,10 +67,15 @@ def errors(data, policy, poses, out, errs):
     return res
 
 
-def describe(errs, seconds, replaced):
+def describe(errs, seconds, replaced, unsure=None):
+    """Figures of one run; ``unsure``: pair name -> marked unsure (the doubt counts)."""
     e = np.array(list(errs.values()))
     worst = max(errs, key=errs.get)
+    marked = np.array([bool(unsure and unsure.get(n)) for n in errs])
     return {
+        "above_10_marked": int((marked & (e > 10)).sum()),
+        "at_most_5": int((e <= 5).sum()),
+        "at_most_5_marked": int((marked & (e <= 5)).sum()),
         "mean": round(float(e.mean()), 3),
         "median": round(float(np.median(e)), 3),
         "above_10": int((e > 10).sum()),
@@ -108,7 +114,8 @@ def main():
             plain, checked = os.path.join(root, "plain"), os.path.join(root, "checked")
             if args.keep:
                 shutil.rmtree(root, ignore_errors=True)
-            sec, _ = sfop_batch(paths, plain, args.jobs, args.cache)
+            sec, first = sfop_batch(paths, plain, args.jobs, args.cache)
+            unsure = {r["pair"]: bool(r.get("unsure")) for r in first if r["status"] == "ok"}
             before = errors(args.data, policy, poses, plain, errs)
             shutil.copytree(plain, checked)
             sec_c, recs = sfop_batch(paths, checked, args.jobs, args.cache, ["--consistent"])
@@ -116,7 +123,7 @@ def main():
         rep = [r for r in recs if r["status"] == "replaced"]
         undecided = [os.path.basename(r["shape"] or "") for r in recs if r["status"] == "undecided"]
         for run, e, s, n in (("batch", before, sec, 0), ("--consistent", after, sec_c, len(rep))):
-            d = describe(e, s, n)
+            d = describe(e, s, n, unsure if run == "batch" else None)
             worst = d["worst"].replace(f"tr_reg_{policy}_", "")
             table.add(
                 policy,
@@ -124,7 +131,8 @@ def main():
                 d["pairs"],
                 d["mean"],
                 d["median"],
-                d["above_10"],
+                f"{d['above_10']} ({d['above_10_marked']})" if run == "batch" else d["above_10"],
+                f"{d['at_most_5']} ({d['at_most_5_marked']})" if run == "batch" else d["at_most_5"],
                 f"{worst} {d['worst_error']}",
                 n,
                 d["seconds"],

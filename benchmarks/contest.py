@@ -201,6 +201,34 @@ def summary(records):
         )
 
 
+def doubts(records, name=None, meta=None):
+    """The doubt table: per set, the pairs whose chosen map is above 10 and at most 5, and
+    how many of each ``unsure`` marked; with ``name``, written as results/NAME.json."""
+    by = {}
+    for r in records:
+        by.setdefault(r["set"], []).append(r)
+    table = harness.Table(
+        ["set", "pairs", "mean", "> 10", "> 10 marked", "<= 5", "<= 5 marked", "5-10 marked"]
+    )
+    for s, rs in by.items():
+        e = np.array([r["errors"][r["chosen"]] for r in rs])
+        m = np.array([len(r["unsure"]) > 0 for r in rs])
+        bad, good = e > 10, e <= 5
+        mid = ~bad & ~good
+        table.add(
+            s,
+            len(rs),
+            round(float(e.mean()), 2),
+            int(bad.sum()),
+            int((m & bad).sum()),
+            int(good.sum()),
+            int((m & good).sum()),
+            f"{int((m & mid).sum())}/{int(mid.sum())}",
+        )
+    if name:
+        table.write(name, meta)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=harness.DATA)
@@ -210,7 +238,26 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--cache", default=None, help="spectrum cache folder (sfop prepare --cache)")
     ap.add_argument("--out", default=None, help="folder for one .pkl per pair")
+    ap.add_argument(
+        "--doubts",
+        default=None,
+        metavar="NAME",
+        help="only print (and write as results/NAME.json) the doubt table of the pairs of "
+        "--sets recorded in --out, matching nothing",
+    )
     args = ap.parse_args()
+    if args.doubts:
+        jobs = jobs_for(args.data, args.sets, args.every, args.pairs)
+        files = [os.path.join(args.out, f"{s}_{a}_{b}.pkl") for s, _, _, a, b in jobs]
+        recs = []
+        for f in files:
+            if os.path.exists(f):
+                with open(f, "rb") as fh:
+                    recs.append(pickle.load(fh))
+        meta = harness.stamp("python benchmarks/contest.py " + " ".join(sys.argv[1:]))
+        print(f"# {len(recs)} of {len(files)} pairs recorded in {args.out}")
+        doubts(recs, args.doubts, dict(meta, recorded=len(recs), pairs=len(files)))
+        return
     if args.out:
         os.makedirs(args.out, exist_ok=True)
     # sorted by target: each process solves a target's geodesics once
