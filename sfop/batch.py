@@ -11,7 +11,8 @@ resumes where it stopped. Every finished pair appends one JSON line to
 reasons the map may be wrong, see :meth:`sfop.contest.Ranking.doubts`; empty when none),
 ``confidence`` (:class:`sfop.contest.Confidence`: value, level and the scores behind it),
 the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
-``geodesic_error`` (x100) when ground truth is given.
+``geodesic_error`` (x100) when ground truth is given, and ``blas_threads`` (the BLAS
+threads the pair ran with: with ``--jobs N``, each worker gets 1/N of those the batch may use).
 """
 
 import dataclasses
@@ -21,11 +22,14 @@ import multiprocessing
 import os
 import time
 
+from threadpoolctl import threadpool_limits
+
 from .collection import check_collection
 from .errors import InputError
 from .evaluate import Geodesics, geodesic_error
 from .io import read_ground_truth, read_map, write_map
 from .options import MatchOptions
+from .parallel import blas_threads
 from .pipeline import match, spectral_sizes
 from .shape import load_surface, prepare_arrays
 
@@ -116,6 +120,9 @@ def _init_worker(options):
     _WORKER.update(options)
     _WORKER["shapes"] = {}
     _WORKER["geodesics"] = {}
+    if options.get("blas_threads"):
+        # a pool's workers share the cores: workers x threads <= the cores allowed
+        _WORKER["limit"] = threadpool_limits(limits=options["blas_threads"], user_api="blas")
 
 
 def _prepared(paths, keep=32):
@@ -168,6 +175,7 @@ def _run_pair(pair):
         res = match(source, target, options=_WORKER["options"])
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
         rec = dict(base, status="ok", seconds=round(time.perf_counter() - t, 3), output=out)
+        rec["blas_threads"] = blas_threads()
         if res.winner is not None:
             rec.update(
                 dirichlet=round(res.winner.quality.dirichlet, 4),
@@ -280,7 +288,10 @@ def run_batch(
         results = map(_run_pair, todo)
         pool = None
     else:
-        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(state,))
+        # each worker's BLAS gets its share of the threads this process may use (a worker
+        # with the whole machine's fights the others: 2.8x slower on two cores)
+        worker = dict(state, blas_threads=max(1, blas_threads() // jobs))
+        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(worker,))
         results = pool.imap_unordered(_run_pair, todo)
     try:
         with open(summary, "a") as fh:

@@ -229,3 +229,23 @@ def test_batch_takes_the_options_of_match(tmp_path, example_paths):
     dense = tmp_path / "dense.txt"
     assert run("match", *example_paths, "-o", dense, "--directions", "forward").exit_code == 0
     assert dense.read_text() != one.read_text()
+
+
+def test_batch_workers_share_the_blas_threads(tmp_path, meshes):
+    """With --jobs N each worker's BLAS gets 1/N of the threads the batch may use (one
+    when N is the core count), whatever the environment allows each process."""
+    from sfop.parallel import blas_threads
+
+    paths, bank = meshes
+    jobs = max(2, blas_threads())
+    out = tmp_path / "out"
+    r = run(
+        "batch", "--all-pairs", *paths, "--out", out, "--filters", bank, "-k", 40, "--jobs", jobs, "--quiet"
+    )
+    assert r.exit_code == 0, r.output
+    recs = summary(out)
+    assert len(recs) == 3 and {x["blas_threads"] for x in recs} == {max(1, blas_threads() // jobs)}
+    # one process: the batch's own threads
+    out1 = tmp_path / "out1"
+    r = run("batch", "--all-pairs", *paths, "--out", out1, "--filters", bank, "-k", 40, "--quiet")
+    assert {x["blas_threads"] for x in summary(out1)} == {blas_threads()}
