@@ -104,7 +104,8 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
     is_flag=True,
     help="After the pairwise maps, check them against each other over the shapes they share "
     "and replace the maps that disagree with the rest of the collection (re-derived through "
-    "another shape, refined); the summary says which and why. Runs here, after the pairs.",
+    "another shape, refined); the summary says which and why. Runs here, after the pairs, "
+    "over every pair of the list whose map exists (after sharded runs: once more without --shard).",
 )
 @user_errors
 @verbosity
