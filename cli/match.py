@@ -86,7 +86,7 @@ def match_cmd(
     """Match SOURCE to TARGET (OFF, PLY, OBJ or STL) and write the point map.
 
     Either may be a point cloud (a PLY without faces, or XYZ: "x y z [nx ny nz]" per
-    line), matched with the point-cloud Laplacian (pip install 'sfop[robust]').
+    line), matched with the point-cloud Laplacian (robust-laplacian).
 
     \b
     Examples:

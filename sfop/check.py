@@ -174,7 +174,9 @@ def cloud_report(V, N=None):
     try:
         import robust_laplacian  # noqa: F401
     except ImportError:
-        r["problems"].append("point clouds need robust-laplacian: pip install 'sfop[robust]'")
+        r["problems"].append(
+            "point clouds need robust-laplacian, missing from this installation: pip install robust-laplacian"
+        )
     r["fit"] = not r["problems"]
     return r
 

@@ -2,7 +2,7 @@
 
 A point cloud (points, optionally normals; no faces) is matched like a mesh:
 its spectrum comes from the point-cloud Laplacian of Sharp & Crane 2020
-(``robust-laplacian``, ``pip install 'sfop[robust]'``: the intrinsic Delaunay
+(``robust-laplacian``, a dependency of sfop: the intrinsic Delaunay
 Laplacian of a tufted cover of local triangulations), area-normalised like a
 mesh's. The steps that need triangles -- the orientation term of the initial
 map, the orientation field of the flip correction, the stretch -- run on a
@@ -147,7 +147,9 @@ def cloud_laplacian(V):
     try:
         import robust_laplacian
     except ImportError:
-        raise InputError("point clouds need robust-laplacian: pip install 'sfop[robust]'") from None
+        raise InputError(
+            "point clouds need robust-laplacian, missing from this installation: pip install robust-laplacian"
+        ) from None
     W, M = robust_laplacian.point_cloud_laplacian(np.ascontiguousarray(V, dtype=np.float64))
     return sp.csc_matrix(W), np.asarray(M.diagonal(), dtype=np.float64)
 

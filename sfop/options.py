@@ -92,7 +92,7 @@ class MatchOptions:
     laplacian: str = _option(
         "auto",
         "the operator of both shapes: cotan, robust (cotangent weights of mollified intrinsic "
-        "lengths), delaunay (intrinsic Delaunay, pip install 'sfop[robust]'), auto (cotan, or "
+        "lengths), delaunay (intrinsic Delaunay, robust-laplacian), auto (cotan, or "
         "robust where cotan is not valid)",
         Flag(("--laplacian",), "choice", LAPLACIANS),
     )

@@ -76,7 +76,7 @@ def laplacian(V, F, kind="cotan"):
         by 1e-4 of the mean edge, so zero-area and needle faces get finite weights
         and positive areas. Same vertices, same order.
         Or "delaunay": the intrinsic Delaunay Laplacian of the tufted cover (Sharp &
-        Crane 2020, the ``robust-laplacian`` package, ``pip install 'sfop[robust]'``):
+        Crane 2020, the ``robust-laplacian`` package, a dependency of sfop):
         non-negative edge weights on any triangulation, non-manifold meshes included.
     """
     import igl
@@ -98,7 +98,8 @@ def laplacian(V, F, kind="cotan"):
             import robust_laplacian
         except ImportError:
             raise InputError(
-                "laplacian 'delaunay' needs robust-laplacian: pip install 'sfop[robust]'"
+                "laplacian 'delaunay' needs robust-laplacian, missing from this installation: "
+                "pip install robust-laplacian"
             ) from None
         W, M = robust_laplacian.mesh_laplacian(V, F)
         A = M.diagonal()

@@ -12,8 +12,6 @@ from sfop.errors import MeshError
 from sfop.geometry import face_normals_areas, icosphere
 from sfop_cli.main import main
 
-pytest.importorskip("robust_laplacian")
-
 
 def _sphere(level=3):
     V, F = icosphere(level)

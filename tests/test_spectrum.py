@@ -85,7 +85,6 @@ def test_spectrum_is_the_same_on_every_run():
 def test_intrinsic_delaunay_operator():
     """On a Delaunay mesh it is the cotangent stiffness; on a stretched mesh, whose
     cotangent weights go negative, it has none, and it stays a Laplacian (PSD, rows sum to 0)."""
-    pytest.importorskip("robust_laplacian")
     from sfop.geometry import icosphere, unit_area
 
     V, F = icosphere(3)
