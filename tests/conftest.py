@@ -57,3 +57,28 @@ def example_error(example_paths, example_gt):
     geo = Geodesics(Vb, Fb, memo=True)
     idx = np.arange(len(example_gt))
     return lambda p2p: sfop.geodesic_error(p2p, Vb, Fb, idx, example_gt, geo=geo).mean
+
+
+@pytest.fixture(scope="session")
+def make_hypothesis():
+    """A :class:`sfop.contest.Hypothesis` with given scores, for tests of the ranking rules."""
+    from sfop.contest import Hypothesis
+    from sfop.score import MapScore
+
+    def make(p2p, dirichlet, coverage, flipped=False, direction="a->b", descriptor=0.0, turned=False):
+        return Hypothesis(
+            direction=direction,
+            k0=20,
+            orientation=1.0,
+            flipped=flipped,
+            quality=MapScore(dirichlet, coverage),
+            stretch=1.0,
+            p2p=p2p,
+            C=None,
+            C0=None,
+            start=p2p,
+            descriptor=descriptor,
+            turned=turned,
+        )
+
+    return make

@@ -7,25 +7,18 @@ import pytest
 from click.testing import CliRunner
 
 import sfop
-from sfop.contest import Confidence, ContestSettings, Hypothesis, Ranking
-from sfop.score import MapScore
+from sfop.contest import Confidence, ContestSettings, Ranking
 from sfop_cli.main import main
 
 
-def hyp(dirichlet, coverage, flipped=False, p2p=None):
-    p2p = np.zeros(4, dtype=np.int64) if p2p is None else p2p
-    return Hypothesis(
-        direction="a->b",
-        k0=20,
-        orientation=1.0,
-        flipped=flipped,
-        quality=MapScore(dirichlet, coverage),
-        stretch=1.0,
-        p2p=p2p,
-        C=None,
-        C0=None,
-        start=None,
-    )
+@pytest.fixture
+def hyp(make_hypothesis):
+    def make(dirichlet, coverage, flipped=False, p2p=None):
+        return make_hypothesis(
+            np.zeros(4, dtype=np.int64) if p2p is None else p2p, dirichlet, coverage, flipped
+        )
+
+    return make
 
 
 S = ContestSettings()
@@ -43,7 +36,7 @@ S = ContestSettings()
         (1.0, 0.0, None, True, 0.0, "low"),  # mirrored
     ],
 )
-def test_confidence_is_the_least_margin_to_a_doubt(d, c, gap, flipped, value, level):
+def test_confidence_is_the_least_margin_to_a_doubt(hyp, d, c, gap, flipped, value, level):
     conf = Confidence.of(hyp(d, c, flipped), gap, S)
     assert conf.value == pytest.approx(value, abs=1e-3) and conf.level == level
     assert conf.report() == {
@@ -56,11 +49,11 @@ def test_confidence_is_the_least_margin_to_a_doubt(d, c, gap, flipped, value, le
     }
 
 
-def test_a_doubted_map_has_no_confidence():
+def test_a_doubted_map_has_no_confidence(hyp):
     assert Confidence.of(hyp(1.0, 0.0), None, S, doubted=True).level == "low"
 
 
-def test_the_gap_counts_only_different_orientation_preserving_rivals():
+def test_the_gap_counts_only_different_orientation_preserving_rivals(hyp):
     """Rivals that are the same map (apart nowhere) or flipped do not count."""
 
     class Spec:

@@ -88,25 +88,7 @@ def test_a_map_scores_the_same_on_a_coarse_and_a_fine_target(pair, example_paths
     assert abs(st_c / st_f - 1) > 0.1  # why the contest no longer ranks by it
 
 
-def _hypothesis(p2p, dirichlet, coverage, flipped=False, direction="a->b"):
-    from sfop.contest import Hypothesis
-    from sfop.score import MapScore
-
-    return Hypothesis(
-        direction=direction,
-        k0=20,
-        orientation=1.0,
-        flipped=flipped,
-        quality=MapScore(dirichlet, coverage),
-        stretch=1.0,
-        p2p=p2p,
-        C=None,
-        C0=None,
-        start=p2p,
-    )
-
-
-def test_doubts_say_when_two_different_maps_score_alike(pair):
+def test_doubts_say_when_two_different_maps_score_alike(pair, make_hypothesis):
     from sfop.contest import Ranking
 
     A, B, truth = pair
@@ -119,16 +101,28 @@ def test_doubts_say_when_two_different_maps_score_alike(pair):
     other = truth.copy()
     half = Va[:, 0] > 0
     other[half] = truth[cKDTree(Va).query(Va[half] * [-1.0, 1.0, 1.0])[1]]  # half of a elsewhere
-    good = _hypothesis(truth, 1.02, 0.02)
-    assert doubts([good, _hypothesis(truth.copy(), 1.021, 0.02)], sa, sb) == []  # the same map twice
-    assert doubts([good, _hypothesis(other, 1.5, 0.3)], sa, sb) == []  # clearly worse
-    assert doubts([good, _hypothesis(other, 1.02, 0.02, flipped=True)], sa, sb) == []
-    (line,) = doubts([good, _hypothesis(other, 1.025, 0.02, direction="b->a")], sa, sb)
-    assert line.startswith("two different maps score alike: b->a k0=20 scores 1.045 against the winner's ")
+    good = make_hypothesis(truth, 1.02, 0.02)
+    assert doubts([good, make_hypothesis(truth.copy(), 1.021, 0.02)], sa, sb) == []  # the same map twice
+    assert doubts([good, make_hypothesis(other, 1.5, 0.3)], sa, sb) == []  # clearly worse
+    assert doubts([good, make_hypothesis(other, 1.02, 0.02, flipped=True)], sa, sb) == []
+    (line,) = doubts([good, make_hypothesis(other, 1.025, 0.02, direction="b->a")], sa, sb)
+    assert line.startswith("two different maps score alike: b->a k0=20: 1.045 against the winner's ")
+    # a rival that moves the local descriptors much more than the winner is no doubt;
+    # a turned probe scoring better than the winner is
+    keeps = make_hypothesis(truth, 1.02, 0.02, descriptor=0.02)
+    moves = make_hypothesis(other, 1.025, 0.02, descriptor=0.05)
+    assert doubts([keeps, moves], sa, sb) == []
+    probe = make_hypothesis(other, 1.0, 0.01, descriptor=0.021, turned=True)
+    r = Ranking([keeps, probe], sa, sb)
+    assert r.winner is keeps and r.gap() == pytest.approx(-0.03)
+    (line,) = r.doubts()
+    assert line.startswith(
+        "the map turned front to back (about the source's longest axis) scores as well: 1.010"
+    )
     # the winner itself poor, or every map mirrored
-    (line,) = doubts([_hypothesis(truth, 2.0, 0.02)], sa, sb)
+    (line,) = doubts([make_hypothesis(truth, 2.0, 0.02)], sa, sb)
     assert line.startswith("the best map looks torn or folded: Dirichlet ratio 2.000")
-    (line,) = doubts([_hypothesis(truth, 1.0, 0.0, flipped=True)], sa, sb)
+    (line,) = doubts([make_hypothesis(truth, 1.0, 0.0, flipped=True)], sa, sb)
     assert line == "every hypothesis reverses orientation (a mirrored map?)"
 
 
