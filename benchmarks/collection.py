@@ -100,7 +100,18 @@ def main():
     args = ap.parse_args()
     meta = harness.stamp("python benchmarks/collection.py " + " ".join(sys.argv[1:]))
     table = harness.Table(
-        ["set", "run", "pairs", "mean", "median", "> 10", "worst pair", "replaced", "seconds"]
+        [
+            "set",
+            "run",
+            "pairs",
+            "mean",
+            "median",
+            "> 10 (marked)",
+            "<= 5 (marked)",
+            "worst pair",
+            "replaced",
+            "seconds",
+        ]
     )
     records = []
     for policy in args.policies:
