@@ -528,16 +528,17 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
     """Refine ``start`` at resolution ``res`` (:func:`refine_map`) and score it: a :class:`Hypothesis`.
 
     Partial flips are corrected at the match's resolution only (on the contest's
-    samples a correction that would take densely often does not). On the contest's
+    samples a correction that would take densely often does not), and never for the
+    turned probe. On the contest's
     samples of a coarse-to-fine run, the refinement's :class:`sfop.refine.Checkpoint`
     is kept; ``resume``: one to go on from (at the match's resolution, or on the
     contest's samples after the first stage).
     """
     res = run.level(res)
     keep = Checkpoint() if run.coarse is not None and res is Resolution.CONTEST else None
-    p2p, C = refine_map(
-        sa, sb, start, run, res, flips=res is Resolution.MATCH, checkpoint=keep, resume=resume
-    )
+    # the turned probe is scored as it lands: a flip correction would only cost time
+    flips = res is Resolution.MATCH and not fields.get("turned")
+    p2p, C = refine_map(sa, sb, start, run, res, flips=flips, checkpoint=keep, resume=resume)
     # reversed by its functional map and on most of a's area: a map right but for a
     # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
     mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
