@@ -29,9 +29,9 @@ def table(names):
     for name in names:
         with open(os.path.join(HERE, "results", name + ".json")) as fh:
             res = json.load(fh)
-        if "columns" in res:  # a table of its own (harness.Table)
+        if "columns" in res:  # a table of its own (harness.Table); tables after it add their rows
             cells = ["" if c is None else str(c) for c in res["columns"]]
-            rows = ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
+            rows = rows or ["| " + " | ".join(cells) + " |", "|" + "---|" * len(cells)]
             rows += ["| " + " | ".join("" if c is None else str(c) for c in r) + " |" for r in res["rows"]]
         else:  # groups of pairs (harness.write_results)
             rows = rows or list(harness.GROUPS_HEADER)
