@@ -206,6 +206,9 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     assert err(sfop.match(A, B).p2p) < 0.04
 
 
+NO_PROBE = {"turned": False}  # the contest's own hypotheses only (the turned probe: tests/test_turned.py)
+
+
 def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_error):
     # the hypotheses refined on 400 samples per shape, then again at full resolution,
     # best first, until one is not suspect: as accurate as the contest at full
@@ -214,9 +217,9 @@ def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, exam
     from sfop.contest import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
-    full = sfop.match(A, B, contest_samples=0)
+    full = sfop.match(A, B, contest_samples=0, init=NO_PROBE)
     never_merge = ContestSettings(same_share=-1.0)  # no candidate merged: two hypotheses
-    cheap = sfop.match(A, B, contest_samples=400, contest=never_merge)
+    cheap = sfop.match(A, B, contest_samples=400, contest=never_merge, init=NO_PROBE)
     assert [h.n_samples for h in full.hypotheses] == [0, 0] and not full.merged and not cheap.merged
     assert sorted(h.n_samples for h in cheap.hypotheses) == [0, 400]  # the best was not suspect
     e_full = example_error(full.p2p)
@@ -228,7 +231,7 @@ def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, exam
     assert all(h.p2p.shape == (A.spectrum.n_vertices,) for h in cheap.hypotheses)
     report = cheap.report()["hypotheses"]
     assert [h["chosen"] for h in report].count(True) == 1 and {h["samples"] for h in report} == {0, 400}
-    again = sfop.match(A, B, p2p_init=cheap.p2p_init, contest_samples=400, contest=never_merge)
+    again = sfop.match(A, B, p2p_init=cheap.p2p_init, contest_samples=400, contest=never_merge, init=NO_PROBE)
     assert np.array_equal(again.p2p, cheap.p2p)
 
 
@@ -249,7 +252,7 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
         return real(*args, pairs=pairs, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
 
     monkeypatch.setattr(contest, "refine", spy)
-    res = sfop.match(A, B, contest_samples=400, directions="forward", contest=torn_and_apart)
+    res = sfop.match(A, B, contest_samples=400, directions="forward", contest=torn_and_apart, init=NO_PROBE)
     # each candidate's first stage, then the rest of its contest refinement from there;
     # coarse to fine goes on from the contest's refinement on the same samples
     warm = ["sampled stage 1", "sampled resumed"]
@@ -270,15 +273,15 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
     limits = ContestSettings()
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     Va, Vb = A.spectrum.vertices, B.spectrum.vertices
-    one = sfop.match(A, B, contest_samples=400, directions="forward")
+    one = sfop.match(A, B, contest_samples=400, directions="forward", init=NO_PROBE)
     never_merge = ContestSettings(same_share=-1.0)
-    both = sfop.match(A, B, contest_samples=400, directions="forward", contest=never_merge)
+    both = sfop.match(A, B, contest_samples=400, directions="forward", contest=never_merge, init=NO_PROBE)
     assert len(both.hypotheses) == 2 and not both.merged
     h0, h1 = both.hypotheses
     assert len(one.hypotheses) == 1
     assert one.merged == [Merged(h1.direction, h1.k0, h1.orientation, 0)]
     assert one.report()["merged"] == [
-        {"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation, "same_as": 0}
+        {"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation, "same_as": 0, "turned": False}
     ]
     # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
     ia = h0.warm.pairs[0]
