@@ -236,7 +236,8 @@ class Ranking:
                 out.append(
                     f"{what}: {h.quality.value:.3f} against the winner's {q.value:.3f} (descriptor "
                     f"residual {h.descriptor:.3f} against {best.descriptor:.3f}), apart from it on "
-                    f"{100 * self.apart_share(h, best):.0f}% of the source's area"
+                    f"{100 * self.apart_share(h, best):.0f}% of the source's area; other shapes of a "
+                    "collection would decide it (sfop batch --consistent)"
                 )
                 break
         return out
