@@ -165,11 +165,25 @@ def _pair_error(pair, p2p, target):
     return round(100 * geodesic_error(p2p, geo.V, geo.F, ia, ib, geo=geo).mean, 4)
 
 
+def _base(pair):
+    """The fields of every summary record of a pair."""
+    return {"pair": pair.name, "source": pair.source, "target": pair.target}
+
+
+def _add_error(rec, pair, p2p, target):
+    """With ground truth (``gt_dir``), the map's geodesic error in ``rec`` (or why none)."""
+    if _WORKER.get("gt_dir"):
+        try:
+            rec["geodesic_error"] = _pair_error(pair, p2p, target)
+        except InputError as exc:
+            rec["geodesic_error"], rec["geodesic_error_note"] = None, str(exc)
+
+
 def _run_pair(pair):
 
     t = time.perf_counter()
     out = os.path.join(_WORKER["out"], pair.name + ".txt")
-    base = {"pair": pair.name, "source": pair.source, "target": pair.target}
+    base = _base(pair)
     try:
         source, target = _prepared([pair.source, pair.target])
         res = match(source, target, options=_WORKER["options"])
@@ -183,12 +197,7 @@ def _run_pair(pair):
             )
         rec["unsure"] = list(res.unsure)
         rec["confidence"] = None if res.confidence is None else res.confidence.report()
-        if _WORKER.get("gt_dir"):
-            try:
-                rec["geodesic_error"] = _pair_error(pair, res.p2p, target)
-            except InputError as exc:
-                rec["geodesic_error"] = None
-                rec["geodesic_error_note"] = str(exc)
+        _add_error(rec, pair, res.p2p, target)
         return rec
     except InputError as exc:
         error = str(exc)
@@ -343,9 +352,7 @@ def _consistency(pairs):
         out = os.path.join(out_dir, pair.name + ".txt")
         write_map(out, r.p2p, one_based=one_based)
         rec = {
-            "pair": pair.name,
-            "source": pair.source,
-            "target": pair.target,
+            **_base(pair),
             "status": "replaced",
             "output": out,
             "shape": r.shape,
@@ -354,23 +361,11 @@ def _consistency(pairs):
             "score_after": round(r.after, 4),
             "reason": r.reason,
         }
-        if _WORKER.get("gt_dir"):
-            try:
-                rec["geodesic_error"] = _pair_error(pair, r.p2p, shapes[pair.target])
-            except InputError as exc:
-                rec["geodesic_error"], rec["geodesic_error_note"] = None, str(exc)
+        _add_error(rec, pair, r.p2p, shapes[pair.target])
         records.append(rec)
     for r in result.kept:
         pair = by_key[r.pair]
-        records.append(
-            {
-                "pair": pair.name,
-                "source": pair.source,
-                "target": pair.target,
-                "status": "kept",
-                "reason": r.reason,
-            }
-        )
+        records.append(dict(_base(pair), status="kept", reason=r.reason))
     for x in result.undecided:
         v = result.verdicts[x]
         records.append(

@@ -41,6 +41,7 @@ from .constants import (
     UNSURE_APART,
     UNSURE_MARGIN,
 )
+from .contest import apart_area
 from .pointmap import invert_map
 from .score import map_score
 
@@ -118,6 +119,7 @@ class _Maps:
             k: map_score(shapes[k[0]].spectrum, shapes[k[1]].spectrum, m).value for k, m in self.work.items()
         }
         self._inv = {}
+        self.agree = {}  # shape -> its maps' agreements (_agreements)
 
     def samples(self, x):
         return self.shapes[x].fps(self.settings.samples)
@@ -144,13 +146,31 @@ class _Maps:
         return sorted({b for a, b in self.work if a == x} | {a for a, b in self.work if b == x})
 
 
-def _apart_share(Vz, p, q, apart):
-    return float(np.mean(np.linalg.norm(Vz[p] - Vz[q], axis=1) > apart))
+def _agreements(x, maps):
+    """(y, z) -> whether x's maps to y and z agree through the map between y and z (both
+    orders of every pair of x's neighbours that such a map joins), memoised on ``maps``:
+    they do not change from one round to the next, only which of them are used."""
+    if x in maps.agree:
+        return maps.agree[x]
+    s = maps.settings
+    nb = maps.neighbours(x)
+    idx = maps.samples(x)
+    on = {y: maps.on(x, y, idx) for y in nb}
+    ones = np.ones(len(idx))
+    agree = {}
+    for i, y in enumerate(nb):
+        for z in nb[i + 1 :]:
+            if maps.has(y, z):
+                Vz = maps.shapes[z].spectrum.vertices
+                apart = apart_area(maps.on(y, z, on[y]), on[z], ones, Vz, s.apart)  # samples apart
+                agree[(y, z)] = agree[(z, y)] = apart <= s.share * len(idx)
+    maps.agree[x] = agree
+    return agree
 
 
 def _clusters(x, maps, distrust):
     """x's neighbours grouped by agreement, largest first, through the maps between them
-    not in ``distrust``; and the neighbours that no such map could test (left out).
+    not in ``distrust``; the neighbours that no such map could test are left out.
 
     One agreement is weak evidence (two maps wrong the same way carry a wrong map onto a
     right one), so a cluster is grown by majority: from the neighbour with the most
@@ -158,43 +178,31 @@ def _clusters(x, maps, distrust):
     was tested against, and leaves when it no longer does; then the next cluster from
     the rest.
     """
-    s = maps.settings
-    nb = maps.neighbours(x)
-    idx = maps.samples(x)
-    on = {y: maps.on(x, y, idx) for y in nb}
-    agree = {}
-    for i, y in enumerate(nb):
-        for z in nb[i + 1 :]:
-            if not maps.has(y, z) or frozenset((y, z)) in distrust:
-                continue
-            Vz = maps.shapes[z].spectrum.vertices
-            ok = _apart_share(Vz, maps.on(y, z, on[y]), on[z], s.apart) <= s.share
-            agree[(y, z)] = agree[(z, y)] = ok
-    tested = sorted({y for y, _ in agree})
-    untested = sorted(set(nb) - set(tested))
+    agree = {k: ok for k, ok in _agreements(x, maps).items() if frozenset(k) not in distrust}
 
-    def support(y, members):
-        votes = [agree[(y, z)] for z in members if z != y and (y, z) in agree]
-        return sum(votes), len(votes)
+    def votes(y, members):
+        return [agree[(y, z)] for z in members if z != y and (y, z) in agree]
 
-    clusters, rest = [], list(tested)
+    def joins(y, members):
+        v = votes(y, members)
+        return bool(v) and 2 * sum(v) > len(v)
+
+    clusters, rest = [], sorted({y for y, _ in agree})
     while rest:
-        seed = max(rest, key=lambda y: (support(y, rest)[0], -rest.index(y)))
+        seed = max(rest, key=lambda y: (sum(votes(y, rest)), -rest.index(y)))
         members = {seed}
         for _ in range(len(rest)):
-            grown = {seed} | {
-                y for y in rest if y != seed and (lambda a, n: n > 0 and 2 * a > n)(*support(y, members))
-            }
+            grown = {seed} | {y for y in rest if y != seed and joins(y, members)}
             if grown == members:
                 break
             members = grown
         clusters.append(sorted(members))
         rest = [y for y in rest if y not in members]
-    return sorted(clusters, key=lambda g: (-len(g), g)), untested
+    return sorted(clusters, key=lambda g: (-len(g), g))
 
 
 def _verdict(x, maps, distrust):
-    clusters, _ = _clusters(x, maps, distrust)
+    clusters = _clusters(x, maps, distrust)
     medians = [float(np.median([maps.value(x, y) for y in g])) for g in clusters]
     v = ShapeVerdict(shape=x, clusters=clusters, medians=medians)
     others = [val for (a, b), val in maps.score.items() if x not in (a, b)]

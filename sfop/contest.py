@@ -216,11 +216,9 @@ class Ranking:
         best = winner or self.winner
         q, s = best.quality, self.settings
         out = []
-        if rivals_only:
-            pass
-        elif best.flipped:
+        if not rivals_only and best.flipped:
             out.append("every hypothesis reverses orientation (a mirrored map?)")
-        elif self.suspect(best):
+        elif not rivals_only and self.suspect(best):
             out.append(
                 f"the best map looks torn or folded: Dirichlet ratio {q.dirichlet:.3f} "
                 f"(limit {s.suspect_dirichlet}), coverage defect {q.coverage:.3f} "

@@ -200,14 +200,9 @@ def _contest(sa, sb, settings, run):
     hypotheses = contest(sa, sb, settings, run)
     ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
     if run.level(Resolution.CONTEST) is Resolution.MATCH:
-        w = ranking.winner
         unsure = ranking.doubts()
-        return (
-            hypotheses,
-            ranking.winner_index,
-            unsure,
-            Confidence.of(w, ranking.gap(), run.settings, bool(unsure)),
-        )
+        confidence = Confidence.of(ranking.winner, ranking.gap(), run.settings, bool(unsure))
+        return hypotheses, ranking.winner_index, unsure, confidence
     final, chosen = settle(sa, sb, hypotheses, run, settings)
     # each score compared at one resolution: the hypotheses refined again at the
     # match's with the winner's final scores, the others on the contest's samples
