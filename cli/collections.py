@@ -91,6 +91,14 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
     help="Folder of STEM.vts ground truth (1-based, FAUST_r/TOSCA_r layout): the summary "
     "then holds each pair's mean geodesic error (x100, sqrt-area).",
 )
+@click.option(
+    "--landmarks-dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Folder of landmark files, STEM.txt per shape: one vertex a line (0-based unless "
+    "--one-based), row l of every file the same landmark, as in .vts files. A pair whose two "
+    "shapes have files is matched with them; a shape without a file matches without.",
+)
 @click.option("--force", is_flag=True, help="Recompute and overwrite pairs whose map exists.")
 @click.option(
     "--scheduler",
@@ -120,6 +128,7 @@ def batch_cmd(
     one_based,
     cache_dir,
     gt_dir,
+    landmarks_dir,
     force,
     scheduler,
     consistent,
@@ -142,6 +151,7 @@ def batch_cmd(
       sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
       sfop batch --all-pairs FAUST_r/off/tr_reg_08*.off --out maps/ --gt-dir FAUST_r/corres
       sfop batch --all-pairs scans/*.ply --out maps/ --jobs 2 --consistent
+      sfop batch --template tpl.off scans/*.off --out maps/ --landmarks-dir landmarks/
       sfop batch pairs.txt --out /shared/maps --cache /shared/spectra --scheduler tcp://head:8786
     """
     if all_pairs and template:
@@ -175,6 +185,7 @@ def batch_cmd(
         force=force,
         scheduler=scheduler,
         consistent=consistent,
+        landmarks_dir=landmarks_dir,
     )
     if show:
         click.echo("", err=True)

@@ -69,7 +69,9 @@ def check_output(path, force):
 force_option = click.option(
     "--force", is_flag=True, help="Overwrite output files that exist (default: refuse)."
 )
-one_based_option = click.option("--one-based", is_flag=True, help="Write 1-based vertex indices.")
+one_based_option = click.option(
+    "--one-based", is_flag=True, help="Write 1-based vertex indices (and read landmark files as 1-based)."
+)
 cache_option = click.option(
     "--cache",
     "cache_dir",

@@ -10,6 +10,7 @@ import click
 import sfop
 from sfop import io, viz
 from sfop.errors import InputError
+from sfop.landmarks import read_landmarks
 from sfop.shape import load_surface
 
 from .common import (
@@ -36,6 +37,15 @@ log = logging.getLogger("sfop")
     required=True,
     type=click.Path(dir_okay=False),
     help="Map file: line i holds the vertex of TARGET matched to vertex i of SOURCE.",
+)
+@click.option(
+    "--landmarks",
+    "landmarks_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Known correspondences: one 'i j' a line (a vertex of SOURCE, its partner on TARGET; "
+    "0-based unless --one-based; # comments). One or two settle a left/right or front/back "
+    "question; more help pairs that are far from isometric.",
 )
 @one_based_option
 @cache_option
@@ -72,6 +82,7 @@ def match_cmd(
     source,
     target,
     output,
+    landmarks_file,
     one_based,
     cache_dir,
     jobs,
@@ -95,12 +106,17 @@ def match_cmd(
       sfop match a.ply b.ply -o map.txt --preset meyer -k 128 --fmap C.txt -v
       sfop match a.off b.off -o map.txt --filters my_bank.json --one-based
       sfop match scan.ply template.off -o map.txt --json > report.json
+      sfop match gorilla.off man.off -o map.txt --landmarks pairs.txt
 
     A map sfop is unsure of (scores close between different maps, or every map
     poor) is said on stderr ("unsure: ...") and in the --json report, with the
-    map's confidence (also shown with -v).
+    map's confidence (also shown with -v). A few landmarks (--landmarks) decide
+    what the geometry cannot.
     """
     surfaces = [load_surface(source), load_surface(target)]
+    landmarks = None
+    if landmarks_file:
+        landmarks = read_landmarks(landmarks_file, *(s.n_input for s in surfaces), one_based=one_based)
     outputs = [output] + ([fmap_out] if fmap_out else [])
     if colored_dir:
         try:
@@ -111,7 +127,7 @@ def match_cmd(
         outputs += list(colored)
     for path in outputs:  # every output checked before any computation
         check_output(path, force)
-    res = sfop.match(*surfaces, cache_dir=cache_dir, jobs=jobs, options=options)
+    res = sfop.match(*surfaces, landmarks=landmarks, cache_dir=cache_dir, jobs=jobs, options=options)
     with res.timings.stage("write"):
         io.write_map(output, res.p2p, one_based=one_based)
         if fmap_out:

@@ -11,8 +11,9 @@ resumes where it stopped. Every finished pair appends one JSON line to
 reasons the map may be wrong, see :meth:`sfop.contest.Ranking.doubts`; empty when none),
 ``confidence`` (:class:`sfop.contest.Confidence`: value, level and the scores behind it),
 the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
-``geodesic_error`` (x100) when ground truth is given, and ``blas_threads`` (the BLAS
-threads the pair ran with: with ``--jobs N``, each worker gets 1/N of those the batch may use).
+``geodesic_error`` (x100) when ground truth is given, ``landmarks`` (how many the pair was
+matched with, from ``--landmarks-dir``), and ``blas_threads`` (the BLAS threads the pair
+ran with: with ``--jobs N``, each worker gets 1/N of those the batch may use).
 """
 
 import dataclasses
@@ -28,6 +29,7 @@ from .collection import check_collection
 from .errors import InputError
 from .evaluate import Geodesics, geodesic_error
 from .io import read_ground_truth, read_map, write_map
+from .landmarks import pair_landmarks, read_landmark_dir
 from .options import MatchOptions
 from .parallel import blas_threads
 from .pipeline import match, spectral_sizes
@@ -179,6 +181,16 @@ def _add_error(rec, pair, p2p, target):
             rec["geodesic_error"], rec["geodesic_error_note"] = None, str(exc)
 
 
+def _landmarks(pair, source, target):
+    """The pair's :class:`sfop.landmarks.Landmarks` from the landmark folder (None when
+    either shape has no file); a vertex out of range names its file and line."""
+    lists = _WORKER.get("landmarks") or {}
+    la, lb = lists.get(_stem(pair.source)), lists.get(_stem(pair.target))
+    if la is None or lb is None:
+        return None
+    return pair_landmarks(la, lb, source.n_input, target.n_input)
+
+
 def _run_pair(pair):
 
     t = time.perf_counter()
@@ -186,9 +198,11 @@ def _run_pair(pair):
     base = _base(pair)
     try:
         source, target = _prepared([pair.source, pair.target])
-        res = match(source, target, options=_WORKER["options"])
+        landmarks = _landmarks(pair, source, target)
+        res = match(source, target, options=_WORKER["options"], landmarks=landmarks)
         write_map(out, res.p2p, one_based=_WORKER["one_based"])
         rec = dict(base, status="ok", seconds=round(time.perf_counter() - t, 3), output=out)
+        rec["landmarks"] = 0 if landmarks is None else len(landmarks)
         rec["blas_threads"] = blas_threads()
         if res.winner is not None:
             rec.update(
@@ -246,6 +260,7 @@ def run_batch(
     force=False,
     scheduler=None,
     consistent=False,
+    landmarks_dir=None,
 ):
     """Match every pair whose output is missing (every pair with ``force``).
 
@@ -266,6 +281,10 @@ def run_batch(
     ``geodesic_error`` again with ``gt_dir``), and shapes the collection could not
     decide on one with status ``undecided``; a map that disagrees but whose re-derived
     map scores worse is kept, with status ``kept``.
+    ``landmarks_dir``: folder of ``STEM.txt`` landmark files, one vertex a line, row l of
+    every file the same landmark (:func:`sfop.landmarks.read_landmark_dir`, read and checked
+    before any pair: a bad file stops the batch); a pair whose two shapes have files is
+    matched with them (``landmarks=`` of :func:`sfop.match`), its re-derived maps too.
     Returns ``(records, skipped)``: the summary records of this run, and how
     many pairs were skipped because their map exists.
     """
@@ -273,6 +292,10 @@ def run_batch(
     options = options or MatchOptions()
     sizes = spectral_sizes(options.filters, options.init_settings)
     check_names(pairs)
+    landmarks = None
+    if landmarks_dir is not None:
+        stems = [_stem(x) for p in pairs for x in (p.source, p.target)]
+        landmarks = read_landmark_dir(landmarks_dir, stems, one_based=one_based)
     os.makedirs(out_dir, exist_ok=True)
     todo = [p for p in pairs if force or not os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
     skipped = len(pairs) - len(todo)
@@ -285,6 +308,7 @@ def run_batch(
         "cache_dir": cache_dir,
         "one_based": one_based,
         "gt_dir": gt_dir,
+        "landmarks": landmarks,
         "token": token,
     }
     records, failures, t0 = [], 0, time.perf_counter()
@@ -343,7 +367,8 @@ def _consistency(pairs):
         maps[key] = read_map(os.path.join(out_dir, p.name + ".txt"), na, nb, one_based=one_based)
 
     def refine(a, b, p2p):
-        return match(shapes[a], shapes[b], options=opts, p2p_init=p2p).p2p
+        lm = _landmarks(by_key.get((a, b)) or _pair(a, b), shapes[a], shapes[b])
+        return match(shapes[a], shapes[b], options=opts, p2p_init=p2p, landmarks=lm).p2p
 
     result = check_collection(shapes, maps, refine=refine)
     records = []

@@ -113,3 +113,10 @@ CONSISTENCY_SHARE = 0.5  # two maps of x carried onto each other disagree when a
 CONSISTENCY_QUANTILE = 0.9  # a shape's largest cluster of maps is doubted when its median score is
 #                            above this quantile of the collection's other maps: a statistic of the
 #                            collection itself, not a constant of one data set
+
+# --- landmarks (sfop.landmarks) ------------------------------------------------------
+# heat kernels at each landmark (unit area): exp(-t lambda) falls at lambda ~ 1/t, and by Weyl's
+# law lambda_k ~ 4 pi k, so these reach about 80, 27, 8 and 3 eigenfunctions: the sizes of the
+# initial maps (20-50) are spanned from the finest to the coarsest
+LANDMARK_TIMES = (1e-3, 3e-3, 1e-2, 3e-2)
+LANDMARK_WEIGHT = 1.0  # the landmark descriptors together weigh as much as the WKS ones

@@ -29,6 +29,7 @@ from .constants import (
     UNSURE_SHARE,
 )
 from .init import fmap_operators, orientation_ratio, point_map, rank_initial_maps
+from .landmarks import landmark_misses
 from .pointmap import fmap_from_pointmap, nearest_neighbors
 from .refine import Checkpoint, refine
 from .score import MapScore, descriptor_residual, map_score
@@ -94,6 +95,8 @@ class Hypothesis:
     descriptor : :func:`sfop.score.descriptor_residual` of the final map.
     turned : it started from the best map of the others turned front to back
         (:func:`sfop.symmetry.turn_map`).
+    misses : the landmarks its map sends away from their partners (more than the
+        contest's ``apart``; :func:`sfop.landmarks.landmark_misses`), 0 without landmarks.
     """
 
     direction: str
@@ -113,6 +116,7 @@ class Hypothesis:
     warm: object = None
     descriptor: float = 0.0
     turned: bool = False
+    misses: int = 0
 
 
 @dataclasses.dataclass
@@ -130,7 +134,8 @@ class Merged:
 class Ranking:
     """Every decision over one list of hypotheses of a pair, by one rule.
 
-    The order (:meth:`key`): orientation kept first, then the lowest score value.
+    The order (:meth:`key`): fewest landmarks missed first (with landmarks), then
+    orientation kept, then the lowest score value.
     The winner is the first in that order, except that among the hypotheses of its
     orientation alike in score (within ``settings.margin``), where the scores cannot
     tell them apart, the one with the shortest image edges (``stretch``) wins: the
@@ -145,8 +150,8 @@ class Ranking:
 
     @staticmethod
     def key(h):
-        """Sort key: orientation kept first, then the lowest score value."""
-        return (h.flipped, h.quality.value)
+        """Sort key: fewest landmarks missed, orientation kept, then the lowest score value."""
+        return (h.misses, h.flipped, h.quality.value)
 
     def suspect(self, h):
         """:meth:`ContestSettings.suspect`."""
@@ -157,8 +162,8 @@ class Ranking:
         return abs(h.quality.value - g.quality.value) <= self.settings.margin
 
     def alike(self, h, g):
-        """The same orientation and scores within the margin."""
-        return h.flipped == g.flipped and self.within(h, g)
+        """The same landmarks missed, the same orientation and scores within the margin."""
+        return h.misses == g.misses and h.flipped == g.flipped and self.within(h, g)
 
     def apart_share(self, h, g):
         """Share of a's area that h and g send more than ``settings.apart`` apart on b."""
@@ -184,10 +189,11 @@ class Ranking:
     def distinct(self, h, of):
         """h is a different orientation-preserving map than ``of`` whose descriptors
         it does not clearly move more: its descriptor residual is at most
-        ``1 + settings.descriptor_margin`` times of's."""
+        ``1 + settings.descriptor_margin`` times of's; with landmarks, it misses no more of them."""
         return (
             h is not of
             and not h.flipped
+            and h.misses <= of.misses
             and h.descriptor <= (1 + self.settings.descriptor_margin) * of.descriptor
             and self.different(h, of)
         )
@@ -234,8 +240,7 @@ class Ranking:
                 out.append(
                     f"{what}: {h.quality.value:.3f} against the winner's {q.value:.3f} (descriptor "
                     f"residual {h.descriptor:.3f} against {best.descriptor:.3f}), apart from it on "
-                    f"{100 * self.apart_share(h, best):.0f}% of the source's area; other shapes of a "
-                    "collection would decide it (sfop batch --consistent)"
+                    f"{100 * self.apart_share(h, best):.0f}% of the source's area"
                 )
                 break
         return out
@@ -315,6 +320,8 @@ class Run:
     """What every refinement of one :func:`sfop.match` call shares.
 
     pairs : the match's :class:`sfop.sampling.SamplePairs`, None to refine at every vertex.
+    landmarks : the pair's :class:`sfop.landmarks.Landmarks` on the working meshes (None:
+        none); the samples include them.
     contest_pairs : the contest's fewer sample pairs, None when the contest runs at the
         match's resolution.
     coarse_to_fine : refinements at the match's resolution run their steps below the
@@ -333,6 +340,7 @@ class Run:
     coarse_to_fine: bool = True
     masks: dict = dataclasses.field(default_factory=dict)
     merged: list = dataclasses.field(default_factory=list)
+    landmarks: object = None
 
     def level(self, res):
         """``res``, or MATCH where the contest has no samples of its own."""
@@ -351,7 +359,9 @@ class Run:
 def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=None, resume=None):
     """Refine ``p2p`` with the run's schedule at resolution ``res``, then, with ``flips``,
     correct partial flips (:func:`sfop.symmetry.unflip`): (dense p2p, C).
-    ``checkpoint``, ``resume``: as in :func:`sfop.refine.refine`."""
+    ``checkpoint``, ``resume``: as in :func:`sfop.refine.refine`. The run's landmarks
+    are kept by every step (``anchors``); a flip correction that would send more of
+    them away from their partners is not taken."""
     res = run.level(res)
     pairs = run.pairs_at(res)
     coarse = run.coarse if res is Resolution.MATCH else None
@@ -367,11 +377,13 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
             checkpoint=checkpoint,
             resume=resume,
             masks=run.masks,
+            anchors=run.landmarks,
         )
     if run.unflip and flips:
         # at every vertex, the flip candidates are refined and measured on the contest's
         # samples; only the kept one at every vertex
         trials = run.contest_pairs if pairs is None else None
+        before = p2p, C
         with run.timings.stage("unflip"):
             p2p, C = unflip(
                 sa,
@@ -385,6 +397,13 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
                 trial_pairs=trials,
                 masks=run.masks,
             )
+        if run.landmarks is not None:
+            miss = [
+                landmark_misses(sa.spectrum, sb.spectrum, c, run.landmarks, run.settings.apart, run.nn_method)
+                for _, c in (before, (p2p, C))
+            ]
+            p2p, C = before if miss[1] > miss[0] else (np.array(p2p, dtype=np.int64), C)
+            p2p[run.landmarks.a] = run.landmarks.b
     return p2p, C
 
 
@@ -434,6 +453,7 @@ def contest(sa, sb, init, run):
                     checkpoint=warm,
                     masks=run.masks,
                     stop_after=1,
+                    anchors=run.landmarks,
                 )
             twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
             if twin is not None:
@@ -470,8 +490,15 @@ def contest(sa, sb, init, run):
             if init.directions == "forward" or (init.directions == "auto" and not run.settings.suspect(best)):
                 break
         with run.timings.stage("init"):
+            lm = run.landmarks
             ranked = rank_initial_maps(
-                X, Y, init.candidates, init.descriptor_step, init.weights, nn_method=run.nn_method
+                X,
+                Y,
+                init.candidates,
+                init.descriptor_step,
+                init.weights,
+                nn_method=run.nn_method,
+                landmarks=None if lm is None else lm.swapped() if reverse else lm,
             )
         for r in ranked[: init.refined]:
             # a b -> a hypothesis starts a -> b from its transposed functional map
@@ -546,6 +573,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
         flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5,
         mirrored=mirrored,
         quality=map_score(sa.spectrum, sb.spectrum, p2p),
+        misses=landmark_misses(sa.spectrum, sb.spectrum, C, run.landmarks, run.settings.apart, run.nn_method),
         stretch=map_stretch(sa.spectrum, sb.spectrum, p2p),
         descriptor=descriptor_residual(sa, sb, p2p),
         p2p=p2p,

@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE, SAMPLE_THRESHOLD
+from .constants import DEFAULT_WEIGHTS, PROBE_SAMPLES, PROBE_SCHEDULE, SAMPLE_THRESHOLD, UNSURE_APART
 from .errors import InputError
 from .filters import DIRECTIONS, get_schedule, parse_init
 from .fmap import (
@@ -26,6 +26,7 @@ from .fmap import (
     orientation_operators,
     solve_fmap,
 )
+from .landmarks import landmark_descriptors, landmark_misses, landmark_scale
 from .parallel import share_small
 from .pointmap import pointmap_from_fmap
 from .refine import refine
@@ -138,6 +139,31 @@ def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity
     )
 
 
+def energy_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True, landmarks=None):
+    """The :class:`Operators` of the initial map's energy: :func:`fmap_operators`, and with
+    ``landmarks`` ((L,) vertices of this shape) those of the heat kernels centred there
+    (:func:`sfop.landmarks.landmark_descriptors`) appended, scaled to weigh
+    :data:`sfop.constants.LANDMARK_WEIGHT` times the WKS descriptors together."""
+    base = fmap_operators(shape, k0, descriptor_step, orientation, commutativity)
+    if landmarks is None:
+        return base
+    sp_ = shape.spectrum
+    k0 = base.P.shape[0]
+    E = sp_.evecs[:, :k0]
+    D = landmark_descriptors(sp_, landmarks)
+    D = D * landmark_scale(base.P.shape[1], D.shape[1])
+    P = (E * sp_.mass[:, None]).T @ D
+
+    def cat(O, make):
+        return None if O is None else np.concatenate([O, make()])
+
+    return Operators(
+        np.concatenate([base.P, P], axis=1),
+        cat(base.X, lambda: multiplication_operators(E, sp_.mass, D)),
+        cat(base.Q, lambda: orientation_operators(sp_.vertices, sp_.faces, E, D)),
+    )
+
+
 def _uses_commutativity(weights):
     return bool(weights.get("commutativity", DEFAULT_WEIGHTS["commutativity"]))
 
@@ -151,6 +177,7 @@ def initial_fmap(
     orientation=1.0,
     operators=None,
     terms_cache=None,
+    landmarks=None,
 ):
     """Descriptor-preserving functional map (k0, k0) between two prepared shapes.
 
@@ -159,6 +186,8 @@ def initial_fmap(
     - reversing, 0 drops the term). ``operators``: precomputed
     ``(fmap_operators(a), fmap_operators(b))`` of size >= k0; ``terms_cache``:
     a dict memoising the energy's terms per (k0, sign, orientation used).
+    ``landmarks``: :class:`sfop.landmarks.Landmarks` of the two shapes (working meshes),
+    whose heat kernels join the descriptors (:func:`energy_operators`).
     """
     spec_a, spec_b = shape_a.spectrum, shape_b.spectrum
     k0 = min(k0, spec_a.k, spec_b.k)
@@ -166,9 +195,10 @@ def initial_fmap(
     w["orientation"] = abs(orientation)
     if operators is None:
         use_comm = _uses_commutativity(w)
+        la, lb = (None, None) if landmarks is None else (landmarks.a, landmarks.b)
         operators = (
-            fmap_operators(shape_a, k0, descriptor_step, bool(orientation), use_comm),
-            fmap_operators(shape_b, k0, descriptor_step, bool(orientation), use_comm),
+            energy_operators(shape_a, k0, descriptor_step, bool(orientation), use_comm, la),
+            energy_operators(shape_b, k0, descriptor_step, bool(orientation), use_comm, lb),
         )
     oa, ob = operators
 
@@ -228,6 +258,8 @@ class Candidate:
     flipped : its refined map has the wrong orientation (see :func:`rank_initial_maps`).
     defect : :func:`orthogonality_defect` of the refined map (lower is more isometric).
     C0 : (k0, k0) the initial functional map. C : (100, 100) the briefly refined one.
+    misses : landmarks its refined map sends away from their partners
+        (:func:`sfop.landmarks.landmark_misses`; 0 without landmarks).
     """
 
     k0: int
@@ -236,6 +268,7 @@ class Candidate:
     defect: float
     C0: np.ndarray
     C: np.ndarray
+    misses: int = 0
 
 
 def rank_initial_maps(
@@ -247,6 +280,7 @@ def rank_initial_maps(
     n_samples=None,
     nn_method="auto",
     reversing=False,
+    landmarks=None,
 ):
     """Solve and briefly refine several initial functional maps; rank them without ground truth.
 
@@ -256,7 +290,10 @@ def rank_initial_maps(
     maps that preserve orientation (:func:`orientation_ratio` below 1/2) rank
     first, then the lowest orthogonality defect. With ``reversing``,
     orientation-reversing maps rank first instead (for self-symmetries: the
-    candidates' orientation weights should then be negative).
+    candidates' orientation weights should then be negative). With ``landmarks``
+    (:class:`sfop.landmarks.Landmarks` of the two shapes' working meshes), their heat
+    kernels join the descriptors, and the maps that send fewest landmarks away from
+    their partners rank first.
 
     Returns a list of :class:`Candidate`, best first (ties keep the given order).
     """
@@ -265,9 +302,10 @@ def rank_initial_maps(
     k0_max = min(max(c.k for c in candidates), spec_a.k, spec_b.k)
     w = dict(weights or {})
     use_comm = _uses_commutativity(w)
+    la, lb = (None, None) if landmarks is None else (landmarks.a, landmarks.b)
     ops = (
-        fmap_operators(shape_a, k0_max, descriptor_step, True, use_comm),
-        fmap_operators(shape_b, k0_max, descriptor_step, True, use_comm),
+        energy_operators(shape_a, k0_max, descriptor_step, True, use_comm, la),
+        energy_operators(shape_b, k0_max, descriptor_step, True, use_comm, lb),
     )
     n_samples = n_samples or PROBE_SAMPLES
     samples = (shape_a.fps(n_samples), shape_b.fps(n_samples))
@@ -308,12 +346,13 @@ def rank_initial_maps(
         # a mirror-flipped map is as isometric as the right one: rank the candidates
         # that preserve orientation first, then by how isometric they are
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
-        return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C)
+        misses = landmark_misses(spec_a, spec_b, C, landmarks, UNSURE_APART, nn_method)
+        return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C, misses)
 
     # one BLAS thread each, shared between processes (the same results) for meshes refined
     # densely; a larger process may cost more to fork than the ~0.2 s this saves (FAUST_r 080
     # -> 081 at 320K vertices: 157.8 s forked against 148.3 s in this process, one run each)
     small = max(spec_a.n_vertices, spec_b.n_vertices) <= SAMPLE_THRESHOLD
     ranked = share_small(solve_and_probe, candidates, processes=None if small else 1)
-    ranked.sort(key=lambda r: (r.flipped, r.defect))  # stable: ties keep the given order
+    ranked.sort(key=lambda r: (r.misses, r.flipped, r.defect))  # stable: ties keep the given order
     return ranked

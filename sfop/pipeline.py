@@ -18,6 +18,7 @@ from .constants import DEFAULT_K
 from .contest import Confidence, Ranking, Resolution, Run, contest, refine_map, settle
 from .errors import InputError
 from .init import initial_fmap, point_map
+from .landmarks import check_landmarks
 from .options import MatchOptions, contest_count, options_doc, sample_count
 from .parallel import jobs_count
 from .result import MatchResult, Timings
@@ -34,7 +35,9 @@ def spectral_sizes(schedule, settings):
     return max(schedule.k_max, k0, DEFAULT_K), k0
 
 
-def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, options=None, **kwargs):
+def match(
+    a, b, filters="default", *, p2p_init=None, landmarks=None, cache_dir=None, jobs=1, options=None, **kwargs
+):
     """Match mesh a to mesh b.
 
         Parameters
@@ -43,6 +46,12 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
             :class:`sfop.Shape` from :func:`sfop.prepare`.
         p2p_init : optional (n_a,) initial point map a -> b (from landmarks, another
             method, or a previous ``MatchResult.p2p_init``); skips the initial-map step.
+        landmarks : optional known correspondences ``(idx_a, idx_b)`` (two equal-length
+            sequences of input vertex indices, or an (L, 2) array, or
+            :class:`sfop.landmarks.Landmarks`): heat kernels at them join the descriptors,
+            a hypothesis that sends more of them away from their partners loses, every
+            refinement step keeps them, and the map returned sends ``idx_a[l]`` to
+            ``idx_b[l]``. One or two settle a left/right or front/back question.
         cache_dir : optional folder of cached spectra (``sfop prepare``).
         jobs : prepare the two shapes (spectra, descriptors) in up to this many
             processes at once: an int >= 1 or "auto" (see :func:`sfop.shape.prepare_all`).
@@ -72,6 +81,7 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
     # read and check both meshes first: a bad second mesh fails before any spectrum
     meshes = [m if isinstance(m, (Shape, Surface)) else load_surface(m) for m in (a, b)]
     p2p_init = _checked_start(p2p_init, *(m.n_input for m in meshes))
+    landmarks = check_landmarks(landmarks, *(m.n_input for m in meshes))
     timings.read = time.perf_counter() - t0
     need, k0 = spectral_sizes(schedule, settings)
     todo = [i for i, m in enumerate(meshes) if not isinstance(m, Shape)]
@@ -93,7 +103,8 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
     if schedule.k_max > k:
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, k, k)
     # a start of the user's is refined coarse to fine too, through the contest's samples
-    run = _run(sa, sb, opts, timings, bool(settings.candidates))
+    work = None if landmarks is None else landmarks.on_working(sa, sb)
+    run = _run(sa, sb, opts, timings, bool(settings.candidates), work)
     hypotheses, unsure, chosen, confidence = [], [], None, None
     if p2p_init is not None:
         with timings.stage("init"):
@@ -106,6 +117,8 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
         hypotheses, chosen, unsure, confidence = _contest(sa, sb, settings, run)
         best = hypotheses[chosen]
         p2p, C, C0, start = best.p2p, best.C, best.C0, best.start
+        if unsure:
+            unsure[-1] += _deciders(landmarks)
         for line in unsure:
             log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line)
     else:
@@ -117,11 +130,14 @@ def match(a, b, filters="default", *, p2p_init=None, cache_dir=None, jobs=1, opt
                 descriptor_step=settings.descriptor_step,
                 weights=settings.weights,
                 orientation=settings.orientation,
+                landmarks=work,
             )
             start = point_map(C0, sa, sb, run.pairs, opts.nn_method)
         p2p, C = refine_map(sa, sb, start, run)
     p2p = sa.repair.pull_map(p2p, sb.repair)
     start = sa.repair.pull_map(start, sb.repair) if run.pairs is None else None
+    if landmarks is not None:
+        p2p[landmarks.a] = landmarks.b
     timings.total = time.perf_counter() - t0
     return MatchResult(
         p2p=p2p,
@@ -170,17 +186,44 @@ def _checked_start(p2p_init, n_a, n_b):
     return p.astype(np.int64)
 
 
-def _run(sa, sb, opts, timings, contested):
-    """The :class:`sfop.contest.Run` of a match: its samples, and the contest's own."""
+def _deciders(landmarks):
+    """What would decide a pair sfop is unsure of: the end of its last doubt."""
+    if landmarks is None:
+        return (
+            "; a few landmarks would decide it (sfop match --landmarks FILE, one 'i j' pair of "
+            "source and target vertices a line; sfop.match(..., landmarks=(ia, ib))), or other "
+            "shapes of a collection (sfop batch --consistent)"
+        )
+    return (
+        f"; the {len(landmarks)} landmark(s) given did not: more landmarks, or other shapes of a "
+        "collection (sfop batch --consistent), would"
+    )
+
+
+def _with_landmarks(idx, vertices):
+    """Samples ``idx`` and then the landmark ``vertices`` not among them."""
+    return np.concatenate([idx, vertices[~np.isin(vertices, idx)]])
+
+
+def _run(sa, sb, opts, timings, contested, landmarks=None):
+    """The :class:`sfop.contest.Run` of a match: its samples, and the contest's own (each
+    with the landmarks among them)."""
+
+    def pairs(n):
+        ia, ib = sa.fps(n), sb.fps(n)
+        if landmarks is not None:
+            ia, ib = _with_landmarks(ia, landmarks.a), _with_landmarks(ib, landmarks.b)
+        return SamplePairs(ia, ib)
+
     with timings.stage("sampling"):
         n_samples = sample_count(opts.samples, sa.spectrum.n_vertices, sb.spectrum.n_vertices)
         samples = None
         if n_samples:
-            samples = SamplePairs(sa.fps(n_samples), sb.fps(n_samples))
+            samples = pairs(n_samples)
             log.info("refining on %d samples per shape", len(samples[0]))
         sizes = tuple(map(len, samples)) if samples else (sa.spectrum.n_vertices, sb.spectrum.n_vertices)
         n_contest = contest_count(opts.contest_samples, sizes) if contested else 0
-        contest_samples = SamplePairs(sa.fps(n_contest), sb.fps(n_contest)) if n_contest else None
+        contest_samples = pairs(n_contest) if n_contest else None
         if n_contest:
             log.info("contest on %d samples per shape", n_contest)
     return Run(
@@ -191,6 +234,7 @@ def _run(sa, sb, opts, timings, contested):
         settings=opts.contest,
         pairs=samples,
         contest_pairs=contest_samples,
+        landmarks=landmarks,
     )
 
 

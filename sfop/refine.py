@@ -65,6 +65,14 @@ class _Level:
     qb: np.ndarray  # and of b's (for the reverse maps)
     Es: np.ndarray = None
     Gs: np.ndarray = None
+    pin_rows: np.ndarray = None  # the rows of the landmarks of a among the level's, and
+    pin_to: np.ndarray = None  # their partners (vertices of b) that every step keeps
+
+    def pinned(self, new):
+        """A step's map ``new`` (the level's rows) with the landmarks' rows kept."""
+        if self.pin_rows is not None and len(self.pin_rows):
+            new[self.pin_rows] = self.pin_to
+        return new
 
     @property
     def nn_a(self):
@@ -103,15 +111,25 @@ class Checkpoint:
     step: int = 0
 
 
-def _level(spec_a, spec_b, pairs, size_max):
+def _level(spec_a, spec_b, pairs, size_max, anchors=None):
     Ea, Eb = spec_a.evecs, spec_b.evecs
     if pairs is None:
-        return _Level(None, None, _queries(Ea), _queries(Eb))
+        lv = _Level(None, None, _queries(Ea), _queries(Eb))
+        if anchors is not None:
+            lv.pin_rows, lv.pin_to = anchors.a, anchors.b
+        return lv
     ia, ib = (np.asarray(s, dtype=np.int64) for s in pairs)
     # least squares on the sampled rows at every size from one Gram matrix (the samples
     # are well spread, so it is well conditioned): leading blocks serve every smaller size
     Es = Ea[ia, :size_max]
-    return _Level(ia, ib, _queries(Ea[ia]), _queries(Eb[ib]), Es, Es.T @ Es)
+    lv = _Level(ia, ib, _queries(Ea[ia]), _queries(Eb[ib]), Es, Es.T @ Es)
+    if anchors is not None:
+        # the landmarks among the samples (a match's samples include them)
+        row = np.full(spec_a.n_vertices, -1, dtype=np.int64)
+        row[ia] = np.arange(len(ia))
+        on = row[anchors.a] >= 0
+        lv.pin_rows, lv.pin_to = row[anchors.a][on], anchors.b[on]
+    return lv
 
 
 def _onto(cur, level, spec_a, spec_b):
@@ -143,6 +161,7 @@ def refine(
     resume=None,
     masks=None,
     stop_after=None,
+    anchors=None,
 ):
     """Run a refinement schedule from an initial point map.
 
@@ -179,6 +198,9 @@ def refine(
     masks : optional dict that keeps the SFOP masks of the steps for the next
         refinement with the same schedule between the same two spectra (a match
         runs a dozen; each mask evaluates the filter banks, ~0.5 ms); filled in here.
+    anchors : optional :class:`sfop.landmarks.Landmarks` (working vertices): every
+        point-map step keeps each landmark of a (among the samples, with ``pairs``)
+        on its partner, and so does the map returned.
 
     Returns
     -------
@@ -187,11 +209,11 @@ def refine(
     k_avail = min(spec_a.k, spec_b.k)
     Ea, Eb = spec_a.evecs, spec_b.evecs
     size_max = min(max((sz for _, sz in schedule.steps()), default=1), k_avail)
-    fine = _level(spec_a, spec_b, pairs, size_max)
+    fine = _level(spec_a, spec_b, pairs, size_max, anchors)
     lv, until = fine, 0
     if coarse is not None:
         until = size_max - 1
-        lv = _level(spec_a, spec_b, coarse, until)
+        lv = _level(spec_a, spec_b, coarse, until, anchors)
     if resume is not None:
         on = coarse if coarse is not None else pairs
         if on is None or any(not np.array_equal(r, c) for r, c in zip(resume.pairs, on, strict=True)):
@@ -262,6 +284,7 @@ def refine(
             C_pi = np.linalg.solve(lv.Gs[:size, :size], lv.Es[:, :size].T @ Eb[cur, :size])
             C = C_pi * masks[mkey]
             new = lv.ib[lv.forward(C, nn_method)]
+        new = lv.pinned(new)
         if np.array_equal(new, cur):
             fixed = key
         cur = new
@@ -276,4 +299,10 @@ def refine(
             cur = guided_pointmap(C, spec_a, spec_b, (lv.ia, lv.ib), cur)
         else:
             cur = pointmap_from_fmap(C, Ea, Eb, method=nn_method)
+    if anchors is not None:
+        cur = np.array(cur, dtype=np.int64)
+        if len(cur) == spec_a.n_vertices and (lv.ia is None or dense):
+            cur[anchors.a] = anchors.b
+        else:
+            cur = lv.pinned(cur)
     return cur, C

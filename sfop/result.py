@@ -94,6 +94,7 @@ class MatchResult:
                     "coverage": round(h.quality.coverage, 4),
                     "descriptor": round(h.descriptor, 4),
                     "turned": bool(h.turned),
+                    "landmarks_missed": h.misses,
                     "samples": h.n_samples,
                     "chosen": i == self.chosen,
                 }

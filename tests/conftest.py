@@ -82,3 +82,14 @@ def make_hypothesis():
         )
 
     return make
+
+
+@pytest.fixture
+def no_eigensolve(monkeypatch):
+    """Make any spectrum computation fail the test."""
+    import sfop.shape
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("an eigensolve ran before the input was checked")
+
+    monkeypatch.setattr(sfop.shape, "spectrum", forbidden)

@@ -37,17 +37,6 @@ def test_each_preset_end_to_end(runner, tmp_path, example_paths, example_error, 
     assert 100 * example_error(p2p) < PRESET_ERROR[preset]
 
 
-@pytest.fixture
-def no_eigensolve(monkeypatch):
-    """Make any spectrum computation fail the test."""
-    import sfop.shape
-
-    def forbidden(*args, **kwargs):
-        raise AssertionError("an eigensolve ran before the input was checked")
-
-    monkeypatch.setattr(sfop.shape, "spectrum", forbidden)
-
-
 def test_missing_target_fails_before_any_spectrum(runner, tmp_path, example_paths, no_eigensolve):
     out = tmp_path / "m.txt"
     missing = tmp_path / "missing.off"
