@@ -8,7 +8,8 @@ TOSCA_r: the pairs of each set's ``bcicp_test_pairs.txt`` (``--every N``: every 
 Each pair is one ``sfop.match`` of two shapes prepared once (spectra and descriptors
 outside the timing: seconds are the matching), pairs one after another as a user's
 script runs them. Errors: :class:`harness.Errors` (the library's geodesic_error,
-x100, sqrt-area). With ``--same-init`` every preset after the first refines the
+x100, sqrt-area); each sfop record also says whether the map was unsure and the seconds
+of its flip correction (``unflip_seconds``). With ``--same-init`` every preset after the first refines the
 first one's start (``p2p_init``): the refinements compared alone.
 
 The baseline ``pyfm1`` / ``pyfm10`` (needs ``pip install -e ".[bench]"``) is pyFM's
@@ -85,6 +86,7 @@ def main():
                     meshes[n] = (*meshes[n], gt)
             start = None
             for preset in args.presets:
+                extra = {}
                 t = time.perf_counter()
                 if preset.startswith("pyfm"):
                     p2p = pyfm_map(*meshes[a][:2], *meshes[b][:2], int(preset[4:]))
@@ -95,6 +97,7 @@ def main():
                     t = time.perf_counter()
                     res = sfop.match(shapes[a], shapes[b], preset, p2p_init=start)
                     p2p = res.p2p
+                    extra = {"unsure": bool(res.unsure), "unflip_seconds": round(res.timings.unflip, 2)}
                     if args.same_init and start is None:
                         start = res.p2p_init
                 sec = time.perf_counter() - t
@@ -103,7 +106,7 @@ def main():
                 per[preset][0].append(err)
                 per[preset][1].append(sec)
                 rec = {"set": ds, "preset": preset, "source": a, "target": b}
-                records.append(dict(rec, error=round(err, 3), seconds=round(sec, 2)))
+                records.append(dict(rec, error=round(err, 3), seconds=round(sec, 2), **extra))
                 print(f"{ds} {preset} {a} -> {b}: {err:.2f} ({sec:.1f} s)", file=sys.stderr, flush=True)
         for preset, (e, s) in per.items():
             groups[f"{SETS[ds]}, {preset}" + (f", every {args.every}th pair" if args.every > 1 else "")] = (
