@@ -21,9 +21,17 @@ def run(runner, *args):
 
 
 # each preset's mean geodesic error (x100) on the example pair is at most this: measured
-# 2026-12-15 (default 2.68, fast 2.67, heat 2.75, jacobi 2.74, meyer 2.75, zoomout 2.65),
-# plus 15%; a map that is merely the right length scores about 50
-PRESET_ERROR = {"default": 3.1, "fast": 3.1, "heat": 3.2, "jacobi": 3.2, "meyer": 3.2, "zoomout": 3.1}
+# 2026-12-15 (default 2.68, fast 2.67, heat 2.75, jacobi 2.74, meyer 2.75, zoomout 2.65;
+# nonisometric 2.71 on 2026-12-17), plus 15%; a map that is merely the right length scores about 50
+PRESET_ERROR = {
+    "default": 3.1,
+    "fast": 3.1,
+    "heat": 3.2,
+    "jacobi": 3.2,
+    "meyer": 3.2,
+    "nonisometric": 3.1,
+    "zoomout": 3.1,
+}
 
 
 @pytest.mark.parametrize("preset", sfop.preset_names())

@@ -185,9 +185,8 @@ def test_a_bad_landmark_file_fails_before_any_spectrum(tmp_path, example_paths, 
     out = tmp_path / "map.txt"
     r = CliRunner().invoke(main, ["match", *example_paths, "-o", str(out), "--landmarks", str(lm)])
     assert r.exit_code != 0
-    assert r.stderr.strip().splitlines() == [
-        f"sfop: error: {lm}, line 2: target vertex 999999 out of range for a target of 3000 vertices (0..2999)"
-    ]
+    want = "line 2: target vertex 999999 out of range for a target of 3000 vertices (0..2999)"
+    assert r.stderr.strip().splitlines() == [f"sfop: error: {lm}, {want}"]
     assert not out.exists()
 
 
