@@ -128,3 +128,5 @@ CONSISTENCY_QUANTILE = 0.9  # a shape's largest cluster of maps is doubted when 
 # initial maps (20-50) are spanned from the finest to the coarsest
 LANDMARK_TIMES = (1e-3, 3e-3, 1e-2, 3e-2)
 LANDMARK_WEIGHT = 1.0  # the landmark descriptors together weigh as much as the WKS ones
+LANDMARK_SEARCH = 1.0  # and in the refinement's point-map search, their heat kernels as much as
+#                        the spectral embedding (both A-norms: k for the first k eigenfunctions)

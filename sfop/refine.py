@@ -14,7 +14,9 @@ import logging
 
 import numpy as np
 
+from .constants import LANDMARK_SEARCH
 from .errors import FilterBankError
+from .landmarks import landmark_descriptors
 from .pointmap import _queries, fmap_from_pointmap, guided_pointmap, nearest_neighbors, pointmap_from_fmap
 
 log = logging.getLogger("sfop")
@@ -67,6 +69,8 @@ class _Level:
     Gs: np.ndarray = None
     pin_rows: np.ndarray = None  # the rows of the landmarks of a among the level's, and
     pin_to: np.ndarray = None  # their partners (vertices of b) that every step keeps
+    fa: np.ndarray = None  # the level's rows of a's landmark features (heat kernels), and
+    fb: np.ndarray = None  # of b's: appended to the embeddings of the point-map search
 
     def pinned(self, new):
         """A step's map ``new`` (the level's rows) with the landmarks' rows kept."""
@@ -84,8 +88,16 @@ class _Level:
         return self.qb[:, 1:]
 
     def forward(self, C, nn_method):
-        """The map of the level's rows of a among its rows of b from C (row indices)."""
-        return pointmap_from_fmap(C, self.nn_a, self.nn_b, method=nn_method, queries=self.qa)
+        """The map of the level's rows of a among its rows of b from C (row indices);
+        with landmark features, the search is in the embedding with them appended, scaled
+        to weigh :data:`sfop.constants.LANDMARK_SEARCH` times the spectral part."""
+        if self.fa is None:
+            return pointmap_from_fmap(C, self.nn_a, self.nn_b, method=nn_method, queries=self.qa)
+        ka, kb = C.shape
+        w = np.float32(np.sqrt(LANDMARK_SEARCH * ka / self.fa.shape[1]))
+        X = np.hstack([self.nn_a[:, :ka], w * self.fa])
+        Y = np.hstack([self.nn_b[:, :kb] @ C.T.astype(np.float32), w * self.fb])
+        return nearest_neighbors(X, Y, nn_method)
 
     def backward(self, Ct, nn_method):
         """The map of its rows of b among its rows of a from Ct (k_b, k_a)."""
@@ -117,6 +129,7 @@ def _level(spec_a, spec_b, pairs, size_max, anchors=None):
         lv = _Level(None, None, _queries(Ea), _queries(Eb))
         if anchors is not None:
             lv.pin_rows, lv.pin_to = anchors.a, anchors.b
+            lv.fa, lv.fb = _features(spec_a, anchors.a), _features(spec_b, anchors.b)
         return lv
     ia, ib = (np.asarray(s, dtype=np.int64) for s in pairs)
     # least squares on the sampled rows at every size from one Gram matrix (the samples
@@ -129,7 +142,14 @@ def _level(spec_a, spec_b, pairs, size_max, anchors=None):
         row[ia] = np.arange(len(ia))
         on = row[anchors.a] >= 0
         lv.pin_rows, lv.pin_to = row[anchors.a][on], anchors.b[on]
+        lv.fa, lv.fb = _features(spec_a, anchors.a)[ia], _features(spec_b, anchors.b)[ib]
     return lv
+
+
+def _features(spec, idx):
+    """The landmark features of every vertex: heat kernels at the landmarks ``idx``
+    (:func:`sfop.landmarks.landmark_descriptors`), float32 (n, 4 L)."""
+    return landmark_descriptors(spec, idx).astype(np.float32)
 
 
 def _onto(cur, level, spec_a, spec_b):
