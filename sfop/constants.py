@@ -99,14 +99,6 @@ SAME_SHARE = 0.01  # two contest candidates apart (UNSURE_APART) on at most this
 #                    schedule's first stage are one map: only the first goes on (FAUST_r: the pairs
 #                    that merge are apart on <= 0.1% then, and 0% at the end)
 
-# what a hard pair may cost (a pair that looks torn refines every hypothesis again, twice, each
-# with flip trials: 11x the median pair): the contest's hypotheses refined again at the match's
-# resolution while the best looks torn, at most (the winner and its rivals always)
-SETTLE_MAX = 3
-DENSE_AGAIN = 2  # the best of those refined again without coarse to fine when the best looks torn
-FLIP_BUDGET = 2  # flip corrections that run trials, per match, while hypotheses compete; the
-#                  winner is corrected in any case (it is what the user gets)
-
 # --- point clouds (sfop.cloud) ------------------------------------------------------
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none
 CLOUD_FAN = 8  # neighbours joined into the tangent fan around each point (about one ring

@@ -20,11 +20,8 @@ import logging
 import numpy as np
 
 from .constants import (
-    DENSE_AGAIN,
     DESCRIPTOR_MARGIN,
-    FLIP_BUDGET,
     SAME_SHARE,
-    SETTLE_MAX,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
     UNSURE_APART,
@@ -100,8 +97,6 @@ class Hypothesis:
         (:func:`sfop.symmetry.turn_map`).
     misses : the landmarks its map sends away from their partners (more than the
         contest's ``apart``; :func:`sfop.landmarks.landmark_misses`), 0 without landmarks.
-    flips_checked : its partial flips were looked at (:func:`sfop.symmetry.unflip`);
-        False where the run's flip budget was spent (:data:`sfop.constants.FLIP_BUDGET`).
     """
 
     direction: str
@@ -122,7 +117,6 @@ class Hypothesis:
     descriptor: float = 0.0
     turned: bool = False
     misses: int = 0
-    flips_checked: bool = False
 
 
 @dataclasses.dataclass
@@ -328,8 +322,6 @@ class Run:
     pairs : the match's :class:`sfop.sampling.SamplePairs`, None to refine at every vertex.
     landmarks : the pair's :class:`sfop.landmarks.Landmarks` on the working meshes (None:
         none); the samples include them.
-    flip_budget : the flip corrections with trials the competing hypotheses may still run
-        (:data:`sfop.constants.FLIP_BUDGET`); the winner's are run in any case.
     contest_pairs : the contest's fewer sample pairs, None when the contest runs at the
         match's resolution.
     coarse_to_fine : refinements at the match's resolution run their steps below the
@@ -349,7 +341,6 @@ class Run:
     masks: dict = dataclasses.field(default_factory=dict)
     merged: list = dataclasses.field(default_factory=list)
     landmarks: object = None
-    flip_budget: int = FLIP_BUDGET
 
     def level(self, res):
         """``res``, or MATCH where the contest has no samples of its own."""
@@ -367,9 +358,10 @@ class Run:
 
 def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=None, resume=None):
     """Refine ``p2p`` with the run's schedule at resolution ``res``, then, with ``flips``,
-    correct partial flips (:func:`correct_map_flips`): (dense p2p, C).
+    correct partial flips (:func:`sfop.symmetry.unflip`): (dense p2p, C).
     ``checkpoint``, ``resume``: as in :func:`sfop.refine.refine`. The run's landmarks
-    are kept by every step (``anchors``)."""
+    are kept by every step (``anchors``); a flip correction that would send more of
+    them away from their partners is not taken."""
     res = run.level(res)
     pairs = run.pairs_at(res)
     coarse = run.coarse if res is Resolution.MATCH else None
@@ -388,45 +380,30 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
             anchors=run.landmarks,
         )
     if run.unflip and flips:
-        p2p, C = correct_map_flips(sa, sb, p2p, C, run, res)
-    return p2p, C
-
-
-def correct_map_flips(sa, sb, p2p, C, run, res=Resolution.MATCH, budget=True):
-    """Partial flips of a refined map corrected (:func:`sfop.symmetry.unflip`): (p2p, C).
-    With ``budget``, each correction that runs trials spends one of ``run.flip_budget``.
-    A correction that would send more of the run's landmarks away from their partners
-    is not taken."""
-    res = run.level(res)
-    pairs = run.pairs_at(res)
-    coarse = run.coarse if res is Resolution.MATCH else None
-    # at every vertex, the flip candidates are refined and measured on the contest's
-    # samples; only the kept one at every vertex
-    trials = run.contest_pairs if pairs is None else None
-    before, tried = (p2p, C), []
-    with run.timings.stage("unflip"):
-        p2p, C = unflip(
-            sa,
-            sb,
-            p2p,
-            C,
-            run.schedule,
-            nn_method=run.nn_method,
-            pairs=pairs,
-            coarse=coarse,
-            trial_pairs=trials,
-            masks=run.masks,
-            tried=tried,
-        )
-    if budget:
-        run.flip_budget -= len(tried)
-    if run.landmarks is not None:
-        miss = [
-            landmark_misses(sa.spectrum, sb.spectrum, c, run.landmarks, run.settings.apart, run.nn_method)
-            for _, c in (before, (p2p, C))
-        ]
-        p2p, C = before if miss[1] > miss[0] else (np.array(p2p, dtype=np.int64), C)
-        p2p[run.landmarks.a] = run.landmarks.b
+        # at every vertex, the flip candidates are refined and measured on the contest's
+        # samples; only the kept one at every vertex
+        trials = run.contest_pairs if pairs is None else None
+        before = p2p, C
+        with run.timings.stage("unflip"):
+            p2p, C = unflip(
+                sa,
+                sb,
+                p2p,
+                C,
+                run.schedule,
+                nn_method=run.nn_method,
+                pairs=pairs,
+                coarse=coarse,
+                trial_pairs=trials,
+                masks=run.masks,
+            )
+        if run.landmarks is not None:
+            miss = [
+                landmark_misses(sa.spectrum, sb.spectrum, c, run.landmarks, run.settings.apart, run.nn_method)
+                for _, c in (before, (p2p, C))
+            ]
+            p2p, C = before if miss[1] > miss[0] else (np.array(p2p, dtype=np.int64), C)
+            p2p[run.landmarks.a] = run.landmarks.b
     return p2p, C
 
 
@@ -577,8 +554,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
     """Refine ``start`` at resolution ``res`` (:func:`refine_map`) and score it: a :class:`Hypothesis`.
 
     Partial flips are corrected at the match's resolution only (on the contest's
-    samples a correction that would take densely often does not), while the run's flip
-    budget lasts (:func:`finish` corrects the winner's in any case), and never for the
+    samples a correction that would take densely often does not), and never for the
     turned probe. On the contest's
     samples of a coarse-to-fine run, the refinement's :class:`sfop.refine.Checkpoint`
     is kept; ``resume``: one to go on from (at the match's resolution, or on the
@@ -587,44 +563,29 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
     res = run.level(res)
     keep = Checkpoint() if run.coarse is not None and res is Resolution.CONTEST else None
     # the turned probe is scored as it lands: a flip correction would only cost time
-    flips = res is Resolution.MATCH and not fields.get("turned") and run.flip_budget > 0
+    flips = res is Resolution.MATCH and not fields.get("turned")
     p2p, C = refine_map(sa, sb, start, run, res, flips=flips, checkpoint=keep, resume=resume)
+    # reversed by its functional map and on most of a's area: a map right but for a
+    # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
+    mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
     pairs = run.pairs_at(res)
     h = Hypothesis(
-        **_scores(sa, sb, p2p, C, run, Qa, Qb),
+        flipped=orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5,
+        mirrored=mirrored,
+        quality=map_score(sa.spectrum, sb.spectrum, p2p),
+        misses=landmark_misses(sa.spectrum, sb.spectrum, C, run.landmarks, run.settings.apart, run.nn_method),
+        stretch=map_stretch(sa.spectrum, sb.spectrum, p2p),
+        descriptor=descriptor_residual(sa, sb, p2p),
         p2p=p2p,
         C=C,
         start=start,
         n_samples=0 if pairs is None else len(pairs[0]),
         checkpoint=keep if keep is not None and keep.C is not None else None,
-        flips_checked=flips and run.unflip,
         **fields,
     )
-    _log(h, res)
-    return h
-
-
-def _scores(sa, sb, p2p, C, run, Qa, Qb):
-    """The score fields of a :class:`Hypothesis` of map p2p with functional map C."""
-    # reversed by its functional map and on most of a's area: a map right but for a
-    # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
-    mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
-    return {
-        "flipped": orientation_ratio(C, Qa, Qb) > 0.5 and mirrored > 0.5,
-        "mirrored": mirrored,
-        "quality": map_score(sa.spectrum, sb.spectrum, p2p),
-        "misses": landmark_misses(
-            sa.spectrum, sb.spectrum, C, run.landmarks, run.settings.apart, run.nn_method
-        ),
-        "stretch": map_stretch(sa.spectrum, sb.spectrum, p2p),
-        "descriptor": descriptor_residual(sa, sb, p2p),
-    }
-
-
-def _log(h, res):
     log.info(
         "hypothesis %s k0=%d orientation=%g%s%s: %s, Dirichlet ratio %.3f, coverage defect %.3f, "
-        "descriptor residual %.3f%s",
+        "descriptor residual %.3f",
         h.direction,
         h.k0,
         h.orientation,
@@ -634,33 +595,14 @@ def _log(h, res):
         h.quality.dirichlet,
         h.quality.coverage,
         h.descriptor,
-        ""
-        if h.flips_checked or h.turned or res is Resolution.CONTEST
-        else ", flips not looked at (budget spent)",
     )
-
-
-def finish(sa, sb, h, run, init):
-    """The winner ``h`` (refined at the match's resolution) with its partial flips
-    corrected where the flip budget had been spent before it (a new :class:`Hypothesis`
-    when that changes the map; ``h`` otherwise)."""
-    if h.flips_checked or h.turned or not run.unflip:
-        return h
-    p2p, C = correct_map_flips(sa, sb, h.p2p, h.C, run, budget=False)
-    if np.array_equal(p2p, h.p2p):
-        return dataclasses.replace(h, flips_checked=True)
-    Qa, Qb = orientation_operators(sa, sb, init)
-    out = dataclasses.replace(h, **_scores(sa, sb, p2p, C, run, Qa, Qb), p2p=p2p, C=C, flips_checked=True)
-    _log(out, Resolution.MATCH)
-    return out
+    return h
 
 
 def settle(sa, sb, hypotheses, run, init):
     """After a contest on its own samples: refine its hypotheses again at the match's
     resolution, the contest's winner and its :meth:`Ranking.rivals` first, then the
-    others best first, until the best of those refined again is not suspect (or
-    :data:`sfop.constants.SETTLE_MAX` have been); when it still is, the best
-    :data:`sfop.constants.DENSE_AGAIN` once more without coarse to fine.
+    others best first, until the best of those refined again is not suspect.
     Returns the list with those replaced and the index of the winner among them."""
     Qa, Qb = orientation_operators(sa, sb, init)
     out, done = list(hypotheses), []
@@ -677,18 +619,15 @@ def settle(sa, sb, hypotheses, run, init):
     if run.settings.suspect(best) and run.coarse is not None:
         # coarse to fine is trusted with maps that look right; a torn or flipped best
         # is refined again at full resolution throughout (FAUST_r 080 -> 094: 16.1
-        # coarse to fine, 1.70 dense, from the same start): the best DENSE_AGAIN of them
+        # coarse to fine, 1.70 dense, from the same start)
         dense = dataclasses.replace(run, coarse_to_fine=False)
-        again = sorted(done, key=lambda j: Ranking.key(out[j]))[:DENSE_AGAIN]
-        best = _refine_again(sa, sb, out, done, again, len(again) - 1, dense, Qa, Qb)
-        run.flip_budget = dense.flip_budget
+        best = _refine_again(sa, sb, out, done, order, len(close), dense, Qa, Qb)
     return out, next(j for j in done if out[j] is best)
 
 
 def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
     """Refine ``out[i]`` again at the match's resolution for i in ``order`` (the first
-    ``n_first + 1`` in any case), until the best of ``done`` is not suspect or
-    :data:`sfop.constants.SETTLE_MAX` have been; ``out``
+    ``n_first + 1`` in any case), until the best of ``done`` is not suspect; ``out``
     and ``done`` (indices refined again) are updated in place. Returns the best of ``done``."""
     for n, i in enumerate(order):
         h = out[i]
@@ -707,6 +646,6 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
         if i not in done:
             done.append(i)
         best = Ranking([out[j] for j in done], sa.spectrum, sb.spectrum, run.settings).winner
-        if n >= n_first and (not run.settings.suspect(best) or n + 1 >= SETTLE_MAX):
+        if n >= n_first and not run.settings.suspect(best):
             break
     return best

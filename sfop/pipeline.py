@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .constants import DEFAULT_K
-from .contest import Confidence, Ranking, Resolution, Run, contest, finish, refine_map, settle
+from .contest import Confidence, Ranking, Resolution, Run, contest, refine_map, settle
 from .errors import InputError
 from .init import initial_fmap, point_map
 from .landmarks import check_landmarks
@@ -244,14 +244,10 @@ def _contest(sa, sb, settings, run):
     hypotheses = contest(sa, sb, settings, run)
     ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
     if run.level(Resolution.CONTEST) is Resolution.MATCH:
-        i = ranking.winner_index
-        hypotheses[i] = finish(sa, sb, hypotheses[i], run, settings)
-        ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
         unsure = ranking.doubts()
         confidence = Confidence.of(ranking.winner, ranking.gap(), run.settings, bool(unsure))
         return hypotheses, ranking.winner_index, unsure, confidence
     final, chosen = settle(sa, sb, hypotheses, run, settings)
-    final[chosen] = finish(sa, sb, final[chosen], run, settings)
     # each score compared at one resolution: the hypotheses refined again at the
     # match's with the winner's final scores, the others on the contest's samples
     again = [i for i, h in enumerate(final) if h is not hypotheses[i]]

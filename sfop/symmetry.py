@@ -417,10 +417,8 @@ def unflip(
     coarse=None,
     trial_pairs=None,
     masks=None,
-    tried=None,
 ):
-    """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C).
-    ``tried``: optional list, extended with each :class:`FlipCorrection` that ran trials."""
+    """Up to :data:`sfop.constants.FLIP_ROUNDS` :func:`correct_flips` in a row: (p2p, C)."""
     for _ in range(FLIP_ROUNDS):
         fix = correct_flips(
             shape_a,
@@ -433,8 +431,6 @@ def unflip(
             trial_pairs=trial_pairs,
             masks=masks,
         )
-        if tried is not None and fix.trials:
-            tried.append(fix)
         if fix.C is None:
             break
         p2p, C = fix.p2p, fix.C
