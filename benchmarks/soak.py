@@ -119,6 +119,9 @@ def main():
         f"{seconds:.0f} s, {seconds / len(pairs):.2f} s a pair; memory {memory[0]:.0f} -> "
         f"{max(memory):.0f} MiB at most, {memory[-1]:.0f} at the end"
     )
+    for r in records:
+        if r["status"] == "failed" and r["pair"] not in bad_names:
+            print(f"failed, not a refused mesh: {r['pair']}: {r['error']}")
     if args.out is None:
         shutil.rmtree(work, ignore_errors=True)
 
