@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from test_turned import bumped
+from test_turned import half_turn_pair
 
 import sfop
 from sfop.errors import InputError
@@ -113,24 +113,6 @@ def test_a_refinement_keeps_the_landmark_rows(example_paths):
     assert q[-3:].tolist() == [10, 20, 30]  # the rows of the landmarks among the samples
 
 
-def half_turn_pair():
-    """A shape the half turn about z maps onto itself (no mirror does), and a shuffled
-    copy: the right map and the turned one are both isometries."""
-    D, F = icosphere(3)
-    V = bumped(
-        D,
-        [
-            ((1.0, 0.4, 0.3), 0.5),
-            ((-1.0, -0.4, 0.3), 0.5),
-            ((0.2, 0.9, -0.6), 0.3),
-            ((-0.2, -0.9, -0.6), 0.3),
-        ],
-    )
-    perm = np.random.default_rng(5).permutation(len(V))
-    inv = np.argsort(perm)
-    return (V, F), (V[perm], inv[F]), inv
-
-
 def test_one_landmark_decides_a_pair_that_the_geometry_cannot():
     """Without landmarks the contest picks one of two isometries and is unsure; one
     landmark pair taken from the other one makes the match return that one, without doubt."""
@@ -190,56 +172,34 @@ def test_a_bad_landmark_file_fails_before_any_spectrum(tmp_path, example_paths, 
     assert not out.exists()
 
 
-def test_batch_reads_a_landmark_folder(tmp_path, example_paths, example_gt):
+def batch_with_landmarks(tmp_path, example_paths, a_lines, b_lines):
+    """``sfop batch`` of the example pair with a landmark folder of a.txt and b.txt:
+    (the result, the one summary record, the output folder, the landmark folder)."""
     from click.testing import CliRunner
 
     d = tmp_path / "lm"
     d.mkdir()
-    rows = np.array([(i, example_gt[i]) for i in (0, 200, 400)])
-    write(d / "a.txt", "".join(f"{i}\n" for i in rows[:, 0]))
-    write(d / "b.txt", "".join(f"{j}\n" for j in rows[:, 1]))
+    write(d / "a.txt", "".join(f"{i}\n" for i in a_lines))
+    write(d / "b.txt", "".join(f"{j}\n" for j in b_lines))
     out = tmp_path / "maps"
-    args = [
-        "batch",
-        "--template",
-        example_paths[1],
-        example_paths[0],
-        "--out",
-        str(out),
-        "--landmarks-dir",
-        str(d),
-    ]
-    r = CliRunner().invoke(main, args)
-    assert r.exit_code == 0, r.output
+    args = ["batch", "--template", example_paths[1], example_paths[0], "--out", str(out)]
+    r = CliRunner().invoke(main, args + ["--landmarks-dir", str(d)])
     (rec,) = [json.loads(x) for x in (out / "summary.jsonl").read_text().splitlines()]
+    return r, rec, out, d
+
+
+def test_batch_reads_a_landmark_folder(tmp_path, example_paths, example_gt):
+    rows = np.array([(i, example_gt[i]) for i in (0, 200, 400)])
+    r, rec, out, _ = batch_with_landmarks(tmp_path, example_paths, rows[:, 0], rows[:, 1])
+    assert r.exit_code == 0, r.output
     assert rec["landmarks"] == 3
     p2p = sfop.read_map(out / (rec["pair"] + ".txt"))
     assert all(p2p[i] == j for i, j in rows)
 
 
 def test_batch_refuses_a_landmark_vertex_out_of_range_for_that_pair(tmp_path, example_paths):
-    from click.testing import CliRunner
-
-    d = tmp_path / "lm"
-    d.mkdir()
-    write(d / "a.txt", "0\n9999\n")
-    write(d / "b.txt", "0\n1\n")
-    out = tmp_path / "maps"
-    args = [
-        "batch",
-        "--template",
-        example_paths[1],
-        example_paths[0],
-        "--out",
-        str(out),
-        "--landmarks-dir",
-        str(d),
-    ]
-    r = CliRunner().invoke(main, args)
+    r, rec, _, d = batch_with_landmarks(tmp_path, example_paths, [0, 9999], [0, 1])
     assert r.exit_code == 1
-    (rec,) = [json.loads(x) for x in (out / "summary.jsonl").read_text().splitlines()]
     assert rec["status"] == "failed"
-    assert (
-        rec["error"]
-        == f"{d / 'a.txt'}, line 2: vertex 9999 out of range for a mesh of 2562 vertices (0..2561)"
-    )
+    want = "line 2: vertex 9999 out of range for a mesh of 2562 vertices (0..2561)"
+    assert rec["error"] == f"{d / 'a.txt'}, {want}"

@@ -27,10 +27,10 @@ def test_turn_map_is_the_half_turn_about_the_longest_axis():
     assert np.array_equal(R[R], np.arange(len(R)))  # a half turn, twice: every vertex back
 
 
-def test_a_shape_that_the_half_turn_maps_onto_itself_is_doubted():
-    """Two bumps that the half turn about z swaps (and no mirror does): matched to a
-    shuffled copy, the right map and the turned one are both isometries. The turned one
-    never wins, and the match says it cannot tell them apart."""
+def half_turn_pair():
+    """A shape the half turn about z maps onto itself (two bumps it swaps; no mirror does)
+    and a shuffled copy: ``(V, F), (V', F'), inv``, vertex i of the first at inv[i] of the
+    second. The right map and the turned one are both isometries."""
     D, F = icosphere(3)
     V = bumped(
         D,
@@ -43,7 +43,14 @@ def test_a_shape_that_the_half_turn_maps_onto_itself_is_doubted():
     )
     perm = np.random.default_rng(5).permutation(len(V))
     inv = np.argsort(perm)
-    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    return (V, F), (V[perm], inv[F]), inv
+
+
+def test_a_shape_that_the_half_turn_maps_onto_itself_is_doubted():
+    """Matched to a shuffled copy of itself, the turned map never wins, and the match
+    says it cannot tell it from the right one."""
+    a, b, _ = half_turn_pair()
+    A, B = sfop.prepare(a, k=60), sfop.prepare(b, k=60)
     res = sfop.match(A, B)
     turned = [h for h in res.hypotheses if h.turned]
     assert len(turned) == 1 and not res.winner.turned
