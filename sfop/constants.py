@@ -115,10 +115,7 @@ CONSISTENCY_QUANTILE = 0.9  # a shape's largest cluster of maps is doubted when 
 #                            collection itself, not a constant of one data set
 
 # --- landmarks (sfop.landmarks) ------------------------------------------------------
-# heat kernels at each landmark (unit area): exp(-t lambda) falls at lambda ~ 1/t, and by Weyl's
-# law lambda_k ~ 4 pi k, so these reach about 80, 27, 8 and 3 eigenfunctions: the sizes of the
-# initial maps (20-50) are spanned from the finest to the coarsest
-LANDMARK_TIMES = (1e-3, 3e-3, 1e-2, 3e-2)
-LANDMARK_WEIGHT = 1.0  # the landmark descriptors together weigh as much as the WKS ones
-LANDMARK_SEARCH = 1.0  # and in the refinement's point-map search, their heat kernels as much as
-#                        the spectral embedding (both A-norms: k for the first k eigenfunctions)
+LANDMARK_WEIGHT = 1.0  # the landmark distances together weigh as much as the WKS descriptors
+LANDMARK_SEARCH = 3.0  # and in the refinement's point-map search, 3 times the spectral embedding
+#                        (both as A-norms: k for the first k eigenfunctions); chosen on TOSCA_r
+#                        nonIsometric with 3 and 5 landmarks among 1, 3 and 10 (docs/method.md)

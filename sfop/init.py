@@ -26,7 +26,7 @@ from .fmap import (
     orientation_operators,
     solve_fmap,
 )
-from .landmarks import landmark_descriptors, landmark_misses, landmark_scale
+from .landmarks import landmark_misses, landmark_scale
 from .parallel import share_small
 from .pointmap import pointmap_from_fmap
 from .refine import refine
@@ -139,19 +139,18 @@ def fmap_operators(shape, k0, descriptor_step=5, orientation=True, commutativity
     )
 
 
-def energy_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True, landmarks=None):
+def energy_operators(shape, k0, descriptor_step=5, orientation=True, commutativity=True, distances=None):
     """The :class:`Operators` of the initial map's energy: :func:`fmap_operators`, and with
-    ``landmarks`` ((L,) vertices of this shape) those of the heat kernels centred there
-    (:func:`sfop.landmarks.landmark_descriptors`) appended, scaled to weigh
+    ``distances`` ((n, L) :func:`sfop.landmarks.landmark_distances` of this shape's
+    vertices) those of the distances appended as descriptors, scaled to weigh
     :data:`sfop.constants.LANDMARK_WEIGHT` times the WKS descriptors together."""
     base = fmap_operators(shape, k0, descriptor_step, orientation, commutativity)
-    if landmarks is None:
+    if distances is None:
         return base
     sp_ = shape.spectrum
     k0 = base.P.shape[0]
     E = sp_.evecs[:, :k0]
-    D = landmark_descriptors(sp_, landmarks)
-    D = D * landmark_scale(base.P.shape[1], D.shape[1])
+    D = distances * landmark_scale(base.P.shape[1], distances.shape[1])
     P = (E * sp_.mass[:, None]).T @ D
 
     def cat(O, make):
@@ -187,7 +186,7 @@ def initial_fmap(
     ``(fmap_operators(a), fmap_operators(b))`` of size >= k0; ``terms_cache``:
     a dict memoising the energy's terms per (k0, sign, orientation used).
     ``landmarks``: :class:`sfop.landmarks.Landmarks` of the two shapes (working meshes),
-    whose heat kernels join the descriptors (:func:`energy_operators`).
+    whose distances join the descriptors (:func:`energy_operators`).
     """
     spec_a, spec_b = shape_a.spectrum, shape_b.spectrum
     k0 = min(k0, spec_a.k, spec_b.k)
@@ -195,7 +194,7 @@ def initial_fmap(
     w["orientation"] = abs(orientation)
     if operators is None:
         use_comm = _uses_commutativity(w)
-        la, lb = (None, None) if landmarks is None else (landmarks.a, landmarks.b)
+        la, lb = (None, None) if landmarks is None else landmarks.distances(spec_a, spec_b)
         operators = (
             energy_operators(shape_a, k0, descriptor_step, bool(orientation), use_comm, la),
             energy_operators(shape_b, k0, descriptor_step, bool(orientation), use_comm, lb),
@@ -291,8 +290,8 @@ def rank_initial_maps(
     first, then the lowest orthogonality defect. With ``reversing``,
     orientation-reversing maps rank first instead (for self-symmetries: the
     candidates' orientation weights should then be negative). With ``landmarks``
-    (:class:`sfop.landmarks.Landmarks` of the two shapes' working meshes), their heat
-    kernels join the descriptors, and the maps that send fewest landmarks away from
+    (:class:`sfop.landmarks.Landmarks` of the two shapes' working meshes), their
+    distances join the descriptors, and the maps that send fewest landmarks away from
     their partners rank first.
 
     Returns a list of :class:`Candidate`, best first (ties keep the given order).
@@ -302,7 +301,7 @@ def rank_initial_maps(
     k0_max = min(max(c.k for c in candidates), spec_a.k, spec_b.k)
     w = dict(weights or {})
     use_comm = _uses_commutativity(w)
-    la, lb = (None, None) if landmarks is None else (landmarks.a, landmarks.b)
+    la, lb = (None, None) if landmarks is None else landmarks.distances(spec_a, spec_b)
     ops = (
         energy_operators(shape_a, k0_max, descriptor_step, True, use_comm, la),
         energy_operators(shape_b, k0_max, descriptor_step, True, use_comm, lb),

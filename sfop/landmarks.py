@@ -3,13 +3,15 @@
 A pair's landmarks are :class:`Landmarks` (vertex ``a[l]`` of the source matches
 vertex ``b[l]`` of the target). They enter every step of a match:
 
-- the initial map: heat kernels centred at each landmark (:func:`landmark_descriptors`)
-  join the WKS descriptors of the energy, weighted so that a few count as much as
-  all the WKS (:data:`sfop.constants.LANDMARK_WEIGHT`);
+- the initial map: each vertex's distances along the surface to the landmarks
+  (:func:`landmark_distances`) join the WKS descriptors of the energy, weighted so that
+  a few count as much as all the WKS (:data:`sfop.constants.LANDMARK_WEIGHT`);
 - the contest: a hypothesis that sends more landmarks away from their partners
   (:func:`landmark_misses`) loses, whatever its scores;
-- the refinement: every point-map step keeps the landmarks' rows (:func:`pin`), and
-  the map returned sends each landmark onto its partner.
+- the refinement: every point-map step keeps the landmarks' rows (:func:`pin`) and
+  searches with the distances appended to the spectral embedding
+  (:data:`sfop.constants.LANDMARK_SEARCH`); the map returned sends each landmark onto
+  its partner.
 
 Files: ``sfop match --landmarks FILE`` reads ``i j`` pairs (:func:`read_landmarks`);
 ``sfop batch --landmarks-dir DIR`` one vertex a line per shape, row l of every file
@@ -20,8 +22,10 @@ import dataclasses
 import os
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import dijkstra
 
-from .constants import LANDMARK_TIMES, LANDMARK_WEIGHT
+from .constants import LANDMARK_WEIGHT
 from .errors import InputError
 from .io import read_index_table
 from .pointmap import pointmap_from_fmap
@@ -29,21 +33,37 @@ from .pointmap import pointmap_from_fmap
 
 @dataclasses.dataclass(frozen=True)
 class Landmarks:
-    """Corresponding vertices of a pair: ``a`` (L,) of the source, ``b`` (L,) of the target."""
+    """Corresponding vertices of a pair: ``a`` (L,) of the source, ``b`` (L,) of the target.
+
+    ``da`` (n_a, L), ``db`` (n_b, L): optionally, the :func:`landmark_distances` of
+    every vertex of either shape (working meshes), measured once for a whole match
+    (:meth:`on_working`); :meth:`distances` measures them when they are absent.
+    """
 
     a: np.ndarray
     b: np.ndarray
+    da: np.ndarray = None
+    db: np.ndarray = None
 
     def __len__(self):
         return len(self.a)
 
     def swapped(self):
         """The landmarks of the pair matched the other way (target -> source)."""
-        return Landmarks(self.b, self.a)
+        return Landmarks(self.b, self.a, self.db, self.da)
 
     def on_working(self, shape_a, shape_b):
-        """The landmarks on the working (repaired) meshes of two :class:`sfop.Shape`."""
-        return Landmarks(shape_a.repair.nearest[self.a], shape_b.repair.nearest[self.b])
+        """The landmarks on the working (repaired) meshes of two :class:`sfop.Shape`,
+        with their distances measured there."""
+        a, b = shape_a.repair.nearest[self.a], shape_b.repair.nearest[self.b]
+        da, db = landmark_distances(shape_a.spectrum, a), landmark_distances(shape_b.spectrum, b)
+        return Landmarks(a, b, da, db)
+
+    def distances(self, spec_a, spec_b):
+        """``(da, db)``: the landmark distances on the two spectra's shapes."""
+        da = landmark_distances(spec_a, self.a) if self.da is None else self.da
+        db = landmark_distances(spec_b, self.b) if self.db is None else self.db
+        return da, db
 
 
 def check_landmarks(landmarks, n_a, n_b, where="landmarks", lines=None):
@@ -183,16 +203,29 @@ def pair_landmarks(la, lb, n_a, n_b):
     return Landmarks(la.vertices, lb.vertices)
 
 
-def landmark_descriptors(spectrum, idx, times=LANDMARK_TIMES):
-    """Heat kernels centred at the vertices ``idx``: (n, len(idx) * len(times)).
+def landmark_distances(spectrum, idx):
+    """Distances along the surface from every vertex to the vertices ``idx``, each
+    column scaled to unit A-norm like the WKS: (n, len(idx)) float64.
 
-    Column (l, t) is ``k_t(x, idx[l]) = sum_i exp(-t lambda_i) phi_i(x) phi_i(idx[l])``
-    over the spectrum's eigenpairs (unit area), scaled to unit A-norm like the WKS.
+    Shortest paths over the edges of the spectrum's faces (a point cloud's tangent
+    fans), on the unit-area copy, so the columns of two shapes compare. Unlike a heat
+    kernel, which fades a few eigenfunctions' wavelengths away, a distance tells apart
+    every pair of far points, such as a left and a right hand seen from the head, and
+    it changes little when a body part is longer or thicker than its partner's. A
+    vertex that no path reaches takes the column's largest distance.
     """
-    E, lam, mass = spectrum.evecs, spectrum.evals, spectrum.mass
-    coef = np.exp(-np.outer(times, lam))[:, None, :] * E[idx][None, :, :]  # (T, L, k)
-    D = E @ coef.reshape(-1, len(lam)).T  # (n, T * L)
-    return D / np.sqrt(mass @ D**2)[None, :]
+    V, F = spectrum.vertices, np.asarray(spectrum.faces)
+    n = len(V)
+    edges = np.unique(np.sort(np.stack([F.ravel(), np.roll(F, -1, axis=1).ravel()], axis=1), axis=1), axis=0)
+    i, j = edges.T
+    length = np.maximum(np.linalg.norm(V[i] - V[j], axis=1), 1e-12)  # a zero would be no edge
+    graph = sp.coo_matrix((length, (i, j)), (n, n)).tocsr()
+    D = dijkstra(graph, directed=False, indices=np.asarray(idx, dtype=np.int64)).T
+    far = ~np.isfinite(D)
+    if far.any():
+        top = np.where(far, 0.0, D).max(axis=0)
+        D = np.where(far, top[None, :], D)
+    return D / np.sqrt(spectrum.mass @ D**2)[None, :]
 
 
 def landmark_scale(n_wks, n_landmark, weight=LANDMARK_WEIGHT):

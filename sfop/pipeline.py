@@ -48,7 +48,7 @@ def match(
             method, or a previous ``MatchResult.p2p_init``); skips the initial-map step.
         landmarks : optional known correspondences ``(idx_a, idx_b)`` (two equal-length
             sequences of input vertex indices, or an (L, 2) array, or
-            :class:`sfop.landmarks.Landmarks`): heat kernels at them join the descriptors,
+            :class:`sfop.landmarks.Landmarks`): the distances to them join the descriptors,
             a hypothesis that sends more of them away from their partners loses, every
             refinement step keeps them, and the map returned sends ``idx_a[l]`` to
             ``idx_b[l]``. One or two settle a left/right or front/back question.

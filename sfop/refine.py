@@ -16,7 +16,6 @@ import numpy as np
 
 from .constants import LANDMARK_SEARCH
 from .errors import FilterBankError
-from .landmarks import landmark_descriptors
 from .pointmap import _queries, fmap_from_pointmap, guided_pointmap, nearest_neighbors, pointmap_from_fmap
 
 log = logging.getLogger("sfop")
@@ -69,7 +68,7 @@ class _Level:
     Gs: np.ndarray = None
     pin_rows: np.ndarray = None  # the rows of the landmarks of a among the level's, and
     pin_to: np.ndarray = None  # their partners (vertices of b) that every step keeps
-    fa: np.ndarray = None  # the level's rows of a's landmark features (heat kernels), and
+    fa: np.ndarray = None  # the level's rows of a's landmark features (distances), and
     fb: np.ndarray = None  # of b's: appended to the embeddings of the point-map search
 
     def pinned(self, new):
@@ -129,7 +128,7 @@ def _level(spec_a, spec_b, pairs, size_max, anchors=None):
         lv = _Level(None, None, _queries(Ea), _queries(Eb))
         if anchors is not None:
             lv.pin_rows, lv.pin_to = anchors.a, anchors.b
-            lv.fa, lv.fb = _features(spec_a, anchors.a), _features(spec_b, anchors.b)
+            lv.fa, lv.fb = _features(spec_a, spec_b, anchors)
         return lv
     ia, ib = (np.asarray(s, dtype=np.int64) for s in pairs)
     # least squares on the sampled rows at every size from one Gram matrix (the samples
@@ -142,14 +141,15 @@ def _level(spec_a, spec_b, pairs, size_max, anchors=None):
         row[ia] = np.arange(len(ia))
         on = row[anchors.a] >= 0
         lv.pin_rows, lv.pin_to = row[anchors.a][on], anchors.b[on]
-        lv.fa, lv.fb = _features(spec_a, anchors.a)[ia], _features(spec_b, anchors.b)[ib]
+        fa, fb = _features(spec_a, spec_b, anchors)
+        lv.fa, lv.fb = fa[ia], fb[ib]
     return lv
 
 
-def _features(spec, idx):
-    """The landmark features of every vertex: heat kernels at the landmarks ``idx``
-    (:func:`sfop.landmarks.landmark_descriptors`), float32 (n, 4 L)."""
-    return landmark_descriptors(spec, idx).astype(np.float32)
+def _features(spec_a, spec_b, anchors):
+    """The landmark features of every vertex of a and of b: their distances to the
+    landmarks (:meth:`sfop.landmarks.Landmarks.distances`), float32 (n, L)."""
+    return tuple(d.astype(np.float32) for d in anchors.distances(spec_a, spec_b))
 
 
 def _onto(cur, level, spec_a, spec_b):

@@ -12,7 +12,7 @@ from sfop.geometry import icosphere
 from sfop.landmarks import (
     Landmarks,
     check_landmarks,
-    landmark_descriptors,
+    landmark_distances,
     landmark_misses,
     read_landmark_dir,
     read_landmarks,
@@ -91,14 +91,27 @@ def test_a_landmark_folder_needs_files_of_one_length(tmp_path):
     assert list(got) == ["x"] and got["x"].vertices.tolist() == [1, 2, 3]
 
 
-def test_landmark_descriptors_are_unit_heat_kernels_peaked_at_the_landmark():
+def test_landmark_distances_follow_the_surface_and_have_unit_a_norm():
     V, F = icosphere(3)
-    spec = sfop.prepare((V * [1.0, 0.8, 0.6], F), k=60).spectrum
-    D = landmark_descriptors(spec, np.array([5, 40]), times=(1e-3, 1e-2))
-    assert D.shape == (len(V), 4)
+    spec = sfop.prepare((V, F), k=20).spectrum
+    D = landmark_distances(spec, np.array([5, 40]))
+    assert D.shape == (len(V), 2)
     assert np.allclose(spec.mass @ D**2, 1.0)
-    # columns ordered time-major: (t0, l0), (t0, l1), (t1, l0), (t1, l1)
-    assert np.argmax(D[:, 0]) == 5 and np.argmax(D[:, 1]) == 40
+    assert D[5, 0] == 0.0 and D[40, 1] == 0.0
+    X = spec.vertices / np.linalg.norm(spec.vertices, axis=1, keepdims=True)
+    for col, lm in enumerate((5, 40)):
+        arc = np.arccos(np.clip(X @ X[lm], -1.0, 1.0))  # great-circle angle from the landmark
+        assert np.corrcoef(arc, D[:, col])[0, 1] > 0.99
+        assert arc[np.argmax(D[:, col])] > 0.95 * np.pi  # the farthest vertex is near the antipode
+
+
+def test_landmark_distances_give_an_unreachable_part_the_largest_distance():
+    V, F = icosphere(2)
+    both = (np.vstack([V, V + [3.0, 0.0, 0.0]]), np.vstack([F, F + len(V)]))
+    spec = sfop.prepare(both, k=20).spectrum
+    D = landmark_distances(spec, np.array([0]))[:, 0]
+    assert np.isfinite(D).all()
+    assert np.allclose(D[len(V) :], D[: len(V)].max())
 
 
 def test_a_refinement_keeps_the_landmark_rows(example_paths):
