@@ -27,6 +27,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from .constants import LANDMARK_WEIGHT
 from .errors import InputError
+from .geometry import edge_table
 from .io import read_index_table
 from .pointmap import pointmap_from_fmap
 
@@ -216,8 +217,7 @@ def landmark_distances(spectrum, idx):
     """
     V, F = spectrum.vertices, np.asarray(spectrum.faces)
     n = len(V)
-    edges = np.unique(np.sort(np.stack([F.ravel(), np.roll(F, -1, axis=1).ravel()], axis=1), axis=1), axis=0)
-    i, j = edges.T
+    i, j = edge_table(F)[0].T
     length = np.maximum(np.linalg.norm(V[i] - V[j], axis=1), 1e-12)  # a zero would be no edge
     graph = sp.coo_matrix((length, (i, j)), (n, n)).tocsr()
     D = dijkstra(graph, directed=False, indices=np.asarray(idx, dtype=np.int64)).T
