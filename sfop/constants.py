@@ -82,6 +82,10 @@ DESCRIPTOR_BAND = 0.3  # the highest 30% of the WKS energies: the local features
 DESCRIPTOR_MARGIN = 0.25  # a rival alike in score is no doubt when its descriptor residual is above
 #                          (1 + this) x the winner's: FAUST_r, 4 pairs, the right map against its
 #                          front/back turn (alike in score) 1.36-2.3x
+TURNED_DESCRIPTOR = 1.0  # the turned probe is a doubt only when its residual is below this x the
+#                          winner's (it keeps the local features better): alike in score, a right
+#                          winner's probe keeps them 0.57-1.25x as well, a wrong one's 0.75-1.04x
+#                          (FAUST_remeshed mixed and front_ends collections, docs/benchmarks.md)
 
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
 # directions "auto": also match b -> a when a -> b's best map is flipped or above either:

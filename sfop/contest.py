@@ -24,6 +24,7 @@ from .constants import (
     SAME_SHARE,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
+    TURNED_DESCRIPTOR,
     UNSURE_APART,
     UNSURE_MARGIN,
     UNSURE_SHARE,
@@ -53,6 +54,8 @@ class ContestSettings:
     descriptor_margin : a rival alike in score whose descriptor residual
         (:func:`sfop.score.descriptor_residual`) is above ``1 + descriptor_margin``
         times the winner's is no doubt (:meth:`Ranking.contender`).
+    turned_descriptor : nor is the turned probe unless its residual is below
+        ``turned_descriptor`` times the winner's.
     """
 
     margin: float = UNSURE_MARGIN
@@ -62,6 +65,7 @@ class ContestSettings:
     suspect_dirichlet: float = SUSPECT_DIRICHLET
     suspect_coverage: float = SUSPECT_COVERAGE
     descriptor_margin: float = DESCRIPTOR_MARGIN
+    turned_descriptor: float = TURNED_DESCRIPTOR
 
     def suspect(self, h):
         """Hypothesis h is flipped, torn or does not cover b: worth matching in the other
@@ -189,14 +193,17 @@ class Ranking:
     def distinct(self, h, of):
         """h is a different orientation-preserving map than ``of`` whose descriptors
         it does not clearly move more: its descriptor residual is at most
-        ``1 + settings.descriptor_margin`` times of's; with landmarks, it misses no more of them."""
-        return (
-            h is not of
-            and not h.flipped
-            and h.misses <= of.misses
-            and h.descriptor <= (1 + self.settings.descriptor_margin) * of.descriptor
-            and self.different(h, of)
+        ``1 + settings.descriptor_margin`` times of's (the turned probe's: below
+        ``settings.turned_descriptor`` times, as a body turned front to back scores
+        like the right map but moves the local features); with landmarks, it misses
+        no more of them."""
+        s = self.settings
+        keeps = (
+            h.descriptor < s.turned_descriptor * of.descriptor
+            if h.turned
+            else h.descriptor <= (1 + s.descriptor_margin) * of.descriptor
         )
+        return h is not of and not h.flipped and h.misses <= of.misses and keeps and self.different(h, of)
 
     def contender(self, h, of):
         """h scores at most the margin worse than ``of`` and is :meth:`distinct` from it:
@@ -619,16 +626,20 @@ def settle(sa, sb, hypotheses, run, init):
     if run.settings.suspect(best) and run.coarse is not None:
         # coarse to fine is trusted with maps that look right; a torn or flipped best
         # is refined again at full resolution throughout (FAUST_r 080 -> 094: 16.1
-        # coarse to fine, 1.70 dense, from the same start)
+        # coarse to fine, 1.70 dense, from the same start), and each hypothesis keeps the
+        # better scored of its two refinements (088 -> 094: coarse to fine 5.15, value
+        # 1.321; throughout 16.22, value 1.438)
         dense = dataclasses.replace(run, coarse_to_fine=False)
-        best = _refine_again(sa, sb, out, done, order, len(close), dense, Qa, Qb)
+        best = _refine_again(sa, sb, out, done, order, len(close), dense, Qa, Qb, better=True)
     return out, next(j for j in done if out[j] is best)
 
 
-def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
+def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
     """Refine ``out[i]`` again at the match's resolution for i in ``order`` (the first
     ``n_first + 1`` in any case), until the best of ``done`` is not suspect; ``out``
-    and ``done`` (indices refined again) are updated in place. Returns the best of ``done``."""
+    and ``done`` (indices refined again) are updated in place; with ``better``, a
+    hypothesis refined again before keeps that refinement unless the new one ranks
+    before it (:meth:`Ranking.key`). Returns the best of ``done``."""
     for n, i in enumerate(order):
         h = out[i]
         if i in done:  # refined again before (coarse to fine): the same start at this resolution
@@ -642,7 +653,9 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb):
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)
         resume = h.checkpoint if run.coarse is not None else None
-        out[i] = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
+        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
+        if not (better and i in done and Ranking.key(new) >= Ranking.key(h)):
+            out[i] = new
         if i not in done:
             done.append(i)
         best = Ranking([out[j] for j in done], sa.spectrum, sb.spectrum, run.settings).winner

@@ -261,6 +261,30 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     assert any("torn or folded" in u for u in res.unsure)
 
 
+def test_refined_throughout_only_replaces_a_worse_scored_refinement(make_hypothesis, monkeypatch):
+    # the second pass (throughout, after coarse to fine left the best torn) keeps each
+    # hypothesis's better scored refinement: 0's new one is worse, 1's better
+    import types
+
+    from sfop import contest
+
+    old = [make_hypothesis(np.array([i]), d, 0.02) for i, d in enumerate((1.30, 1.35))]
+    new = {0: make_hypothesis(np.array([0]), 1.40, 0.02), 1: make_hypothesis(np.array([1]), 1.05, 0.02)}
+    monkeypatch.setattr(contest, "hypothesis", lambda sa, sb, start, *a, **kw: new[int(start[0])])
+    shape = types.SimpleNamespace(spectrum=None)
+    run = types.SimpleNamespace(coarse=None, settings=contest.ContestSettings())
+
+    def second_pass(better):
+        out, done = list(old), [0, 1]
+        best = contest._refine_again(shape, shape, out, done, [0, 1], 0, run, None, None, better=better)
+        return out, best
+
+    out, best = second_pass(better=True)
+    assert out[0] is old[0] and out[1] is new[1] and best is new[1]
+    out, best = second_pass(better=False)  # the first pass replaces whatever it refines again
+    assert out[0] is new[0] and out[1] is new[1]
+
+
 def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, example_error):
     # the example pair's two candidates are the same map after the schedule's first stage
     # on the contest's samples: only the first goes on; the other is reported as merged.

@@ -108,11 +108,14 @@ def test_doubts_say_when_two_different_maps_score_alike(pair, make_hypothesis):
     (line,) = doubts([good, make_hypothesis(other, 1.025, 0.02, direction="b->a")], sa, sb)
     assert line.startswith("two different maps score alike: b->a k0=20: 1.045 against the winner's ")
     # a rival that moves the local descriptors much more than the winner is no doubt;
-    # a turned probe scoring better than the winner is
+    # a turned probe scoring better than the winner is, when it also keeps the
+    # descriptors better (a probe that moves them even a little more is not)
     keeps = make_hypothesis(truth, 1.02, 0.02, descriptor=0.02)
     moves = make_hypothesis(other, 1.025, 0.02, descriptor=0.05)
     assert doubts([keeps, moves], sa, sb) == []
-    probe = make_hypothesis(other, 1.0, 0.01, descriptor=0.021, turned=True)
+    worse = Ranking([keeps, make_hypothesis(other, 1.0, 0.01, descriptor=0.021, turned=True)], sa, sb)
+    assert worse.doubts() == [] and worse.gap() is None
+    probe = make_hypothesis(other, 1.0, 0.01, descriptor=0.019, turned=True)
     r = Ranking([keeps, probe], sa, sb)
     assert r.winner is keeps and r.gap() == pytest.approx(-0.03)
     (line,) = r.doubts()
