@@ -85,7 +85,7 @@ DESCRIPTOR_MARGIN = 0.25  # a rival alike in score is no doubt when its descript
 TURNED_DESCRIPTOR = 1.0  # the turned probe is a doubt only when its residual is below this x the
 #                          winner's (it keeps the local features better): alike in score, a right
 #                          winner's probe keeps them 0.57-1.25x as well, a wrong one's 0.75-1.04x
-#                          (FAUST_remeshed mixed and front_ends collections, docs/benchmarks.md)
+#                          (FAUST_remeshed mixed, mixedend, front_ends collections; docs/method.md)
 
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
 # directions "auto": also match b -> a when a -> b's best map is flipped or above either:
