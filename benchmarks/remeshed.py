@@ -3,6 +3,7 @@
     python benchmarks/remeshed.py --kinds to_faust --policies iso qes mc dense cloud --pairs 10
     python benchmarks/remeshed.py --kinds between from_faust --policies iso qes mc dense --pairs 10
     python benchmarks/remeshed.py --kinds within --policies mixed mixedend --pairs 10
+    python benchmarks/remeshed.py --kinds to_faust from_faust within --policies cloud --pairs 10
 
 Three kinds of fixed, seeded pairs (different poses always):
 - ``to_faust``: a remeshed pose (``FAUST_remeshed/POLICY/tr_reg_POLICY_NNN.ply``; for
@@ -17,7 +18,10 @@ corresponds to vertex ``Y.vts[k] - 1`` of FAUST_r shape Y where ``sampleID[k] - 
 and to the (first) vertex labelled t of another remeshed shape. The error is the mean
 geodesic error x100 on the target (heat-method geodesics, sqrt-area), as in
 ``benchmarks/accuracy.py``; on a remeshed target, on its working mesh (small components
-and welded vertices as sfop matches it). Seconds are the whole ``sfop.match`` (both
+and welded vertices as sfop matches it); on a point-cloud target (``cloud`` with
+``from_faust`` or ``within``), on the FAUST_r mesh of the same pose, each point of the
+cloud standing for the FAUST_r vertex of its template label (or of the nearest point
+that has one). Seconds are the whole ``sfop.match`` (both
 spectra included), pairs one after another. Writes ``benchmarks/results/NAME.json``.
 """
 
@@ -107,6 +111,20 @@ def ground_truth(data, policy, p, q):
     return ia, yk[rows[ia]]
 
 
+def cloud_vertices(data, pose):
+    """(cloud point -> FAUST_r vertex of the same pose, the FAUST_r mesh path): through the
+    template labels; a point whose label FAUST_r lacks takes its nearest labelled point's."""
+    from scipy.spatial import cKDTree
+
+    P = sfop.read_point_cloud(mesh_path(data, "cloud", pose))[0]
+    ic, iv = ground_truth(data, "cloud", pose, pose)
+    out = np.full(len(P), -1)
+    out[ic] = iv
+    miss = np.flatnonzero(out < 0)
+    out[miss] = out[ic[cKDTree(P[ic]).query(P[miss])[1]]]
+    return out, mesh_path(data, "faust", pose)
+
+
 def run_pair(job):
     data, kind, pa, a, pb, b, preset, laplacian = job
     src, tgt = mesh_path(data, pa, a), mesh_path(data, pb, b)
@@ -114,6 +132,11 @@ def run_pair(job):
     res = sfop.match(src, tgt, preset, laplacian=laplacian)
     sec = time.perf_counter() - t
     ia, ib = correspondences(data, pa, a, pb, b)
+    if pb == "cloud":  # geodesics on the FAUST_r mesh of the target's pose
+        via, path = cloud_vertices(data, b)
+        V, F = sfop.read_mesh(path)
+        err = 100 * geodesic_error(via[res.p2p], V, F, ia, via[ib]).mean
+        return kind, pa, a, pb, b, len(res.p2p), err, sec
     # geodesics on the target's working mesh (welded, small components left out), where
     # its heat method is well posed; input vertices reach it through the repair record
     Vw, Fw, rep = repair_mesh(*sfop.read_mesh(tgt), name=tgt)
@@ -126,7 +149,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=harness.DATA)
     ap.add_argument(
-        "--policies", nargs="+", default=list(POLICIES), help="also mixed, mixedend and cloud (to_faust only)"
+        "--policies",
+        nargs="+",
+        default=list(POLICIES),
+        help="also mixed, mixedend and cloud (not with between)",
     )
     ap.add_argument("--kinds", nargs="+", default=["to_faust"], choices=KINDS)
     ap.add_argument("--pairs", type=int, default=10, help="pairs per policy")
@@ -140,8 +166,8 @@ def main():
     jobs = []
     for kind in args.kinds:
         for pol in args.policies:
-            if pol == "cloud" and kind != "to_faust":
-                continue  # geodesics on a cloud target: not measured
+            if pol == "cloud" and kind == "between":
+                continue  # between draws its targets among the mesh policies
             for pair in pairs_for(pol, args.pairs, args.seed, kind):
                 p, q = pair[:2]
                 pa, pb = {"to_faust": (pol, "faust"), "from_faust": ("faust", pol), "within": (pol, pol)}.get(

@@ -1,17 +1,24 @@
-"""Steps 0-1 for a point cloud: normals, a local triangle soup, the point-cloud Laplacian.
+"""Steps 0-1 for a point cloud: normals, local triangles, the point-cloud Laplacian.
 
-A point cloud (points, optionally normals; no faces) is matched like a mesh:
-its spectrum comes from the point-cloud Laplacian of Sharp & Crane 2020
-(``robust-laplacian``, a dependency of sfop: the intrinsic Delaunay
-Laplacian of a tufted cover of local triangulations), area-normalised like a
-mesh's. The steps that need triangles -- the orientation term of the initial
-map, the orientation field of the flip correction, the stretch -- run on a
-*tangent fan soup*: around each point, its nearest neighbours sorted by angle in
-the tangent plane, joined into the triangles of a fan (:func:`tangent_fans`).
-The soup overlaps itself (each patch of surface is covered about three times),
-which the orientation terms do not mind: they are normalised, and only their
-sign pattern matters. Its windings follow the normals, so normals decide
-orientation: from the file where it has them, else estimated by
+A point cloud (points, optionally normals; no faces) is matched like a mesh.
+Its Laplacian follows Sharp & Crane 2020: around each point, the Delaunay
+triangles of its nearest neighbours in its tangent plane that touch it
+(:func:`local_triangles`); the Laplacian of their union is the intrinsic Delaunay
+Laplacian of its tufted cover (``robust-laplacian``, a dependency of sfop), over 3,
+area-normalised like a mesh's. Unlike their package, a neighbour counts only where it
+lies on the point's own sheet of surface: its normal faces the same way and it is
+near the tangent plane (:data:`sfop.constants.CLOUD_SHEET_FACING`,
+:data:`~sfop.constants.CLOUD_SHEET_ELEVATION`). Where two parts of a body touch
+(a hand on a thigh, the thighs) their points are nearer than a ring of neighbours;
+without the test the Laplacian joins them, as topological noise would, and the
+matching fails (FAUST_remeshed clouds: docs/meshes.md). The steps that need
+triangles -- the orientation term of the initial map, the orientation field of the
+flip correction, the stretch -- run on a *tangent fan soup*: around each point, its
+nearest neighbours sorted by angle in the tangent plane, joined into the triangles of
+a fan (:func:`tangent_fans`). The soup overlaps itself (each patch of surface is
+covered about three times), which the orientation terms do not mind: they are
+normalised, and only their sign pattern matters. Its windings follow the normals, so
+normals decide orientation: from the file where it has them, else estimated by
 :func:`estimate_normals` and oriented consistently (Hoppe et al. 1992).
 """
 
@@ -20,7 +27,13 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
-from .constants import CLOUD_FAN, CLOUD_NORMALS
+from .constants import (
+    CLOUD_FAN,
+    CLOUD_NEIGHBOURS,
+    CLOUD_NORMALS,
+    CLOUD_SHEET_ELEVATION,
+    CLOUD_SHEET_FACING,
+)
 from .errors import InputError, MeshError, SpectrumError
 from .geometry import face_areas, prescale
 from .spectrum import Spectrum, eigenpairs
@@ -88,6 +101,94 @@ def estimate_normals(V, k=CLOUD_NORMALS, idx=None):
     return _orient_along_tree(vecs[:, :, 0], V, idx)
 
 
+def _tangent_frame(N):
+    """Unit tangents e1, e2 (n, 3) with (e1, e2, N) right-handed: angles from e1 towards
+    e2 turn counter-clockwise about N."""
+    a = np.where(np.abs(N[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    e1 = np.cross(N, a)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, np.cross(N, e1)
+
+
+def _cyclic_neighbours(active):
+    """For each column of the boolean (n, k) ``active``, the previous and the next active
+    column of its row, cyclically (a row with none active gives 0)."""
+    n, k = active.shape
+    cols = np.arange(k)
+    before = np.maximum.accumulate(np.where(active, cols, -1), axis=1)
+    prev = np.concatenate([before[:, -1:], before[:, :-1]], axis=1)  # last active before j
+    prev = np.where(prev < 0, before[:, -1:], prev)  # none before: wrap to the row's last
+    after = np.minimum.accumulate(np.where(active, cols, k)[:, ::-1], axis=1)[:, ::-1]
+    nxt = np.concatenate([after[:, 1:], after[:, :1]], axis=1)  # first active after j
+    nxt = np.where(nxt >= k, after[:, :1], nxt)  # none after: wrap to the row's first
+    return np.clip(prev, 0, k - 1), np.clip(nxt, 0, k - 1)
+
+
+def same_sheet(V, N, idx):
+    """(n, k) True where neighbour ``idx[i, j]`` lies on point i's own sheet of surface:
+    its normal faces the same way (cosine above :data:`CLOUD_SHEET_FACING`) and it is
+    near i's tangent plane (elevation sine below :data:`CLOUD_SHEET_ELEVATION`).
+
+    A point whose neighbours all fail keeps them all (an outlier still gets triangles).
+    """
+    D = V[idx] - V[:, None]
+    facing = np.einsum("nc,nkc->nk", N, N[idx]) > CLOUD_SHEET_FACING
+    h = np.abs(np.einsum("nkc,nc->nk", D, N))
+    near = h < CLOUD_SHEET_ELEVATION * np.linalg.norm(D, axis=2)
+    ok = facing & near
+    few = ok.sum(axis=1) < 3
+    ok[few] = True
+    return ok
+
+
+def local_triangles(V, N, idx, keep=None):
+    """The triangles (m, 3) around each point of its local Delaunay triangulation.
+
+    V (n, 3) points, N (n, 3) unit normals, idx (n, k) each point's neighbours,
+    keep (n, k) the neighbours to use (default all). Around point i, its neighbours are
+    projected on its tangent plane; the Delaunay triangles of that planar set that have
+    i as a corner are ``(i, r_j, r_j+1)`` over its Delaunay neighbours r in angular
+    order, wound counter-clockwise about N (a pair more than half a turn apart, the
+    edge of the cloud, gives none). Neighbour j is a Delaunay neighbour of i when
+    its bisector bounds i's Voronoi cell: after the inversion ``q -> 2 q / |q|^2`` of
+    the projected neighbours, when it is a corner of the convex hull of the inverted
+    points and i. The hull is found for every point at once, removing in rounds each
+    neighbour that lies inside the triangle of i and its two angular neighbours.
+    """
+    n, k = idx.shape
+    D = V[idx] - V[:, None]
+    e1, e2 = _tangent_frame(N)
+    q = np.stack([np.einsum("nkc,nc->nk", D, e1), np.einsum("nkc,nc->nk", D, e2)], axis=2)
+    r2 = (q**2).sum(axis=2)
+    active = r2 > 1e-24 * max(r2.max(), 1e-300)
+    if keep is not None:
+        active &= keep
+    p = 2 * q / np.maximum(r2, 1e-300)[..., None]
+    theta = np.arctan2(q[..., 1], q[..., 0])
+    order = np.argsort(np.where(active, theta, 10.0), axis=1, kind="stable")
+    p = np.take_along_axis(p, order[..., None], axis=1)
+    theta = np.take_along_axis(theta, order, axis=1)
+    ring = np.take_along_axis(idx, order, axis=1)
+    active = np.take_along_axis(active, order, axis=1)
+    rows = np.arange(n)[:, None]
+    while True:
+        prev, nxt = _cyclic_neighbours(active)
+        a, b = p[rows, prev], p[rows, nxt]
+        ab = b - a
+        side = ab[..., 0] * (p[..., 1] - a[..., 1]) - ab[..., 1] * (p[..., 0] - a[..., 0])
+        side0 = ab[..., 0] * (-a[..., 1]) - ab[..., 1] * (-a[..., 0])  # the point i itself
+        span = (theta[rows, nxt] - theta[rows, prev]) % (2 * np.pi)
+        inside = active & (np.sign(side) == np.sign(side0)) & (span < np.pi) & (active.sum(1) >= 3)[:, None]
+        if not inside.any():
+            break
+        active &= ~inside
+    _, nxt = _cyclic_neighbours(active)
+    gap = (theta[rows, nxt] - theta) % (2 * np.pi)
+    use = active & (gap > 0) & (gap < np.pi)
+    centre = np.broadcast_to(np.arange(n)[:, None], ring.shape)
+    return np.stack([centre, ring, ring[rows, nxt]], axis=2)[use].astype(np.int64)
+
+
 def tangent_fans(V, N, k=CLOUD_FAN, idx=None):
     """A triangle soup (m, 3) over a point cloud: a fan around every point.
 
@@ -100,10 +201,7 @@ def tangent_fans(V, N, k=CLOUD_FAN, idx=None):
     V = np.asarray(V, dtype=np.float64)
     idx = neighbours(V, k) if idx is None else idx[:, :k]
     D = V[idx] - V[:, None]  # (n, k, 3)
-    a = np.where(np.abs(N[:, [0]]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    e1 = np.cross(N, a)
-    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    e2 = np.cross(N, e1)
+    e1, e2 = _tangent_frame(N)
     theta = np.arctan2(np.einsum("nkc,nc->nk", D, e2), np.einsum("nkc,nc->nk", D, e1))
     order = np.argsort(theta, axis=1)
     theta = np.take_along_axis(theta, order, axis=1)
@@ -142,16 +240,23 @@ def validate_cloud(V, N=None, name="point cloud"):
             )
 
 
-def cloud_laplacian(V):
-    """Stiffness W (n, n, PSD, csc) and lumped mass A (n,) of a point cloud (robust-laplacian)."""
+def cloud_laplacian(V, N, k=CLOUD_NEIGHBOURS, idx=None):
+    """Stiffness W (n, n, PSD, csc) and lumped mass A (n,) of a point cloud V (n, 3) with
+    unit normals N (n, 3): the tufted intrinsic Delaunay Laplacian (robust-laplacian) of
+    the :func:`local_triangles` of each point's k nearest :func:`same_sheet` neighbours,
+    over 3 (each triangle is one of up to three points' local triangles).
+    ``idx``: a :func:`neighbours` table of at least k columns, if already known."""
     try:
         import robust_laplacian
     except ImportError:
         raise InputError(
             "point clouds need robust-laplacian, missing from this installation: pip install robust-laplacian"
         ) from None
-    W, M = robust_laplacian.point_cloud_laplacian(np.ascontiguousarray(V, dtype=np.float64))
-    return sp.csc_matrix(W), np.asarray(M.diagonal(), dtype=np.float64)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    idx = neighbours(V, k) if idx is None else idx[:, :k]
+    F = local_triangles(V, N, idx, same_sheet(V, N, idx))
+    W, M = robust_laplacian.mesh_laplacian(V, np.ascontiguousarray(F))
+    return sp.csc_matrix(W) / 3.0, np.asarray(M.diagonal(), dtype=np.float64) / 3.0
 
 
 def cloud_spectrum(V, N=None, k=200, name="point cloud"):
@@ -169,7 +274,9 @@ def cloud_spectrum(V, N=None, k=200, name="point cloud"):
             f"{name}: point cloud too small for k={k}: it has {n} points (k must be below the point count)"
         )
     P, _, s0 = prescale(V)  # O(1) units first: no overflow at any input scale
-    W, A = cloud_laplacian(P)  # the weights are scale-free; the mass scales with area
+    idx = neighbours(P, max(CLOUD_NEIGHBOURS, CLOUD_NORMALS, CLOUD_FAN))  # one search for every use
+    N = estimate_normals(P, idx=idx) if N is None else N / np.linalg.norm(N, axis=1, keepdims=True)
+    W, A = cloud_laplacian(P, N, idx=idx)  # the weights are scale-free; the mass scales with area
     if not np.isfinite(W.data).all() or not np.isfinite(A).all() or (A <= 0).any():
         raise SpectrumError(
             f"{name}: the point-cloud Laplacian is not finite or has zero-mass points (repeated points?)"
@@ -178,8 +285,6 @@ def cloud_spectrum(V, N=None, k=200, name="point cloud"):
     centre = (A[:, None] * P).sum(axis=0) / total
     s = 1.0 / np.sqrt(total)
     Vn, A = (P - centre) * s, A / total
-    idx = neighbours(Vn, max(CLOUD_NORMALS, CLOUD_FAN))  # one search for both uses
-    N = estimate_normals(Vn, idx=idx) if N is None else N / np.linalg.norm(N, axis=1, keepdims=True)
     evals, evecs = eigenpairs(W, A, k, name)
     return Spectrum(
         vertices=Vn, faces=tangent_fans(Vn, N, idx=idx), evals=evals, evecs=evecs, mass=A, scale=s / s0

@@ -105,6 +105,11 @@ SAME_SHARE = 0.01  # two contest candidates apart (UNSURE_APART) on at most this
 
 # --- point clouds (sfop.cloud) ------------------------------------------------------
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none
+CLOUD_NEIGHBOURS = 30  # neighbours whose local Delaunay triangles build the Laplacian (as
+#                        robust-laplacian's point_cloud_laplacian: about three rings)
+CLOUD_SHEET_FACING = 0.0  # a neighbour whose normal faces away (cosine <= 0) is on another sheet
+CLOUD_SHEET_ELEVATION = 0.5  # and so is one more than 30 degrees off the tangent plane (a smooth
+#                              sheet within three rings stays well inside; a touching part does not)
 CLOUD_FAN = 8  # neighbours joined into the tangent fan around each point (about one ring
 #                and a half of a uniform sampling, so that every direction is covered)
 

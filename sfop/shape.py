@@ -327,8 +327,8 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
         return work, None
     N = surface.normals if surface.normals is not None else np.zeros((0, 3))
     work.key = cache.shape_key(
-        V, N if surface.is_cloud else F, k, n_energies, "cloud" if surface.is_cloud else laplacian
-    )
+        V, N if surface.is_cloud else F, k, n_energies, "cloud-sheets" if surface.is_cloud else laplacian
+    )  # "cloud-sheets": the same-sheet local Delaunay Laplacian (older cloud entries are not read)
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)
     if hit is not None:
         log.info("%s: spectrum from cache %s", name, work.key)

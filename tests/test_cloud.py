@@ -101,6 +101,41 @@ def test_tangent_fans_follow_the_normals_and_cover_every_point():
     assert 1.5 < areas.sum() / (4 * np.pi) < 5
 
 
+def test_local_triangles_are_the_delaunay_triangles_around_each_point():
+    # random points of a plane: around every point away from the border, its local
+    # triangles are exactly the planar Delaunay triangles that have it as a corner
+    from scipy.spatial import Delaunay
+
+    rng = np.random.default_rng(3)
+    P = np.column_stack([rng.random((600, 2)), np.zeros(600)])
+    N = np.tile([0.0, 0.0, 1.0], (600, 1))
+    F = cloud.local_triangles(P, N, cloud.neighbours(P, 30))
+    T = Delaunay(P[:, :2]).simplices
+    inner = np.flatnonzero((np.abs(P[:, :2] - 0.5) < 0.35).all(axis=1))
+    for i in inner:
+        ours = {frozenset(t) for t in F[F[:, 0] == i]}
+        theirs = {frozenset(t) for t in T[(T == i).any(axis=1)]}
+        assert ours == theirs, i
+    normals, areas = face_normals_areas(P, F)
+    assert (normals[:, 2] > 0).all() and (areas > 0).all()  # counter-clockwise about +z
+
+
+def test_touching_parts_of_a_cloud_stay_apart():
+    # two unit spheres 0.02 apart (less than the spacing of their points): the sheet test
+    # keeps them two components, as the two meshes are; the neighbours alone join them
+    V, _ = _sphere(4)
+    V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    P = np.vstack([V, V + [2.02, 0.0, 0.0]])
+    N = np.vstack([V, V])
+    idx = cloud.neighbours(P, 30)
+    W, A = cloud.cloud_laplacian(P, N, idx=idx)
+    cross = abs(W[: len(V), len(V) :]).sum()
+    assert cross == 0
+    assert abs(A.sum() - 8 * np.pi) < 0.05 * 8 * np.pi
+    F = cloud.local_triangles(P, N, idx)  # every neighbour kept
+    assert ((F < len(V)).any(axis=1) & (F >= len(V)).any(axis=1)).any()
+
+
 def test_cloud_spectrum_matches_the_sphere():
     # unit-area sphere: r^2 = 1 / (4 pi), first non-zero eigenvalue 2 / r^2 = 8 pi, three times
     V, F = _sphere(4)
