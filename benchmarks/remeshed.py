@@ -18,11 +18,11 @@ corresponds to vertex ``Y.vts[k] - 1`` of FAUST_r shape Y where ``sampleID[k] - 
 and to the (first) vertex labelled t of another remeshed shape. The error is the mean
 geodesic error x100 on the target (heat-method geodesics, sqrt-area), as in
 ``benchmarks/accuracy.py``; on a remeshed target, on its working mesh (small components
-and welded vertices as sfop matches it); on a point-cloud target (``cloud`` with
-``from_faust`` or ``within``), on the FAUST_r mesh of the same pose, each point of the
-cloud standing for the FAUST_r vertex of its template label (or of the nearest point
-that has one). Seconds are the whole ``sfop.match`` (both
-spectra included), pairs one after another. Writes ``benchmarks/results/NAME.json``.
+and welded vertices as sfop matches it); on a point-cloud target (``cloud`` or a
+``benchmarks/variants.py`` cloud kind, with ``from_faust`` or ``within``), on the
+FAUST_r mesh of the same pose, each point of the cloud standing for the FAUST_r vertex
+of its template label (or of the nearest point that has one). Seconds are the whole
+``sfop.match`` (both spectra included), pairs one after another. Writes ``benchmarks/results/NAME.json``.
 """
 
 import argparse
@@ -106,18 +106,18 @@ def ground_truth(data, policy, p, q):
     yk = sfop.read_ground_truth(os.path.join(corres, f"tr_reg_{q}.vts"))[:, 0]  # row k -> vertex of Y
     row_of = np.full(max(sample.max(), labels.max()) + 1, -1)
     row_of[sample] = np.arange(len(sample))
-    rows = row_of[labels]
+    rows = np.where(labels >= 0, row_of[np.maximum(labels, 0)], -1)  # -1: no label (an outlier)
     ia = np.flatnonzero(rows >= 0)
     return ia, yk[rows[ia]]
 
 
-def cloud_vertices(data, pose):
+def cloud_vertices(data, policy, pose):
     """(cloud point -> FAUST_r vertex of the same pose, the FAUST_r mesh path): through the
     template labels; a point whose label FAUST_r lacks takes its nearest labelled point's."""
     from scipy.spatial import cKDTree
 
-    P = sfop.read_point_cloud(mesh_path(data, "cloud", pose))[0]
-    ic, iv = ground_truth(data, "cloud", pose, pose)
+    P = sfop.read_point_cloud(mesh_path(data, policy, pose))[0]
+    ic, iv = ground_truth(data, policy, pose, pose)
     out = np.full(len(P), -1)
     out[ic] = iv
     miss = np.flatnonzero(out < 0)
@@ -132,8 +132,8 @@ def run_pair(job):
     res = sfop.match(src, tgt, preset, laplacian=laplacian)
     sec = time.perf_counter() - t
     ia, ib = correspondences(data, pa, a, pb, b)
-    if pb == "cloud":  # geodesics on the FAUST_r mesh of the target's pose
-        via, path = cloud_vertices(data, b)
+    if pb.startswith("cloud"):  # geodesics on the FAUST_r mesh of the target's pose
+        via, path = cloud_vertices(data, pb, b)
         V, F = sfop.read_mesh(path)
         err = 100 * geodesic_error(via[res.p2p], V, F, ia, via[ib]).mean
         return kind, pa, a, pb, b, len(res.p2p), err, sec
@@ -166,7 +166,7 @@ def main():
     jobs = []
     for kind in args.kinds:
         for pol in args.policies:
-            if pol == "cloud" and kind == "between":
+            if pol.startswith("cloud") and kind == "between":
                 continue  # between draws its targets among the mesh policies
             for pair in pairs_for(pol, args.pairs, args.seed, kind):
                 p, q = pair[:2]

@@ -1,7 +1,8 @@
-"""Variants of the FAUST_remeshed ``iso`` meshes with parts decimated (writes data; not a test).
+"""Variants of FAUST_remeshed shapes: parts decimated, clouds made uneven (writes data; not a test).
 
-    pip install pyfqmr   # the decimation (quadric edge collapse); needed by this script only
+    pip install pyfqmr   # the decimation (quadric edge collapse); needed by the mesh kinds only
     python benchmarks/variants.py --out /tmp/variants [--kinds ends front_ends] [--seed 0]
+    python benchmarks/variants.py --out /tmp/variants --kinds cloud_uneven cloud_outliers cloud_bare
 
 Each variant is an ``iso`` pose with some regions decimated to a quarter of their
 vertices, the rest untouched (seeded, like ``FAUST_remeshed/mixed`` and ``mixedend``):
@@ -10,6 +11,14 @@ vertices, the rest untouched (seeded, like ``FAUST_remeshed/mixed`` and ``mixede
   area each): the parts that tell a body's front from its back are coarse on both;
 - ``front_ends``: the same, and the front or the back half (a plane across the thinnest
   principal axis) as well.
+
+Point-cloud kinds, from the ``cloud`` poses (seeded the same way):
+
+- ``cloud_uneven``: the front or the back half keeps a quarter of its points;
+- ``cloud_outliers``: 2% more points, each a copy of a random point moved off the surface
+  by up to 5% of the body's length in a random direction, with a random normal
+  (label -1: no ground truth);
+- ``cloud_bare``: the points without their normals (sfop estimates them).
 
 Written to ``OUT/KIND/tr_reg_KIND_NNN.ply`` with ``.txt`` labels (the template vertex of the
 nearest ``iso`` vertex, as in the data README), so that ``benchmarks/remeshed.py --kinds
@@ -32,6 +41,7 @@ import harness  # noqa: E402
 
 POSES = [f"{i:03d}" for i in range(80, 100)]
 KINDS = ("ends", "front_ends")
+CLOUD_KINDS = ("cloud_uneven", "cloud_outliers", "cloud_bare")
 
 
 def decimate_region(V, F, faces, keep=0.25):
@@ -79,18 +89,62 @@ def regions(V, F, kind, rng):
     return mask
 
 
+def cloud_variant(P, N, labels, kind, rng):
+    """(P', N' or None, labels') of one cloud for a point-cloud kind."""
+    c0 = P.mean(axis=0)
+    _, _, axes = np.linalg.svd(P - c0, full_matrices=False)
+    if kind == "cloud_uneven":
+        s = (P - c0) @ axes[2]  # the thinnest axis: front to back
+        half = s > 0 if rng.random() < 0.5 else s < 0
+        keep = ~half | (rng.random(len(P)) < 0.25)
+        return P[keep], N[keep], labels[keep]
+    if kind == "cloud_outliers":
+        m = int(round(0.02 * len(P)))
+        length = np.ptp((P - c0) @ axes[0])
+        d = rng.standard_normal((m, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        Q = P[rng.integers(0, len(P), m)] + d * rng.uniform(0, 0.05 * length, (m, 1))
+        R = rng.standard_normal((m, 3))
+        R /= np.linalg.norm(R, axis=1, keepdims=True)
+        return np.vstack([P, Q]), np.vstack([N, R]), np.concatenate([labels, np.full(m, -1)])
+    return P, None, labels  # cloud_bare
+
+
+def write_cloud(path, P, N=None):
+    """An ASCII PLY of points (and normals), no faces."""
+    cols = ["x", "y", "z"] + (["nx", "ny", "nz"] if N is not None else [])
+    with open(path, "w") as fh:
+        fh.write(f"ply\nformat ascii 1.0\nelement vertex {len(P)}\n")
+        fh.writelines(f"property float {c}\n" for c in cols)
+        fh.write("end_header\n")
+        np.savetxt(fh, P if N is None else np.hstack([P, N]), fmt="%.6f")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS)
+    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS + CLOUD_KINDS)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     iso = harness.require(os.path.join(args.data, "FAUST_remeshed", "iso"))
+    clouds = os.path.join(args.data, "FAUST_remeshed", "cloud")
     for kind in args.kinds:
         folder = os.path.join(args.out, kind)
         os.makedirs(folder, exist_ok=True)
         for n, pose in enumerate(POSES):
+            if kind in CLOUD_KINDS:
+                import sfop
+
+                rng = np.random.default_rng([args.seed, 10 + CLOUD_KINDS.index(kind), n])
+                P, N = sfop.read_point_cloud(os.path.join(clouds, f"tr_reg_cloud_{pose}.ply"))
+                labels = np.loadtxt(os.path.join(clouds, f"tr_reg_cloud_{pose}.txt"), dtype=np.int64)
+                P2, N2, lab2 = cloud_variant(P, N, labels, kind, rng)
+                stem = os.path.join(folder, f"tr_reg_{kind}_{pose}")
+                write_cloud(stem + ".ply", P2, N2)
+                np.savetxt(stem + ".txt", lab2, fmt="%d")
+                print(f"{kind} {pose}: {len(P)} -> {len(P2)} points", flush=True)
+                continue
             rng = np.random.default_rng([args.seed, KINDS.index(kind), n])
             m = trimesh.load(os.path.join(iso, f"tr_reg_iso_{pose}.ply"), process=False)
             V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
