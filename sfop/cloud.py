@@ -31,6 +31,7 @@ from .constants import (
     CLOUD_FAN,
     CLOUD_NEIGHBOURS,
     CLOUD_NORMALS,
+    CLOUD_OUTLIER,
     CLOUD_SHEET_ELEVATION,
     CLOUD_SHEET_FACING,
 )
@@ -48,26 +49,33 @@ def neighbours(V, k):
 
 def _orient_along_tree(N, V, idx):
     """N (n, 3) with signs made to agree along a minimum spanning tree of the
-    neighbour graph ``idx`` (n, k), weighted by ``1 - |n_i . n_j|``.
+    neighbour graph ``idx`` (n, k), weighted by ``1 - |n_i . n_j|``, plus 2 where
+    either point is off the other's tangent plane (elevation sine above
+    :data:`CLOUD_SHEET_ELEVATION`): the tree steps along a sheet where it can, not
+    across to a nearby part.
 
-    Each connected part is rooted at its point of largest x, whose normal is made
-    to point to +x (outwards, at an extreme point).
+    Each connected part then faces outwards as a whole: its sign makes the flux
+    ``sum_i n_i . (x_i - c)`` positive (c its centroid; for a closed surface three times
+    its volume, by the divergence theorem), which no single point can tip.
     """
     n = len(V)
     rows = np.repeat(np.arange(n), idx.shape[1])
     cols = idx.reshape(-1)
-    w = 1.0 - np.abs(np.einsum("ij,ij->i", N[rows], N[cols])) + 1e-6
+    D = V[cols] - V[rows]
+    length = np.linalg.norm(D, axis=1)
+    off = (
+        np.maximum(np.abs(np.einsum("ij,ij->i", D, N[rows])), np.abs(np.einsum("ij,ij->i", D, N[cols])))
+        > CLOUD_SHEET_ELEVATION * length
+    )
+    w = 1.0 - np.abs(np.einsum("ij,ij->i", N[rows], N[cols])) + 2.0 * off + 1e-6
     g = sp.coo_matrix((w, (rows, cols)), shape=(n, n)).tocsr()
     tree = minimum_spanning_tree(g.maximum(g.T))
     tree = (tree + tree.T).tocsr()
     n_parts, labels = connected_components(tree, directed=False)
     parent = np.arange(n)
-    roots = []
     for c in range(n_parts):  # one breadth-first search per connected part
         members = np.flatnonzero(labels == c)
-        root = members[np.argmax(V[members, 0])]
-        roots.append(root)
-        _, pred = breadth_first_order(tree, root, directed=False, return_predecessors=True)
+        _, pred = breadth_first_order(tree, members[0], directed=False, return_predecessors=True)
         sel = pred[members] >= 0
         parent[members[sel]] = pred[members[sel]]
     # each point's sign relative to its parent, then the product up to the root by
@@ -79,9 +87,32 @@ def _orient_along_tree(N, V, idx):
         value = value * value[anc]
         anc = anc[anc]
     N = N * value[:, None]
-    roots = np.array(roots)
-    flip = np.where(N[roots, 0] < 0, -1.0, 1.0)
-    return N * flip[labels][:, None]
+    count = np.bincount(labels, minlength=n_parts)[:, None]
+    centre = np.stack([np.bincount(labels, V[:, j], n_parts) for j in range(3)], axis=1) / count
+    flux = np.bincount(labels, np.einsum("ij,ij->i", N, V - centre[labels]), n_parts)
+    return N * np.where(flux < 0, -1.0, 1.0)[labels][:, None]
+
+
+def outlying_points(V, k=CLOUD_NORMALS):
+    """(n,) True for the points of a cloud V (n, 3) off the surface the others sample.
+
+    A point's height above the tangent plane of each of its k nearest neighbours
+    (their least-variance directions), over that neighbour's spacing (mean distance to
+    its own k nearest); a point whose median height is above :data:`CLOUD_OUTLIER` is
+    outlying: a stray reflection, dust, a point of another object. Points on the
+    surface, fingertips and the edge of a coarse region included, stay well below.
+    Dimensionless: the same at any scale and sampling density.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    if len(V) <= k + 1:
+        return np.zeros(len(V), dtype=bool)
+    dist, idx = cKDTree(V).query(V, k + 1)
+    idx, spacing = idx[:, 1:], dist[:, 1:].mean(axis=1)
+    P = np.concatenate([V[:, None], V[idx]], axis=1)
+    P = P - P.mean(axis=1, keepdims=True)
+    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", P, P))[1][:, :, 0]
+    h = np.abs(np.einsum("nkc,nkc->nk", V[:, None] - V[idx], normal[idx]))
+    return np.median(h / np.maximum(spacing[idx], 1e-300), axis=1) > CLOUD_OUTLIER
 
 
 def estimate_normals(V, k=CLOUD_NORMALS, idx=None):
@@ -89,8 +120,8 @@ def estimate_normals(V, k=CLOUD_NORMALS, idx=None):
 
     Each normal is the direction of least variance of the point and its k
     nearest neighbours; the signs are made to agree along a minimum spanning tree
-    of the neighbour graph (Hoppe et al. 1992), rooted at the point of largest x,
-    whose normal points to +x. On a closed surface they then point outwards.
+    of the neighbour graph (Hoppe et al. 1992) that keeps to each sheet, and each
+    connected part is turned to face outwards (:func:`_orient_along_tree`).
     ``idx``: a :func:`neighbours` table of at least k columns, if already known.
     """
     V = np.asarray(V, dtype=np.float64)

@@ -13,9 +13,10 @@ import os
 import time
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import cache, io
-from .cloud import cloud_spectrum, validate_cloud
+from .cloud import cloud_spectrum, outlying_points, validate_cloud
 from .constants import (
     CONTEST_SAMPLES,
     DEFAULT_K,
@@ -25,7 +26,7 @@ from .constants import (
     SAMPLE_THRESHOLD,
 )
 from .descriptors import wks
-from .errors import InputError
+from .errors import InputError, MeshError
 from .geometry import first_copies
 from .init import InitSettings, Operators, fmap_operators
 from .parallel import jobs_count, parallel_map
@@ -404,10 +405,28 @@ def prepare_timed(
 
 
 def _distinct_points(V, name):
-    """(points, :class:`Repair`): a cloud's distinct points, each repeat mapped to its first copy."""
+    """(points, :class:`Repair`): a cloud's working points. Each repeat is mapped as its
+    first copy; each outlying point (:func:`sfop.cloud.outlying_points`) is left out
+    and mapped as the working point nearest to it. Both are said once."""
     keep, index = first_copies(V)
-    if len(keep) == len(V):
+    out = outlying_points(V[keep])
+    if len(keep) == len(V) and not out.any():
         return V, identity_repair(len(V))
-    note = f"{len(V) - len(keep)} repeated points share their first copy's map"
-    log.warning("%s: %s", name, note)
-    return V[keep], Repair(nearest=index, original=keep, notes=[note])
+    notes = []
+    if len(keep) < len(V):
+        notes.append(f"{len(V) - len(keep)} repeated points share their first copy's map")
+    if out.any():
+        if out.all():
+            raise MeshError(f"{name}: every point is off the surface the others sample")
+        inner = np.flatnonzero(~out)
+        position = np.full(len(keep), -1)
+        position[inner] = np.arange(len(inner))
+        position[out] = cKDTree(V[keep[inner]]).query(V[keep[out]])[1]
+        keep, index = keep[inner], position[index]
+        notes.append(
+            f"{int(out.sum())} outlying points (off the surface the others sample) take the map "
+            "of the point nearest to them"
+        )
+    for note in notes:
+        log.warning("%s: %s", name, note)
+    return V[keep], Repair(nearest=index, original=keep, notes=notes)

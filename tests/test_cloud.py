@@ -89,6 +89,22 @@ def test_estimated_normals_agree_on_a_thin_shape():
     assert (np.einsum("ij,ij->i", N, G) > 0).all()
 
 
+def test_orientation_faces_outwards_whatever_the_extreme_point():
+    # at a fingertip the least-variance direction is across the finger, not outwards:
+    # give the sphere's point of largest x such a normal. The sign of the whole cloud
+    # follows its flux, not that point (which used to decide it, half of the time wrongly)
+    V, _ = _sphere(3)
+    root = np.argmax(V[:, 0])
+    idx = cloud.neighbours(V, 10)
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        N = V * rng.choice([-1.0, 1.0], (len(V), 1))
+        N[root] = rng.choice([-1.0, 1.0]) * np.array([0.0, 0.6, 0.8])
+        out = cloud._orient_along_tree(N, V, idx)
+        others = np.arange(len(V)) != root
+        assert (np.einsum("ij,ij->i", out, V)[others] > 0.99).all(), seed
+
+
 def test_tangent_fans_follow_the_normals_and_cover_every_point():
     V, _ = _sphere(3)
     F = cloud.tangent_fans(V, V)
@@ -154,6 +170,32 @@ def test_repeated_points_share_their_first_copy_map(mesh_a):
     shape = sfop.prepare((P, None), k=20)
     assert shape.n_input == len(P) and shape.spectrum.n_vertices == len(V)
     assert np.array_equal(shape.repair.nearest[len(V) :], shape.repair.nearest[:5])
+
+
+def test_outlying_points_are_left_out_and_take_their_nearest_points_map(caplog):
+    V, _ = _sphere(4)
+    rng = np.random.default_rng(4)
+    d = rng.standard_normal((6, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    flyers = d * np.array([[1.25], [1.3], [1.4], [0.7], [0.75], [1.5]])  # 4-7 spacings off, in and out
+    P = np.vstack([V[:300], flyers, V[300:]])
+    assert not cloud.outlying_points(V).any()
+    assert np.array_equal(np.flatnonzero(cloud.outlying_points(P)), 300 + np.arange(6))
+    with caplog.at_level("WARNING", logger="sfop"):
+        shape = sfop.prepare((P, None), k=10)
+    assert shape.spectrum.n_vertices == len(V) and shape.n_input == len(P)
+    nearest = np.argmin(np.linalg.norm(V[None] - flyers[:, None], axis=2), axis=1)
+    np.testing.assert_array_equal(
+        shape.repair.original[shape.repair.nearest[300:306]], np.where(nearest < 300, nearest, nearest + 6)
+    )
+    assert [
+        r.getMessage().endswith(
+            "6 outlying points (off the surface the others sample) take the map of the point nearest to them"
+        )
+        for r in caplog.records
+    ].count(True) == 1
+    clean = sfop.prepare((V, None), k=10).spectrum
+    np.testing.assert_allclose(shape.spectrum.evals[1:], clean.evals[1:], rtol=1e-6)
 
 
 @pytest.mark.slow
