@@ -100,7 +100,7 @@ def outlying_points(V, k=CLOUD_NORMALS):
     (their least-variance directions), over that neighbour's spacing (mean distance to
     its own k nearest); a point whose median height is above :data:`CLOUD_OUTLIER` is
     outlying: a stray reflection, dust, a point of another object. Points on the
-    surface, fingertips and the edge of a coarse region included, stay well below.
+    surface stay below, but for a few at fingertips (they take a neighbour's map).
     Dimensionless: the same at any scale and sampling density.
     """
     V = np.asarray(V, dtype=np.float64)

@@ -423,9 +423,10 @@ def _distinct_points(V, name):
         position[inner] = np.arange(len(inner))
         position[out] = cKDTree(V[keep[inner]]).query(V[keep[out]])[1]
         keep, index = keep[inner], position[index]
+        m = int(out.sum())
         notes.append(
-            f"{int(out.sum())} outlying points (off the surface the others sample) take the map "
-            "of the point nearest to them"
+            f"{m} outlying point{'s' if m > 1 else ''} (off the surface the others sample) "
+            f"take{'' if m > 1 else 's'} the map of the point nearest to {'them' if m > 1 else 'it'}"
         )
     for note in notes:
         log.warning("%s: %s", name, note)
