@@ -110,9 +110,9 @@ CLOUD_NEIGHBOURS = 30  # neighbours whose local Delaunay triangles build the Lap
 CLOUD_SHEET_FACING = 0.0  # a neighbour whose normal faces away (cosine <= 0) is on another sheet
 CLOUD_SHEET_ELEVATION = 0.5  # and so is one more than 30 degrees off the tangent plane (a smooth
 #                              sheet within three rings stays well inside; a touching part does not)
-CLOUD_OUTLIER = 1.0  # a point more than one spacing above its neighbours' tangent planes (median)
-#                      is off the surface; nearer, it is noise. FAUST_remeshed clouds: 3-9 points
-#                      of 10,000 pass it (fingertips, taking a neighbour's map); 2% strays 45-50%
+CLOUD_OUTLIER = 1.5  # a point more than 1.5 spacings above its neighbours' tangent planes (median)
+#                      is off the surface. FAUST_remeshed clouds: 0-1 points of 10,000 pass it (a
+#                      fingertip); of 2% strays, 30-45%. At 1.0: 3-9 points and 45-50% (docs/meshes.md)
 CLOUD_FAN = 8  # neighbours joined into the tangent fan around each point (about one ring
 #                and a half of a uniform sampling, so that every direction is covered)
 
