@@ -313,6 +313,10 @@ class _Work:
     key: str = None
 
 
+CLOUD_KEY = "cloud-sheets-outliers"  # a cloud's entries: same-sheet Laplacian, outliers left out
+#                                      (entries made before either are not read)
+
+
 def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
     """(:class:`_Work`, the cached Shape or None): the working copy and the cache lookup."""
     V, F, name = surface.vertices, surface.faces, surface.name
@@ -328,8 +332,8 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
         return work, None
     N = surface.normals if surface.normals is not None else np.zeros((0, 3))
     work.key = cache.shape_key(
-        V, N if surface.is_cloud else F, k, n_energies, "cloud-sheets" if surface.is_cloud else laplacian
-    )  # "cloud-sheets": the same-sheet local Delaunay Laplacian (older cloud entries are not read)
+        V, N if surface.is_cloud else F, k, n_energies, CLOUD_KEY if surface.is_cloud else laplacian
+    )
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)
     if hit is not None:
         log.info("%s: spectrum from cache %s", name, work.key)

@@ -1,5 +1,6 @@
 """Point clouds: reading, normals, the tangent fan soup, the spectrum, and a whole match."""
 
+import logging
 import os
 
 import numpy as np
@@ -172,7 +173,7 @@ def test_repeated_points_share_their_first_copy_map(mesh_a):
     assert np.array_equal(shape.repair.nearest[len(V) :], shape.repair.nearest[:5])
 
 
-def test_outlying_points_are_left_out_and_take_their_nearest_points_map(caplog):
+def test_outlying_points_are_left_out_and_take_their_nearest_points_map(caplog, monkeypatch):
     V, _ = _sphere(4)
     rng = np.random.default_rng(4)
     d = rng.standard_normal((6, 3))
@@ -181,8 +182,9 @@ def test_outlying_points_are_left_out_and_take_their_nearest_points_map(caplog):
     P = np.vstack([V[:300], flyers, V[300:]])
     assert not cloud.outlying_points(V).any()
     assert np.array_equal(np.flatnonzero(cloud.outlying_points(P)), 300 + np.arange(6))
-    with caplog.at_level("WARNING", logger="sfop"):
-        shape = sfop.prepare((P, None), k=10)
+    monkeypatch.setattr(logging.getLogger("sfop"), "propagate", True)
+    caplog.set_level(logging.WARNING, logger="sfop")  # CLI tests may leave it at ERROR
+    shape = sfop.prepare((P, None), k=10)
     assert shape.spectrum.n_vertices == len(V) and shape.n_input == len(P)
     nearest = np.argmin(np.linalg.norm(V[None] - flyers[:, None], axis=2), axis=1)
     np.testing.assert_array_equal(
