@@ -3,7 +3,7 @@
 import numpy as np
 
 from . import io
-from .cloud import validate_cloud
+from .cloud import outlying_points, validate_cloud
 from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
 from .errors import MeshError
 from .geometry import component_labels, edge_table, face_areas, pair_components, prescale
@@ -157,7 +157,8 @@ def mesh_report(V, F):
 
 
 def cloud_report(V, N=None):
-    """The :func:`mesh_report` of a point cloud: points, normals, repeats, problems, fit.
+    """The :func:`mesh_report` of a point cloud: points, normals, repeats, outlying points
+    (:func:`sfop.cloud.outlying_points`, left out when matched), problems, fit.
 
     V (n, 3), N (n, 3) or None, as read (not validated).
     """
@@ -167,8 +168,10 @@ def cloud_report(V, N=None):
     finite = np.isfinite(V).all(axis=1)
     r["repeated_points"] = int(finite.sum() - len(np.unique(V[finite], axis=0)))
     r["problems"] = []
+    r["outlying_points"] = 0
     try:
         validate_cloud(V, N, name="cloud")
+        r["outlying_points"] = int(outlying_points(np.unique(V, axis=0)).sum())
     except MeshError as exc:
         r["problems"].append(str(exc).split(": ", 1)[1])
     try:
@@ -187,7 +190,10 @@ def report_lines(path, r):
     verdict = "fit for matching" if r["fit"] else "NOT fit for matching: " + "; ".join(r["problems"])
     if "points" in r:
         normals = "normals from the file" if r["normals"] else "no normals (estimated when matched)"
-        head = f"{path}: point cloud, {r['points']} points, {normals}, repeated points {r['repeated_points']}"
+        head = (
+            f"{path}: point cloud, {r['points']} points, {normals}, repeated points "
+            f"{r['repeated_points']}, outlying points {r['outlying_points']}"
+        )
         return [head, f"  {verdict}"]
     lines = [
         f"{path}: {r['vertices']} vertices, {r['faces']} faces, {r['edges']} edges, "

@@ -239,4 +239,11 @@ def test_cli_matches_a_cloud_and_refuses_a_bad_one(tmp_path, mesh_a, example_pat
     assert not os.path.exists(bad_out)
     r = runner.invoke(main, ["check", str(tmp_path / "a.xyz")])
     assert r.exit_code == 0
-    assert "point cloud, 641 points, no normals (estimated when matched)" in r.output
+    head = (
+        "point cloud, {} points, no normals (estimated when matched), repeated points 0, outlying points {}"
+    )
+    assert head.format(641, 0) in r.output
+    np.savetxt(tmp_path / "stray.xyz", np.vstack([V[::4], V[::4].mean(axis=0) + [0.0, 0.0, 3.0]]))
+    r = runner.invoke(main, ["check", str(tmp_path / "stray.xyz")])
+    assert r.exit_code == 0
+    assert head.format(642, 1) in r.output
