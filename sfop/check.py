@@ -6,7 +6,7 @@ from . import io
 from .cloud import outlying_points, validate_cloud
 from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
 from .errors import MeshError
-from .geometry import component_labels, edge_table, face_areas, pair_components, prescale
+from .geometry import component_labels, edge_table, face_areas, first_copies, pair_components, prescale
 from .repair import component_area_shares, repeats_vertex, weld_classes
 from .spectrum import laplacian, negative_weight_share
 
@@ -171,7 +171,7 @@ def cloud_report(V, N=None):
     r["outlying_points"] = 0
     try:
         validate_cloud(V, N, name="cloud")
-        r["outlying_points"] = int(outlying_points(np.unique(V, axis=0)).sum())
+        r["outlying_points"] = int(outlying_points(V[first_copies(V)[0]]).sum())  # as when matched
     except MeshError as exc:
         r["problems"].append(str(exc).split(": ", 1)[1])
     try:

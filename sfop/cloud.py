@@ -108,9 +108,7 @@ def outlying_points(V, k=CLOUD_NORMALS):
         return np.zeros(len(V), dtype=bool)
     dist, idx = cKDTree(V).query(V, k + 1)
     idx, spacing = idx[:, 1:], dist[:, 1:].mean(axis=1)
-    P = np.concatenate([V[:, None], V[idx]], axis=1)
-    P = P - P.mean(axis=1, keepdims=True)
-    normal = np.linalg.eigh(np.einsum("nki,nkj->nij", P, P))[1][:, :, 0]
+    normal = _spread_normals(V, idx)
     h = np.abs(np.einsum("nkc,nkc->nk", V[:, None] - V[idx], normal[idx]))
     return np.median(h / np.maximum(spacing[idx], 1e-300), axis=1) > CLOUD_OUTLIER
 
@@ -126,10 +124,15 @@ def estimate_normals(V, k=CLOUD_NORMALS, idx=None):
     """
     V = np.asarray(V, dtype=np.float64)
     idx = neighbours(V, k) if idx is None else idx[:, :k]
+    return _orient_along_tree(_spread_normals(V, idx), V, idx)
+
+
+def _spread_normals(V, idx):
+    """Unit normals (n, 3), unoriented: each point's direction of least variance among
+    itself and its neighbours ``idx`` (n, k)."""
     P = np.concatenate([V[:, None], V[idx]], axis=1)  # (n, k+1, 3)
     P = P - P.mean(axis=1, keepdims=True)
-    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", P, P))
-    return _orient_along_tree(vecs[:, :, 0], V, idx)
+    return np.linalg.eigh(np.einsum("nki,nkj->nij", P, P))[1][:, :, 0]
 
 
 def _tangent_frame(N):
