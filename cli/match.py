@@ -72,7 +72,8 @@ log = logging.getLogger("sfop")
     help="Print a JSON report on stdout: the hypotheses with their scores, the one chosen, "
     "'unsure' (why the map may be wrong, empty when nothing is suspicious), 'confidence' "
     "(0-1, a level high/medium/low, and the scores behind it), the candidates "
-    "'merged' into an earlier hypothesis (the same map after the first stage) and the timings.",
+    "'merged' into an earlier hypothesis (the same map after the first stage), the turned "
+    "probe when it 'stopped' after the first stage, and the timings.",
 )
 @force_option
 @user_errors

@@ -87,6 +87,11 @@ TURNED_DESCRIPTOR = 1.0  # the turned probe is a doubt only when its residual is
 #                          winner's probe keeps them 0.57-1.25x as well, a wrong one's 0.75-1.04x
 #                          (FAUST_remeshed mixed, mixedend, front_ends collections; docs/method.md)
 
+TURNED_STOP = 3.0  # and the probe stops after the schedule's first stage when its residual there (on
+#                    the contest's samples) is at least this x the winner's: 168 pairs of 7 sets
+#                    (FAUST_r, TOSCA_r, FAUST_remeshed within), every probe that ended below 1x
+#                    was at most 2.2x then; 54% of the probes stop (a fifth of a pair's time)
+
 # --- hypothesis contest (sfop.pipeline) ---------------------------------------------
 # directions "auto": also match b -> a when a -> b's best map is flipped or above either:
 SUSPECT_DIRICHLET = 1.2  # FAUST_r 190 pairs: right maps 1.00-1.12 (an isometry: 1), torn 1.3-1.6

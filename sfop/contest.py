@@ -25,6 +25,7 @@ from .constants import (
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
     TURNED_DESCRIPTOR,
+    TURNED_STOP,
     UNSURE_APART,
     UNSURE_MARGIN,
     UNSURE_SHARE,
@@ -56,6 +57,10 @@ class ContestSettings:
         times the winner's is no doubt (:meth:`Ranking.contender`).
     turned_descriptor : nor is the turned probe unless its residual is below
         ``turned_descriptor`` times the winner's.
+    turned_stop : the turned probe stops after the schedule's first stage (on the
+        contest's samples of a coarse-to-fine run) when its residual there is at
+        least ``turned_stop`` times the winner's: it would not end below
+        ``turned_descriptor`` times (:class:`Stopped`).
     """
 
     margin: float = UNSURE_MARGIN
@@ -66,6 +71,7 @@ class ContestSettings:
     suspect_coverage: float = SUSPECT_COVERAGE
     descriptor_margin: float = DESCRIPTOR_MARGIN
     turned_descriptor: float = TURNED_DESCRIPTOR
+    turned_stop: float = TURNED_STOP
 
     def suspect(self, h):
         """Hypothesis h is flipped, torn or does not cover b: worth matching in the other
@@ -133,6 +139,20 @@ class Merged:
     orientation: float
     same_as: int
     turned: bool = False
+
+
+@dataclasses.dataclass
+class Stopped:
+    """The turned probe, stopped after the schedule's first stage: its descriptor
+    residual there (on the contest's samples), ``descriptor``, was ``ratio`` times the
+    winner's, at least :attr:`ContestSettings.turned_stop`, so it could not end a doubt."""
+
+    direction: str
+    k0: int
+    orientation: float
+    descriptor: float
+    ratio: float
+    turned: bool = True
 
 
 class Ranking:
@@ -335,6 +355,7 @@ class Run:
         schedule's largest size on the contest's samples (when there are any).
     masks : the steps' SFOP masks, shared by every refinement (see :func:`sfop.refine.refine`).
     merged : the contest's :class:`Merged` candidates.
+    stopped : the turned probe when it stopped after the first stage (:class:`Stopped`).
     """
 
     schedule: object
@@ -347,6 +368,7 @@ class Run:
     coarse_to_fine: bool = True
     masks: dict = dataclasses.field(default_factory=dict)
     merged: list = dataclasses.field(default_factory=list)
+    stopped: list = dataclasses.field(default_factory=list)
     landmarks: object = None
 
     def level(self, res):
@@ -429,7 +451,8 @@ def contest(sa, sb, init, run):
     axis (:func:`sfop.symmetry.turn_map`) is refined too, as a probe: a body matched
     front to back scores like the right map, so the turned map never wins, but when
     it scores as well and keeps the descriptors as well it is a doubt
-    (:meth:`Ranking.contender`).
+    (:meth:`Ranking.contender`); one that moves them far more after the schedule's
+    first stage stops there (:class:`Stopped`, in ``run.stopped``).
 
     On the contest's samples of a coarse-to-fine run, each candidate runs the
     schedule's first stage first; one whose map is then the same as an earlier
@@ -463,6 +486,8 @@ def contest(sa, sb, init, run):
                     anchors=run.landmarks,
                 )
             twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
+            if twin is None and fields.get("turned") and turned_stops(warm.cur, fields):
+                return
             if twin is not None:
                 run.merged.append(Merged(**fields, same_as=twin))
                 log.info(
@@ -490,6 +515,24 @@ def contest(sa, sb, init, run):
             **fields,
         )
         hypotheses.append(h)
+
+    def turned_stops(cur, fields):
+        """The turned probe's samples map ``cur`` after the first stage moves the
+        descriptors ``turned_stop`` times as much as the winner's map (then recorded)."""
+        best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
+        res = descriptor_residual(sa, sb, cur, samples=on[0], area=sample_area(sa, on[0]))
+        ratio = res / max(best.descriptor, 1e-12)
+        if ratio < run.settings.turned_stop:
+            return False
+        run.stopped.append(
+            Stopped(fields["direction"], fields["k0"], fields["orientation"], round(res, 4), round(ratio, 2))
+        )
+        log.info(
+            "the turned probe stops after the first stage: descriptor residual %.3f, %.1fx the winner's",
+            res,
+            ratio,
+        )
+        return True
 
     for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
         if reverse:
@@ -538,15 +581,21 @@ def same_map_test(sa, sb, run):
         return None
     if max(min(sz, k) for sz in stages[0].sizes) >= min(run.schedule.k_max, k):
         return None
-    Va, Vb = sa.spectrum.vertices, sb.spectrum.vertices
-    cells = nearest_neighbors(Va, Va[run.contest_pairs[0]], "kdtree")
-    area = np.bincount(cells, weights=sa.spectrum.mass, minlength=len(run.contest_pairs[0]))
+    Vb = sb.spectrum.vertices
+    area = sample_area(sa, run.contest_pairs[0])
     s = run.settings
 
     def same(p, q):
         return apart_area(p, q, area, Vb, s.apart) <= s.same_share
 
     return same
+
+
+def sample_area(shape, samples):
+    """(m,) the area of ``shape`` nearest to each of its vertices ``samples`` (summing to its area)."""
+    V = shape.spectrum.vertices
+    cells = nearest_neighbors(V, V[samples], "kdtree")
+    return np.bincount(cells, weights=shape.spectrum.mass, minlength=len(samples))
 
 
 def orientation_operators(sa, sb, init):

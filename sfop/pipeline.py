@@ -150,6 +150,7 @@ def match(
         confidence=confidence,
         chosen=chosen,
         merged=run.merged,
+        stopped=run.stopped,
     )
 
 

@@ -56,6 +56,8 @@ class MatchResult:
         as warnings.
     merged : the :class:`sfop.contest.Merged` candidates of the contest: those that
         had become the same map as an earlier hypothesis after the schedule's first stage.
+    stopped : the turned probe as :class:`sfop.contest.Stopped` when it stopped after
+        the schedule's first stage (it could no longer be a doubt), else empty.
     confidence : :class:`sfop.contest.Confidence` of the returned map, with the scores
         that produced it (None when no contest ran).
     """
@@ -69,6 +71,7 @@ class MatchResult:
     unsure: list = dataclasses.field(default_factory=list)
     chosen: int = None
     merged: list = dataclasses.field(default_factory=list)
+    stopped: list = dataclasses.field(default_factory=list)
     confidence: object = None
 
     @property
@@ -79,7 +82,7 @@ class MatchResult:
     def report(self):
         """A JSON-ready dict: ``unsure``, ``confidence`` (None when no contest ran), the
         ``hypotheses`` with their scores (the returned one marked ``chosen``), the
-        ``merged`` candidates and the ``timings`` in seconds."""
+        ``merged`` candidates, the ``stopped`` probe and the ``timings`` in seconds."""
         return {
             "unsure": list(self.unsure),
             "confidence": None if self.confidence is None else self.confidence.report(),
@@ -101,5 +104,6 @@ class MatchResult:
                 for i, h in enumerate(self.hypotheses)
             ],
             "merged": [dataclasses.asdict(m) for m in self.merged],
+            "stopped": [dataclasses.asdict(m) for m in self.stopped],
             "timings": {name: round(sec, 3) for name, sec in self.timings.items()},
         }

@@ -68,7 +68,7 @@ def coverage_defect(spec_a, spec_b, p2p, k=COVERAGE_K):
     return float(np.linalg.norm(spec_b.evecs[np.asarray(p2p, dtype=np.int64), 1:k].T @ spec_a.mass))
 
 
-def descriptor_residual(shape_a, shape_b, p2p, band=DESCRIPTOR_BAND):
+def descriptor_residual(shape_a, shape_b, p2p, band=DESCRIPTOR_BAND, samples=None, area=None):
     """How far the map moves each point's local descriptors: 0 when it keeps them.
 
     The highest ``band`` share of the WKS energies (local features: toes and heels,
@@ -79,12 +79,16 @@ def descriptor_residual(shape_a, shape_b, p2p, band=DESCRIPTOR_BAND):
     to back, nearly as smooth as the right map, does not.
 
     shape_a, shape_b : :class:`sfop.Shape` (spectra and descriptors); p2p : (n_a,) vertices of b.
+    samples, area : optional (m,) vertices of a and the area each stands for (summing to
+        a's): the residual of the map of those samples, ``p2p`` then (m,).
     """
     E = shape_a.descriptors.shape[1]
     lo = E - max(1, int(round(band * E)))
     Da, Db = (_standard(s.descriptors[:, lo:], s.spectrum.mass) for s in (shape_a, shape_b))
+    if samples is not None:
+        Da = Da[samples]
     diff = ((Da - Db[np.asarray(p2p, dtype=np.int64)]) ** 2).mean(axis=1)
-    return float(shape_a.spectrum.mass @ diff / 2)
+    return float((shape_a.spectrum.mass if area is None else area) @ diff / 2)
 
 
 def _standard(D, mass):

@@ -1,6 +1,7 @@
 """The turned probe: a map composed with the source's half turn about its longest axis."""
 
 import numpy as np
+import pytest
 
 import sfop
 from sfop.geometry import icosphere
@@ -64,3 +65,38 @@ def test_the_turned_probe_of_an_asymmetric_shape_loses_without_doubt(example_pat
     (turned,) = [h for h in res.hypotheses if h.turned]
     assert turned.quality.value > res.winner.quality.value + 0.1
     assert res.unsure == [] and res.confidence.level == "high"
+
+
+def test_a_turned_probe_far_off_the_descriptors_stops_after_the_first_stage(example_paths):
+    """On the contest's samples, the probe stops after the schedule's first stage when its
+    samples' descriptor residual there is at least ``turned_stop`` times the winner's: it
+    is then reported with that residual and ratio, and refined to the end below them; the
+    map returned is the same either way (the probe never wins)."""
+    import dataclasses
+
+    from sfop.contest import ContestSettings
+    from sfop.score import descriptor_residual
+
+    A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
+    Va = A.spectrum.vertices
+
+    def run(turned_stop):
+        return sfop.match(A, B, contest_samples=400, contest=ContestSettings(turned_stop=turned_stop))
+
+    go_on, always = run(np.inf), run(0.0)
+    (probe,) = [h for h in go_on.hypotheses if h.turned]
+    assert go_on.stopped == [] and go_on.report()["stopped"] == []
+    assert not any(h.turned for h in always.hypotheses)
+    (stopped,) = always.stopped
+    assert always.report()["stopped"] == [dataclasses.asdict(stopped)]
+    # the residual of the probe's first stage, each sample standing for the area nearest to it
+    ia = probe.warm.pairs[0]
+    cells = np.argmin(((Va[:, None] - Va[ia][None]) ** 2).sum(-1), axis=1)
+    area = np.bincount(cells, weights=A.spectrum.mass, minlength=len(ia))
+    assert stopped.descriptor == pytest.approx(
+        descriptor_residual(A, B, probe.warm.cur, samples=ia, area=area), abs=1e-4
+    )
+    assert stopped.turned and stopped.ratio > 1.0  # it moves the descriptors more than the winner
+    assert np.array_equal(always.p2p, go_on.p2p)
+    assert run(1.05 * stopped.ratio).stopped == []
+    assert run(0.95 * stopped.ratio).stopped == [stopped]
