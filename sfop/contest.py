@@ -688,9 +688,28 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
     ``n_first + 1`` in any case), until the best of ``done`` is not suspect; ``out``
     and ``done`` (indices refined again) are updated in place; with ``better``, a
     hypothesis refined again before keeps that refinement unless the new one ranks
-    before it (:meth:`Ranking.key`). Returns the best of ``done``."""
+    before it (:meth:`Ranking.key`). A hypothesis whose map is the same as that of one
+    refined before it in this pass (apart on at most ``settings.same_share`` of a's
+    area, as the contest's candidates are merged) is not refined again: from one map
+    the two refinements end at one map. Returns the best of ``done``."""
+    s = run.settings
+    taken = []  # the maps refined in this pass, as they were before
     for n, i in enumerate(order):
         h = out[i]
+        twin = next(
+            (
+                j
+                for j, p in taken
+                if apart_area(h.p2p, p, sa.spectrum.mass, sb.spectrum.vertices, s.apart) <= s.same_share
+            ),
+            None,
+        )
+        if twin is not None:
+            log.info(
+                "hypothesis %d: the same map as hypothesis %d, refined again; not refined again", i, twin
+            )
+            continue
+        taken.append((i, h.p2p))
         if i in done:  # refined again before (coarse to fine): the same start at this resolution
             start = h.start
         else:

@@ -271,7 +271,9 @@ def test_refined_throughout_only_replaces_a_worse_scored_refinement(make_hypothe
     old = [make_hypothesis(np.array([i]), d, 0.02) for i, d in enumerate((1.30, 1.35))]
     new = {0: make_hypothesis(np.array([0]), 1.40, 0.02), 1: make_hypothesis(np.array([1]), 1.05, 0.02)}
     monkeypatch.setattr(contest, "hypothesis", lambda sa, sb, start, *a, **kw: new[int(start[0])])
-    shape = types.SimpleNamespace(spectrum=None)
+    # one vertex on a, mapped by the two to vertices of b a unit apart: two different maps
+    spectrum = types.SimpleNamespace(mass=np.ones(1), vertices=np.array([[0.0, 0, 0], [1.0, 0, 0]]))
+    shape = types.SimpleNamespace(spectrum=spectrum)
     run = types.SimpleNamespace(coarse=None, settings=contest.ContestSettings())
 
     def second_pass(better):
@@ -506,3 +508,28 @@ def test_candidates_shared_between_processes_are_those_of_one(example_start, mon
             assert getattr(one, field) == getattr(two, field)
         np.testing.assert_array_equal(one.C0, two.C0)
         np.testing.assert_array_equal(one.C, two.C)
+
+
+def test_a_pass_refines_one_map_once(make_hypothesis, monkeypatch):
+    # hypotheses 0 and 1 hold one map (apart nowhere), 2 another: a pass of refinement
+    # refines 0 and 2 and leaves 1 as it was; with same_share -1 nothing is one map
+    import types
+
+    from sfop import contest
+
+    spectrum = types.SimpleNamespace(mass=np.ones(1), vertices=np.array([[0.0, 0, 0], [1.0, 0, 0]]))
+    shape = types.SimpleNamespace(spectrum=spectrum)
+    torn = [make_hypothesis(np.array([v]), d, 0.02) for v, d in ((0, 1.30), (0, 1.31), (1, 1.35))]
+    refined = []
+
+    def fake(sa, sb, start, run, *a, **kw):
+        refined.append(next(i for i, h in enumerate(torn) if h.start is start))
+        return make_hypothesis(start, 1.3, 0.02)
+
+    monkeypatch.setattr(contest, "hypothesis", fake)
+    for same_share, expected in ((contest.ContestSettings().same_share, [0, 2]), (-1.0, [0, 1, 2])):
+        run = types.SimpleNamespace(coarse=None, settings=contest.ContestSettings(same_share=same_share))
+        out, done, refined[:] = list(torn), [0, 1, 2], []
+        contest._refine_again(shape, shape, out, done, [0, 1, 2], 0, run, None, None)
+        assert refined == expected
+        assert (out[1] is torn[1]) == (1 not in expected)
