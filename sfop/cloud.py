@@ -106,8 +106,8 @@ def outlying_points(V, k=CLOUD_NORMALS):
     V = np.asarray(V, dtype=np.float64)
     if len(V) <= k + 1:
         return np.zeros(len(V), dtype=bool)
-    dist, idx = cKDTree(V).query(V, k + 1)
-    idx, spacing = idx[:, 1:], dist[:, 1:].mean(axis=1)
+    idx = neighbours(V, k)
+    spacing = np.linalg.norm(V[idx] - V[:, None], axis=2).mean(axis=1)
     normal = _spread_normals(V, idx)
     h = np.abs(np.einsum("nkc,nkc->nk", V[:, None] - V[idx], normal[idx]))
     return np.median(h / np.maximum(spacing[idx], 1e-300), axis=1) > CLOUD_OUTLIER

@@ -520,7 +520,7 @@ def contest(sa, sb, init, run):
         """The turned probe's samples map ``cur`` after the first stage moves the
         descriptors ``turned_stop`` times as much as the winner's map (then recorded)."""
         best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
-        res = descriptor_residual(sa, sb, cur, samples=on[0], area=sample_area(sa, on[0]))
+        res = descriptor_residual(sa, sb, cur, samples=on[0], area=same_map.area)
         ratio = res / max(best.descriptor, 1e-12)
         if ratio < run.settings.turned_stop:
             return False
@@ -575,20 +575,27 @@ def same_map_test(sa, sb, run):
     its largest size (the part coarse to fine runs on those samples): a test of
     whether two maps of the contest's samples of a are the same map, apart
     (``settings.apart``) on at most ``settings.same_share`` of a's area (each sample
-    standing for the area nearest to it); else None."""
+    standing for the area nearest to it, :class:`SameMap`); else None."""
     stages, k = run.schedule.stages, min(sa.spectrum.k, sb.spectrum.k)
     if run.coarse is None or len(stages) < 2:
         return None
     if max(min(sz, k) for sz in stages[0].sizes) >= min(run.schedule.k_max, k):
         return None
-    Vb = sb.spectrum.vertices
-    area = sample_area(sa, run.contest_pairs[0])
-    s = run.settings
+    return SameMap(sample_area(sa, run.contest_pairs[0]), sb.spectrum.vertices, run.settings)
 
-    def same(p, q):
-        return apart_area(p, q, area, Vb, s.apart) <= s.same_share
 
-    return same
+@dataclasses.dataclass(frozen=True)
+class SameMap:
+    """:func:`same_map_test`'s test: called with two maps of the contest's samples of a.
+    area : (m,) the area of a nearest to each sample. Vb : b's vertices."""
+
+    area: np.ndarray
+    Vb: np.ndarray
+    settings: ContestSettings
+
+    def __call__(self, p, q):
+        s = self.settings
+        return apart_area(p, q, self.area, self.Vb, s.apart) <= s.same_share
 
 
 def sample_area(shape, samples):
