@@ -96,6 +96,9 @@ TURNED_STOP = 3.0  # and the probe stops after the schedule's first stage when i
 # directions "auto": also match b -> a when a -> b's best map is flipped or above either:
 SUSPECT_DIRICHLET = 1.2  # FAUST_r 190 pairs: right maps 1.00-1.12 (an isometry: 1), torn 1.3-1.6
 SUSPECT_COVERAGE = 0.3  # right maps 0.02-0.15 (0 for an area-preserving map); onto half of b ~0.9
+# the best-scored candidate of a -> b (init.scored) stays in the contest only when its map is
+SCORED_DIRICHLET = 1.05  # near-isometric: TOSCA_r maps it fixed 1.009-1.023; FAUST_r 082, 085 -> 094
+#                          a torn basin at 1.13-1.14 (error 41) that would stop the search for the right map
 # a match is reported unsure when another orientation-preserving hypothesis scores within
 # UNSURE_MARGIN of the winner and differs from it: more than UNSURE_APART (sqrt-area units,
 # an error of 10 in the published tables' x100 unit) apart on more than UNSURE_SHARE of a

@@ -22,6 +22,7 @@ import numpy as np
 from .constants import (
     DESCRIPTOR_MARGIN,
     SAME_SHARE,
+    SCORED_DIRICHLET,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
     TURNED_DESCRIPTOR,
@@ -30,10 +31,11 @@ from .constants import (
     UNSURE_MARGIN,
     UNSURE_SHARE,
 )
-from .init import fmap_operators, orientation_ratio, point_map, rank_initial_maps
+from .init import fmap_operators, orientation_ratio, point_map, rank_initial_maps, to_refine
 from .landmarks import landmark_misses
-from .pointmap import fmap_from_pointmap, nearest_neighbors
+from .pointmap import fmap_from_pointmap
 from .refine import Checkpoint, refine
+from .sampling import sample_area
 from .score import MapScore, descriptor_residual, map_score
 from .symmetry import flip_region, map_stretch, orientation_field, turn_map, unflip
 
@@ -61,6 +63,9 @@ class ContestSettings:
         contest's samples of a coarse-to-fine run) when its residual there is at
         least ``turned_stop`` times the winner's: it would not end below
         ``turned_descriptor`` times (:class:`Stopped`).
+    scored_dirichlet : the best-scored candidate refined beside the best-ranked ones
+        (:func:`sfop.init.to_refine`) leaves the contest when its map's Dirichlet ratio
+        is above this: picked against the ranking, it must be near-isometric.
     """
 
     margin: float = UNSURE_MARGIN
@@ -72,6 +77,7 @@ class ContestSettings:
     descriptor_margin: float = DESCRIPTOR_MARGIN
     turned_descriptor: float = TURNED_DESCRIPTOR
     turned_stop: float = TURNED_STOP
+    scored_dirichlet: float = SCORED_DIRICHLET
 
     def suspect(self, h):
         """Hypothesis h is flipped, torn or does not cover b: worth matching in the other
@@ -440,7 +446,9 @@ def contest(sa, sb, init, run):
     """Refine the best-ranked initial maps of one or both directions; return the hypotheses.
 
     The ``init.refined`` best candidates of :func:`sfop.init.rank_initial_maps` for
-    a -> b and, depending on ``init.directions``, for b -> a (each turned into a map
+    a -> b (with ``init.scored``, and the best-scored, :func:`sfop.init.to_refine`,
+    which stays only when its map is near-isometric: ``settings.scored_dirichlet``)
+    and, depending on ``init.directions``, for b -> a (each turned into a map
     a -> b through its transposed functional map) are each refined a -> b at the
     contest's resolution. "both" always matches in the two directions, "forward"
     never in the reverse one, "auto" (default) only when the best a -> b map is
@@ -550,7 +558,11 @@ def contest(sa, sb, init, run):
                 nn_method=run.nn_method,
                 landmarks=None if lm is None else lm.swapped() if reverse else lm,
             )
-        for r in ranked[: init.refined]:
+        # the best-scored candidate too, a -> b only: b -> a, searched because a -> b's
+        # best map is suspect, it was the body turned front to back (FAUST_r 082, 085 ->
+        # 094: Dirichlet ratios 1.02-1.03, errors 55)
+        for i, r in enumerate(to_refine(ranked, init.refined, init.scored and not reverse)):
+            n = len(hypotheses)
             # a b -> a hypothesis starts a -> b from its transposed functional map
             # (for a near-isometry, the inverse map's)
             compete(
@@ -560,6 +572,18 @@ def contest(sa, sb, init, run):
                 k0=r.k0,
                 orientation=r.orientation,
             )
+            if i >= init.refined and len(hypotheses) > n:
+                q = hypotheses[-1].quality
+                if q.dirichlet > run.settings.scored_dirichlet:
+                    hypotheses.pop()
+                    log.info(
+                        "the best-scored candidate k0=%d orientation=%g leaves the contest: "
+                        "Dirichlet ratio %.3f, above %.3f",
+                        r.k0,
+                        r.orientation,
+                        q.dirichlet,
+                        run.settings.scored_dirichlet,
+                    )
     if init.turned and hypotheses:
         best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
         with run.timings.stage("init"):
@@ -581,7 +605,7 @@ def same_map_test(sa, sb, run):
         return None
     if max(min(sz, k) for sz in stages[0].sizes) >= min(run.schedule.k_max, k):
         return None
-    return SameMap(sample_area(sa, run.contest_pairs[0]), sb.spectrum.vertices, run.settings)
+    return SameMap(sample_area(sa.spectrum, run.contest_pairs[0]), sb.spectrum.vertices, run.settings)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -596,13 +620,6 @@ class SameMap:
     def __call__(self, p, q):
         s = self.settings
         return apart_area(p, q, self.area, self.Vb, s.apart) <= s.same_share
-
-
-def sample_area(shape, samples):
-    """(m,) the area of ``shape`` nearest to each of its vertices ``samples`` (summing to its area)."""
-    V = shape.spectrum.vertices
-    cells = nearest_neighbors(V, V[samples], "kdtree")
-    return np.bincount(cells, weights=shape.spectrum.mass, minlength=len(samples))
 
 
 def orientation_operators(sa, sb, init):

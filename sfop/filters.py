@@ -275,6 +275,7 @@ INIT_KEYS = {
     "candidates",
     "directions",
     "refined",
+    "scored",
     "turned",
 }
 DIRECTIONS = ("auto", "both", "forward")
@@ -303,10 +304,11 @@ def parse_init(d, path="init"):
         out["directions"] = d["directions"]
     if "refined" in d:
         out["refined"] = _integer(d["refined"], f"{path}.refined", 1)
-    if "turned" in d:
-        if not isinstance(d["turned"], bool):
-            raise _err(f"{path}.turned", f"expected true or false, got {json.dumps(d['turned'])[:40]}")
-        out["turned"] = d["turned"]
+    for key in ("scored", "turned"):
+        if key in d:
+            if not isinstance(d[key], bool):
+                raise _err(f"{path}.{key}", f"expected true or false, got {json.dumps(d[key])[:40]}")
+            out[key] = d[key]
     if "candidates" in d:
         c = d["candidates"]
         if not isinstance(c, list):

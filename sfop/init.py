@@ -6,7 +6,8 @@ term, and no single choice suits every pair. :func:`rank_initial_maps` solves
 several candidates exactly, refines each briefly on farthest-point samples
 (ZoomOut 20 -> 100, :data:`sfop.constants.PROBE_SCHEDULE`) and ranks them
 without ground truth: orientation-preserving first, then the most isometric
-(lowest :func:`orthogonality_defect`).
+(lowest :func:`orthogonality_defect`). :func:`to_refine` picks those the contest
+refines: the best-ranked, and the best-scored by the contest's own score.
 
 The settings of this step (the ``init`` block of a schedule) are an
 :class:`InitSettings`.
@@ -30,6 +31,8 @@ from .landmarks import landmark_misses, landmark_scale
 from .parallel import share_small
 from .pointmap import pointmap_from_fmap
 from .refine import refine
+from .sampling import sample_area
+from .score import MapScore, map_score
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +53,8 @@ class InitSettings:
     weights : energy weights overriding :data:`sfop.constants.DEFAULT_WEIGHTS`.
     candidates : the candidate initial maps ranked by :func:`rank_initial_maps`.
     refined : how many of the best-ranked candidates are refined fully and compete.
+    scored : the best-scored candidate competes too when it is not among them
+        (:func:`to_refine`).
     directions : "auto" (also b -> a when a -> b looks torn or flipped), "both", "forward".
     turned : the contest's best map turned half a turn about a's longest axis is
         refined as a probe for a front/back confusion (:func:`sfop.symmetry.turn_map`):
@@ -62,6 +67,7 @@ class InitSettings:
     weights: dict = dataclasses.field(default_factory=dict)
     directions: str = "auto"
     refined: int = 2
+    scored: bool = True
     turned: bool = True
     candidates: tuple = tuple(CandidateSpec(k, o) for k in (20, 30, 40, 50) for o in (0.3, 3.0))
 
@@ -256,6 +262,8 @@ class Candidate:
     k0, orientation : the candidate's size and signed orientation weight.
     flipped : its refined map has the wrong orientation (see :func:`rank_initial_maps`).
     defect : :func:`orthogonality_defect` of the refined map (lower is more isometric).
+    score : :class:`sfop.score.MapScore` of the refined map of the samples (each standing
+        for the area nearest to it); None for a self-map.
     C0 : (k0, k0) the initial functional map. C : (100, 100) the briefly refined one.
     misses : landmarks its refined map sends away from their partners
         (:func:`sfop.landmarks.landmark_misses`; 0 without landmarks).
@@ -268,6 +276,7 @@ class Candidate:
     C0: np.ndarray
     C: np.ndarray
     misses: int = 0
+    score: MapScore = None
 
 
 def rank_initial_maps(
@@ -287,9 +296,11 @@ def rank_initial_maps(
     solved exactly, refined briefly on ``n_samples`` (default
     :data:`sfop.constants.PROBE_SAMPLES`) farthest-point samples and scored:
     maps that preserve orientation (:func:`orientation_ratio` below 1/2) rank
-    first, then the lowest orthogonality defect. With ``reversing``,
-    orientation-reversing maps rank first instead (for self-symmetries: the
-    candidates' orientation weights should then be negative). With ``landmarks``
+    first, then the lowest orthogonality defect; each also carries the
+    :class:`sfop.score.MapScore` of its samples' map (``score``, the contest's score,
+    which :func:`to_refine` reads). With ``reversing``, orientation-reversing maps
+    rank first instead (for self-symmetries: the candidates' orientation weights
+    should then be negative; no ``score``). With ``landmarks``
     (:class:`sfop.landmarks.Landmarks` of the two shapes' working meshes), their
     distances join the descriptors, and the maps that send fewest landmarks away from
     their partners rank first.
@@ -332,6 +343,7 @@ def rank_initial_maps(
         )
         cache.update({(k0, sign, use_o): t for k0, t in nested.items()})
     masks = {}  # the probes share their steps' masks
+    area = None if reversing else sample_area(spec_a, samples[0])
 
     def solve_and_probe(c):
         C0 = initial_fmap(
@@ -339,14 +351,15 @@ def rank_initial_maps(
         )
         ia, ib = samples
         p2p_s = ib[pointmap_from_fmap(C0, ea, eb, method=nn_method)]
-        _, C = refine(
+        p2p_s, C = refine(
             p2p_s, spec_a, spec_b, probe, nn_method=nn_method, pairs=samples, dense=False, masks=masks
         )
         # a mirror-flipped map is as isometric as the right one: rank the candidates
-        # that preserve orientation first, then by how isometric they are
+        # that preserve orientation first, then by how well their maps score
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
         misses = landmark_misses(spec_a, spec_b, C, landmarks, UNSURE_APART, nn_method)
-        return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C, misses)
+        score = None if reversing else map_score(spec_a, spec_b, p2p_s, samples=ia, area=area)
+        return Candidate(c.k, c.orientation, bool(flipped), orthogonality_defect(C), C0, C, misses, score)
 
     # one BLAS thread each, shared between processes (the same results) for meshes refined
     # densely; a larger process may cost more to fork than the ~0.2 s this saves (FAUST_r 080
@@ -355,3 +368,21 @@ def rank_initial_maps(
     ranked = share_small(solve_and_probe, candidates, processes=None if small else 1)
     ranked.sort(key=lambda r: (r.misses, r.flipped, r.defect))  # stable: ties keep the given order
     return ranked
+
+
+def to_refine(ranked, refined, scored=True):
+    """The candidates of :func:`rank_initial_maps` (best first) that the contest refines:
+    the ``refined`` best-ranked and, with ``scored``, after them the best-scored (fewest
+    landmark misses, orientation kept, lowest ``score.value``) when it is not among them.
+
+    The ranking's orthogonality defect measures the functional map; the score measures
+    the samples' map as the contest will (a part torn from its place raises it), and
+    the two disagree on pairs where the most isometric candidates share one wrong
+    basin (TOSCA_r victoria2 -> victoria4: defects 0.240-0.243 at error 7.2, 0.248 at 2.5).
+    """
+    out = list(ranked[:refined])
+    if scored and ranked and ranked[0].score is not None:
+        best = min(ranked, key=lambda c: (c.misses, c.flipped, c.score.value))
+        if all(best is not c for c in out):
+            out.append(best)
+    return out

@@ -99,7 +99,7 @@ class MatchOptions:
     init: dict = _option(
         None,
         "overrides of the schedule's init block (keys of sfop.init.InitSettings: k, "
-        "descriptor_step, weights, orientation, candidates, refined, directions)",
+        "descriptor_step, weights, orientation, candidates, refined, scored, directions, turned)",
     )
     nn_method: str = _option(
         "auto", "nearest-neighbour search: auto, kdtree or blas (blocked matrix products)"

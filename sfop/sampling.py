@@ -51,3 +51,14 @@ def farthest_point_sampling(V, n_samples, start=None):
         d += (z[near] - pz) ** 2
         dist[near] = np.minimum(dist[near], d)
     return idx
+
+
+def sample_area(spectrum, samples):
+    """(m,) the area of a shape nearest to each of its vertices ``samples`` (summing to
+    its area): the weight each sample stands for in an integral over the shape.
+
+    spectrum : :class:`sfop.spectrum.Spectrum` (vertices and lumped mass). samples : (m,) int.
+    """
+    V = np.ascontiguousarray(spectrum.vertices, dtype=np.float64)
+    cells = cKDTree(V[samples]).query(V, k=1, workers=-1)[1]
+    return np.bincount(cells, weights=spectrum.mass, minlength=len(samples))

@@ -46,26 +46,32 @@ class MapScore:
         return self.dirichlet + self.coverage
 
 
-def dirichlet_ratio(spec_a, spec_b, p2p, k=DIRICHLET_K):
+def dirichlet_ratio(spec_a, spec_b, p2p, k=DIRICHLET_K, samples=None, area=None):
     """Low-passed Dirichlet energy of b's coordinates pulled back to a, over theirs on b.
 
     spec_a, spec_b : :class:`sfop.spectrum.Spectrum` (unit area). p2p : (n_a,)
     vertices of b. k : eigenfunctions of each shape (capped at their spectra).
+    samples, area : optional (m,) vertices of a and the area each stands for (summing
+        to a's, :func:`sfop.sampling.sample_area`): the ratio of the map of those samples,
+        its integrals on a by that quadrature; ``p2p`` then (m,).
     """
     k = min(int(k), spec_a.k, spec_b.k)
     Y = spec_b.vertices[np.asarray(p2p, dtype=np.int64)]
-    ca = spec_a.evecs[:, :k].T @ (spec_a.mass[:, None] * Y)
+    Ea = spec_a.evecs[:, :k] if samples is None else spec_a.evecs[samples, :k]
+    ca = Ea.T @ ((spec_a.mass if area is None else area)[:, None] * Y)
     cb = spec_b.evecs[:, :k].T @ (spec_b.mass[:, None] * spec_b.vertices)
     return float((spec_a.evals[:k, None] * ca**2).sum() / (spec_b.evals[:k, None] * cb**2).sum())
 
 
-def coverage_defect(spec_a, spec_b, p2p, k=COVERAGE_K):
+def coverage_defect(spec_a, spec_b, p2p, k=COVERAGE_K, area=None):
     """``|| int_a phi_j^b o T ||`` over j = 1..k-1: 0 when the map carries a's area evenly onto b.
 
-    spec_a, spec_b : unit-area spectra; p2p : (n_a,) vertices of b.
+    spec_a, spec_b : unit-area spectra; p2p : (n_a,) vertices of b. area : optional
+    (m,) the area of a that each entry of ``p2p`` stands for (a map of samples of a).
     """
     k = min(int(k), spec_b.k)
-    return float(np.linalg.norm(spec_b.evecs[np.asarray(p2p, dtype=np.int64), 1:k].T @ spec_a.mass))
+    w = spec_a.mass if area is None else area
+    return float(np.linalg.norm(spec_b.evecs[np.asarray(p2p, dtype=np.int64), 1:k].T @ w))
 
 
 def descriptor_residual(shape_a, shape_b, p2p, band=DESCRIPTOR_BAND, samples=None, area=None):
@@ -97,6 +103,10 @@ def _standard(D, mass):
     return (D - mu) / np.where(sd > 0, sd, 1.0)
 
 
-def map_score(spec_a, spec_b, p2p):
-    """The :class:`MapScore` of a point map a -> b (working-mesh vertices)."""
-    return MapScore(dirichlet_ratio(spec_a, spec_b, p2p), coverage_defect(spec_a, spec_b, p2p))
+def map_score(spec_a, spec_b, p2p, samples=None, area=None):
+    """The :class:`MapScore` of a point map a -> b (working-mesh vertices); with
+    ``samples`` and ``area`` (see :func:`dirichlet_ratio`), of a map of samples of a."""
+    return MapScore(
+        dirichlet_ratio(spec_a, spec_b, p2p, samples=samples, area=area),
+        coverage_defect(spec_a, spec_b, p2p, area=area),
+    )

@@ -106,6 +106,10 @@ def jac(extra):
             {"stages": [{"family": "zoomout", "sizes": 30}], "init": {"refined": 0}},
             "init.refined: expected an integer >= 1, got 0",
         ),
+        (
+            {"stages": [{"family": "zoomout", "sizes": 30}], "init": {"scored": 1}},
+            "init.scored: expected true or false, got 1",
+        ),
     ],
 )
 def test_schedule_errors_name_json_path(schedule, message):
@@ -143,8 +147,9 @@ def test_default_preset_states_the_whole_default_init():
     stated = InitSettings.from_blocks(sfop.load_preset("default").init)
     builtin = InitSettings()
     assert stated.candidates == builtin.candidates and len(stated.candidates) == 8
-    for name in ("k", "descriptor_step", "orientation", "directions", "refined"):
+    for name in ("k", "descriptor_step", "orientation", "directions", "refined", "scored", "turned"):
         assert getattr(stated, name) == getattr(builtin, name)
+    assert sfop.load_preset("default").init["scored"] is True
     assert stated.weights == {k: v for k, v in DEFAULT_WEIGHTS.items() if k != "orientation"}
     r = CliRunner().invoke(main, ["filters", "show", "default"])
     assert r.exit_code == 0 and '"candidates": [{"k": 20, "orientation": 0.3}' in r.output

@@ -45,13 +45,13 @@ def test_example_pair_accuracy(example_paths, example_error):
     t = res.timings
     assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
     assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
-    # the contest: the two best candidates refined a -> b, then the best of them turned
-    # about a's longest axis (a poor map on this blob, which has no such near-symmetry);
-    # the winner is the Ranking's
+    # the contest: the two best candidates refined a -> b and the best-scored one (not
+    # among them here), then the best of them turned about a's longest axis (a poor map
+    # on this blob, which has no such near-symmetry); the winner is the Ranking's
     from sfop.contest import Ranking
 
-    assert [(h.direction, h.turned) for h in res.hypotheses] == [("a->b", False)] * 2 + [("a->b", True)]
-    assert not res.winner.turned and res.hypotheses[2].quality.value > res.winner.quality.value + 0.1
+    assert [(h.direction, h.turned) for h in res.hypotheses] == [("a->b", False)] * 3 + [("a->b", True)]
+    assert not res.winner.turned and res.hypotheses[3].quality.value > res.winner.quality.value + 0.1
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     best = Ranking(res.hypotheses, A.spectrum, B.spectrum).winner
     assert res.hypotheses[res.chosen] is best
@@ -206,7 +206,9 @@ def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     assert err(sfop.match(A, B).p2p) < 0.04
 
 
-NO_PROBE = {"turned": False}  # the contest's own hypotheses only (the turned probe: tests/test_turned.py)
+# the contest's two best-ranked hypotheses only (the best-scored one:
+# test_the_contest_refines_the_best_scored_candidate; the turned probe: tests/test_turned.py)
+NO_PROBE = {"turned": False, "scored": False}
 
 
 def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, example_error):
@@ -504,10 +506,78 @@ def test_candidates_shared_between_processes_are_those_of_one(example_start, mon
     assert dealt == [1]
     np.testing.assert_array_equal(above[0].C, ranked[2][0].C)
     for one, two in zip(ranked[1], ranked[2], strict=True):
-        for field in ("k0", "orientation", "flipped", "defect"):
+        for field in ("k0", "orientation", "flipped", "defect", "score"):
             assert getattr(one, field) == getattr(two, field)
         np.testing.assert_array_equal(one.C0, two.C0)
         np.testing.assert_array_equal(one.C, two.C)
+
+
+def test_a_candidates_score_is_that_of_its_samples_map(example_start):
+    # recomputed from the candidate's functional map: its samples' map (searched among
+    # b's samples), scored with each sample standing for the area nearest to it
+    from sfop import init as init_mod
+    from sfop.constants import PROBE_SAMPLES
+    from sfop.sampling import sample_area
+    from sfop.score import map_score
+
+    A, B = example_start[:2]
+    ranked = init_mod.rank_initial_maps(A, B, init_mod.InitSettings().candidates)
+    ia, ib = A.fps(PROBE_SAMPLES), B.fps(PROBE_SAMPLES)
+    area = sample_area(A.spectrum, ia)
+    for c in ranked:
+        p = init_mod.point_map(c.C, A, B, targets=(ia, ib))
+        want = map_score(A.spectrum, B.spectrum, p, samples=ia, area=area)
+        assert np.isclose(c.score.dirichlet, want.dirichlet) and np.isclose(c.score.coverage, want.coverage)
+    # a self-map's candidates are ranked by their defect alone (no score)
+    assert all(c.score is None for c in init_mod.rank_initial_maps(A, A, [(20, -1.0)], reversing=True))
+
+
+def test_the_best_scored_candidate_is_refined_too():
+    from sfop.init import Candidate, to_refine
+    from sfop.score import MapScore
+
+    def cand(k0, value, flipped=False, misses=0):
+        return Candidate(k0, 1.0, flipped, 0.0, None, None, misses, MapScore(value, 0.0))
+
+    # ranked by defect: 20, 30, 40, 50; the best-scored is 40 (50 is flipped, 30 misses a landmark)
+    ranked = [cand(20, 1.3), cand(30, 1.0, misses=1), cand(40, 1.1), cand(50, 0.9, flipped=True)]
+    assert [c.k0 for c in to_refine(ranked, 2)] == [20, 30, 40]
+    assert [c.k0 for c in to_refine(ranked, 2, scored=False)] == [20, 30]
+    assert [c.k0 for c in to_refine(ranked, 3)] == [20, 30, 40]  # already among them
+    assert [c.k0 for c in to_refine(ranked, 1)] == [20, 40]
+    assert [c.k0 for c in to_refine([cand(20, 1.0)], 2)] == [20]
+
+
+def test_the_contest_refines_the_best_scored_candidate(example_start, monkeypatch):
+    # the candidates ranked so that the best-scored comes last: the contest refines the
+    # best-ranked and it; with "scored": false, the best-ranked alone
+    from sfop import contest
+
+    A, B = example_start[:2]
+    real = contest.rank_initial_maps
+    order = {}
+
+    def last_best(X, Y, *a, **k):
+        ranked = real(X, Y, *a, **k)
+        best = min(ranked, key=lambda c: (c.misses, c.flipped, c.score.value))
+        order["best"] = (best.k0, best.orientation)
+        return [c for c in ranked if c is not best] + [best]
+
+    monkeypatch.setattr(contest, "rank_initial_maps", last_best)
+    apart = contest.ContestSettings(same_share=-1.0)  # no candidate merged
+    init = {"refined": 1, "directions": "forward", "turned": False}
+    res = sfop.match(A, B, init=init, contest=apart, contest_samples=0)
+    assert [(h.k0, h.orientation) for h in res.hypotheses][1:] == [order["best"]]
+    assert res.hypotheses[1].quality.dirichlet < apart.scored_dirichlet
+    one = sfop.match(A, B, init={**init, "scored": False}, contest=apart, contest_samples=0)
+    assert len(one.hypotheses) == 1 and (one.hypotheses[0].k0, one.hypotheses[0].orientation) != order["best"]
+    # above the near-isometric limit it leaves the contest
+    strict = dataclasses.replace(apart, scored_dirichlet=res.hypotheses[1].quality.dirichlet - 1e-6)
+    left = sfop.match(A, B, init=init, contest=strict, contest_samples=0)
+    assert [(h.k0, h.orientation) for h in left.hypotheses] == [(h.k0, h.orientation) for h in one.hypotheses]
+    # b -> a, the best-ranked candidate alone
+    both = sfop.match(A, B, init={**init, "directions": "both"}, contest=apart, contest_samples=0)
+    assert [h.direction for h in both.hypotheses] == ["a->b", "a->b", "b->a"]
 
 
 def test_a_pass_refines_one_map_once(make_hypothesis, monkeypatch):

@@ -147,3 +147,27 @@ def test_match_reports_its_hypotheses_as_json(example_paths, tmp_path):
     value = chosen["dirichlet"] + chosen["coverage"]
     assert value == pytest.approx(best["dirichlet"] + best["coverage"], abs=1e-3)
     assert set(rep["timings"]) >= {"spectrum_a", "init", "refine", "total"}
+
+
+def test_a_map_of_samples_scores_like_the_dense_map(pair):
+    """Every vertex a sample, each standing for its own mass: the dense scores exactly;
+    1,000 farthest-point samples standing for the area nearest to them: within 5%, and
+    a torn map still scores worse."""
+    from sfop.sampling import sample_area
+
+    A, B, truth = pair
+    sa, sb = A.spectrum, B.spectrum
+    every = np.arange(sa.n_vertices)
+    dense, same = map_score(sa, sb, truth), map_score(sa, sb, truth, samples=every, area=sa.mass)
+    assert np.isclose(dense.dirichlet, same.dirichlet, rtol=1e-12)
+    assert np.isclose(dense.coverage, same.coverage, rtol=1e-12)
+    idx = farthest_point_sampling(sa.vertices, 1000)
+    area = sample_area(sa, idx)
+    assert np.isclose(area.sum(), sa.mass.sum()) and (area > 0).all()
+    s = map_score(sa, sb, truth[idx], samples=idx, area=area)
+    assert abs(s.dirichlet / dense.dirichlet - 1) < 0.05
+    Va = sa.vertices
+    part = Va[:, 0] > np.quantile(Va[:, 0], 0.8)
+    torn = truth.copy()
+    torn[part] = truth[cKDTree(Va).query(Va[part] * [-1.0, 1.0, 1.0])[1]]
+    assert map_score(sa, sb, torn[idx], samples=idx, area=area).value > s.value + 0.1
