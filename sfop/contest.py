@@ -561,7 +561,8 @@ def contest(sa, sb, init, run):
         # the best-scored candidate too, a -> b only: b -> a, searched because a -> b's
         # best map is suspect, it was the body turned front to back (FAUST_r 082, 085 ->
         # 094: Dirichlet ratios 1.02-1.03, errors 55)
-        for i, r in enumerate(to_refine(ranked, init.refined, init.scored and not reverse)):
+        picks = to_refine(ranked, init.refined, init.scored and not reverse, run.settings.margin)
+        for i, r in enumerate(picks):
             n = len(hypotheses)
             # a b -> a hypothesis starts a -> b from its transposed functional map
             # (for a near-isometry, the inverse map's)

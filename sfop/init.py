@@ -370,10 +370,12 @@ def rank_initial_maps(
     return ranked
 
 
-def to_refine(ranked, refined, scored=True):
+def to_refine(ranked, refined, scored=True, margin=0.0):
     """The candidates of :func:`rank_initial_maps` (best first) that the contest refines:
     the ``refined`` best-ranked and, with ``scored``, after them the best-scored (fewest
-    landmark misses, orientation kept, lowest ``score.value``) when it is not among them.
+    landmark misses, orientation kept, lowest ``score.value``) when it scores better than
+    each of them by more than ``margin`` (the contest's: within it, scores are alike and
+    the contest could not prefer it).
 
     The ranking's orthogonality defect measures the functional map; the score measures
     the samples' map as the contest will (a part torn from its place raises it), and
@@ -381,8 +383,13 @@ def to_refine(ranked, refined, scored=True):
     basin (TOSCA_r victoria2 -> victoria4: defects 0.240-0.243 at error 7.2, 0.248 at 2.5).
     """
     out = list(ranked[:refined])
-    if scored and ranked and ranked[0].score is not None:
-        best = min(ranked, key=lambda c: (c.misses, c.flipped, c.score.value))
-        if all(best is not c for c in out):
-            out.append(best)
+    if not (scored and ranked and ranked[0].score is not None):
+        return out
+
+    def key(c, less=0.0):
+        return (c.misses, c.flipped, c.score.value - less)
+
+    best = min(ranked, key=key)
+    if all(key(best) < key(c, margin) for c in out):
+        out.append(best)
     return out

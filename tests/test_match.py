@@ -45,13 +45,13 @@ def test_example_pair_accuracy(example_paths, example_error):
     t = res.timings
     assert min(t.spectrum_a, t.spectrum_b, t.init, t.refine) > 0
     assert t.total >= t.read + t.spectrum_a + t.spectrum_b + t.init + t.refine + t.unflip
-    # the contest: the two best candidates refined a -> b and the best-scored one (not
-    # among them here), then the best of them turned about a's longest axis (a poor map
-    # on this blob, which has no such near-symmetry); the winner is the Ranking's
+    # the contest: the two best candidates refined a -> b (the best-scored one scores
+    # alike), then the best of them turned about a's longest axis (a poor map on this
+    # blob, which has no such near-symmetry); the winner is the Ranking's
     from sfop.contest import Ranking
 
-    assert [(h.direction, h.turned) for h in res.hypotheses] == [("a->b", False)] * 3 + [("a->b", True)]
-    assert not res.winner.turned and res.hypotheses[3].quality.value > res.winner.quality.value + 0.1
+    assert [(h.direction, h.turned) for h in res.hypotheses] == [("a->b", False)] * 2 + [("a->b", True)]
+    assert not res.winner.turned and res.hypotheses[2].quality.value > res.winner.quality.value + 0.1
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     best = Ranking(res.hypotheses, A.spectrum, B.spectrum).winner
     assert res.hypotheses[res.chosen] is best
@@ -546,6 +546,10 @@ def test_the_best_scored_candidate_is_refined_too():
     assert [c.k0 for c in to_refine(ranked, 3)] == [20, 30, 40]  # already among them
     assert [c.k0 for c in to_refine(ranked, 1)] == [20, 40]
     assert [c.k0 for c in to_refine([cand(20, 1.0)], 2)] == [20]
+    # alike in score (within the contest's margin) to one of them: not refined
+    assert [c.k0 for c in to_refine(ranked, 1, margin=0.19)] == [20, 40]
+    assert [c.k0 for c in to_refine(ranked, 1, margin=0.25)] == [20]
+    assert [c.k0 for c in to_refine([cand(20, 1.3), cand(30, 1.28)], 1, margin=0.05)] == [20]
 
 
 def test_the_contest_refines_the_best_scored_candidate(example_start, monkeypatch):
@@ -561,10 +565,12 @@ def test_the_contest_refines_the_best_scored_candidate(example_start, monkeypatc
         ranked = real(X, Y, *a, **k)
         best = min(ranked, key=lambda c: (c.misses, c.flipped, c.score.value))
         order["best"] = (best.k0, best.orientation)
-        return [c for c in ranked if c is not best] + [best]
+        out = [c for c in ranked if c is not best] + [best]
+        order["gap"] = out[0].score.value - best.score.value
+        return out
 
     monkeypatch.setattr(contest, "rank_initial_maps", last_best)
-    apart = contest.ContestSettings(same_share=-1.0)  # no candidate merged
+    apart = contest.ContestSettings(same_share=-1.0, margin=0.0)  # no candidate merged
     init = {"refined": 1, "directions": "forward", "turned": False}
     res = sfop.match(A, B, init=init, contest=apart, contest_samples=0)
     assert [(h.k0, h.orientation) for h in res.hypotheses][1:] == [order["best"]]
@@ -575,6 +581,10 @@ def test_the_contest_refines_the_best_scored_candidate(example_start, monkeypatc
     strict = dataclasses.replace(apart, scored_dirichlet=res.hypotheses[1].quality.dirichlet - 1e-6)
     left = sfop.match(A, B, init=init, contest=strict, contest_samples=0)
     assert [(h.k0, h.orientation) for h in left.hypotheses] == [(h.k0, h.orientation) for h in one.hypotheses]
+    # alike in score: a contest margin above the score gap leaves it out
+    alike = dataclasses.replace(apart, margin=order["gap"] + 1e-9)
+    assert order["gap"] > 0
+    assert len(sfop.match(A, B, init=init, contest=alike, contest_samples=0).hypotheses) == 1
     # b -> a, the best-ranked candidate alone
     both = sfop.match(A, B, init={**init, "directions": "both"}, contest=apart, contest_samples=0)
     assert [h.direction for h in both.hypotheses] == ["a->b", "a->b", "b->a"]
