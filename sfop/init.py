@@ -53,8 +53,8 @@ class InitSettings:
     weights : energy weights overriding :data:`sfop.constants.DEFAULT_WEIGHTS`.
     candidates : the candidate initial maps ranked by :func:`rank_initial_maps`.
     refined : how many of the best-ranked candidates are refined fully and compete.
-    scored : the best-scored candidate competes too when it is not among them
-        (:func:`to_refine`).
+    scored : the best-scored a -> b candidate competes too when it scores clearly
+        better than them (:func:`to_refine`).
     directions : "auto" (also b -> a when a -> b looks torn or flipped), "both", "forward".
     turned : the contest's best map turned half a turn about a's longest axis is
         refined as a probe for a front/back confusion (:func:`sfop.symmetry.turn_map`):
@@ -355,7 +355,7 @@ def rank_initial_maps(
             p2p_s, spec_a, spec_b, probe, nn_method=nn_method, pairs=samples, dense=False, masks=masks
         )
         # a mirror-flipped map is as isometric as the right one: rank the candidates
-        # that preserve orientation first, then by how well their maps score
+        # that preserve orientation first, then by how isometric they are
         flipped = (orientation_ratio(C, ops[0].Q, ops[1].Q) > 0.5) != reversing
         misses = landmark_misses(spec_a, spec_b, C, landmarks, UNSURE_APART, nn_method)
         score = None if reversing else map_score(spec_a, spec_b, p2p_s, samples=ia, area=area)

@@ -5,6 +5,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .pointmap import nearest_neighbors
+
 
 class SamplePairs(NamedTuple):
     """Samples of both shapes of a pair: ``a`` (n_a_samples,) vertex indices of the source,
@@ -59,6 +61,6 @@ def sample_area(spectrum, samples):
 
     spectrum : :class:`sfop.spectrum.Spectrum` (vertices and lumped mass). samples : (m,) int.
     """
-    V = np.ascontiguousarray(spectrum.vertices, dtype=np.float64)
-    cells = cKDTree(V[samples]).query(V, k=1, workers=-1)[1]
+    V = spectrum.vertices
+    cells = nearest_neighbors(V, V[samples], "kdtree")
     return np.bincount(cells, weights=spectrum.mass, minlength=len(samples))
