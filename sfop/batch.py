@@ -14,13 +14,22 @@ the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
 ``geodesic_error`` (x100) when ground truth is given, ``landmarks`` (how many the pair was
 matched with, from ``--landmarks-dir``), and ``blas_threads`` (the BLAS threads the pair
 ran with: with ``--jobs N``, each worker gets 1/N of those the batch may use).
+
+Messages: a worker process logs like the process that started the batch (the
+``sfop`` logger's level; a spawned worker writes ``sfop: ...`` lines to stderr), a
+pair's unsure lines are left to the summary (the command prints them after the
+batch, each with its pair's name), and a warning is said once per process, not once
+per pair (:class:`BatchLog`).
 """
 
+import contextlib
 import dataclasses
 import itertools
 import json
+import logging
 import multiprocessing
 import os
+import sys
 import time
 
 from threadpoolctl import threadpool_limits
@@ -36,6 +45,53 @@ from .pipeline import match, spectral_sizes
 from .shape import load_surface, prepare_arrays
 
 SUMMARY = "summary.jsonl"
+log = logging.getLogger("sfop")
+
+
+class BatchLog(logging.Filter):
+    """The ``sfop`` logger's filter while a batch runs: a pair's unsure lines
+    (:func:`sfop.match` marks them ``sfop_unsure``) are left to the batch's summary,
+    and a warning already said in this process is not said again (one line for
+    every pair's "sizes above k are clipped")."""
+
+    def __init__(self):
+        super().__init__()
+        self.said = set()
+
+    def filter(self, record):
+        if getattr(record, "sfop_unsure", False):
+            return False
+        if record.levelno < logging.WARNING:
+            return True
+        msg = record.getMessage()
+        if msg in self.said:
+            return False
+        self.said.add(msg)
+        return True
+
+
+@contextlib.contextmanager
+def _batch_log():
+    """:class:`BatchLog` on the ``sfop`` logger of this process for the batch's duration."""
+    f = BatchLog()
+    log.addFilter(f)
+    try:
+        yield
+    finally:
+        log.removeFilter(f)
+
+
+def _worker_log(level):
+    """In a worker process: the ``sfop`` logger at the batch's ``level``, writing
+    ``sfop: ...`` to stderr where nothing else is set up (a spawned process), filtered
+    by :class:`BatchLog`."""
+    if not log.handlers and not logging.getLogger().handlers:
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("sfop: %(message)s"))
+        log.addHandler(handler)
+    log.setLevel(level)
+    if not any(isinstance(f, BatchLog) for f in log.filters):
+        log.addFilter(BatchLog())
 
 
 @dataclasses.dataclass
@@ -122,6 +178,8 @@ def _init_worker(options):
     _WORKER.update(options)
     _WORKER["shapes"] = {}
     _WORKER["geodesics"] = {}
+    if options.get("log_level") is not None:
+        _worker_log(options["log_level"])
     if options.get("blas_threads"):
         # a pool's workers share the cores: workers x threads <= the cores allowed
         _WORKER["limit"] = threadpool_limits(limits=options["blas_threads"], user_api="blas")
@@ -311,43 +369,48 @@ def run_batch(
         "landmarks": landmarks,
         "token": token,
     }
-    records, failures, t0 = [], 0, time.perf_counter()
-    summary = os.path.join(out_dir, SUMMARY)
-    if scheduler:
-        results = _dask_results(scheduler, state, todo)
-        pool = None
-    elif jobs <= 1:
-        _init_worker(state)
-        results = map(_run_pair, todo)
-        pool = None
-    else:
-        # each worker's BLAS gets its share of the threads this process may use (a worker
-        # with the whole machine's fights the others: 2.8x slower on two cores)
-        worker = dict(state, blas_threads=max(1, blas_threads() // jobs))
-        pool = multiprocessing.get_context("spawn").Pool(jobs, initializer=_init_worker, initargs=(worker,))
-        results = pool.imap_unordered(_run_pair, todo)
-    try:
-        with open(summary, "a") as fh:
-            for i, rec in enumerate(results, start=1):
-                failures += rec["status"] != "ok"
-                fh.write(json.dumps(rec) + "\n")
-                fh.flush()
-                records.append(rec)
-                if progress:
-                    el = time.perf_counter() - t0
-                    progress(i + skipped, len(pairs), failures, el / i * (len(todo) - i))
-    finally:
-        if pool is not None:
-            pool.terminate()
-    if consistent:
-        if scheduler or jobs > 1:
-            _init_worker(state)  # the check runs here, with this process's prepared shapes
-        with open(summary, "a") as fh:
-            for rec in _consistency(pairs):
-                fh.write(json.dumps(rec) + "\n")
-                fh.flush()
-                records.append(rec)
-    return records, skipped
+    with _batch_log():
+        records, failures, t0 = [], 0, time.perf_counter()
+        summary = os.path.join(out_dir, SUMMARY)
+        # a worker process logs at this process's level
+        worker_state = dict(state, log_level=log.getEffectiveLevel())
+        if scheduler:
+            results = _dask_results(scheduler, worker_state, todo)
+            pool = None
+        elif jobs <= 1:
+            _init_worker(state)
+            results = map(_run_pair, todo)
+            pool = None
+        else:
+            # each worker's BLAS gets its share of the threads this process may use (a worker
+            # with the whole machine's fights the others: 2.8x slower on two cores)
+            worker = dict(worker_state, blas_threads=max(1, blas_threads() // jobs))
+            pool = multiprocessing.get_context("spawn").Pool(
+                jobs, initializer=_init_worker, initargs=(worker,)
+            )
+            results = pool.imap_unordered(_run_pair, todo)
+        try:
+            with open(summary, "a") as fh:
+                for i, rec in enumerate(results, start=1):
+                    failures += rec["status"] != "ok"
+                    fh.write(json.dumps(rec) + "\n")
+                    fh.flush()
+                    records.append(rec)
+                    if progress:
+                        el = time.perf_counter() - t0
+                        progress(i + skipped, len(pairs), failures, el / i * (len(todo) - i))
+        finally:
+            if pool is not None:
+                pool.terminate()
+        if consistent:
+            if scheduler or jobs > 1:
+                _init_worker(state)  # the check runs here, with this process's prepared shapes
+            with open(summary, "a") as fh:
+                for rec in _consistency(pairs):
+                    fh.write(json.dumps(rec) + "\n")
+                    fh.flush()
+                    records.append(rec)
+        return records, skipped
 
 
 def _consistency(pairs):

@@ -120,7 +120,8 @@ def match(
         if unsure:
             unsure[-1] += _deciders(landmarks)
         for line in unsure:
-            log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line)
+            # marked: a batch reports a pair's unsure lines in its summary instead
+            log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line, extra={"sfop_unsure": True})
     else:
         with timings.stage("init"):
             C0 = initial_fmap(

@@ -249,3 +249,46 @@ def test_batch_workers_share_the_blas_threads(tmp_path, meshes):
     out1 = tmp_path / "out1"
     r = run("batch", "--all-pairs", *paths, "--out", out1, "--filters", bank, "-k", 40, "--quiet")
     assert {x["blas_threads"] for x in summary(out1)} == {blas_threads()}
+
+
+@pytest.fixture
+def unsure_pair(tmp_path):
+    """A pair file of two shapes the half turn confuses, both ways: each map is unsure."""
+    from test_turned import half_turn_pair
+
+    (Va, Fa), (Vb, Fb), _ = half_turn_pair()
+    a, b = write_off(tmp_path / "a.off", Va, Fa), write_off(tmp_path / "b.off", Vb, Fb)
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text(f"{a} {b}\n{b} {a}\n")
+    return pairs
+
+
+def test_a_batch_says_each_unsure_map_once_with_its_pair_name(unsure_pair, tmp_path):
+    import logging
+
+    r = run("batch", unsure_pair, "--out", tmp_path / "maps", "-k", 60)
+    assert r.exit_code == 0, r.output
+    lines = r.stderr.splitlines()
+    said = [ln.split(":")[1] for ln in lines if ln.startswith("sfop: unsure ")]
+    assert said == [" unsure a__b", " unsure b__a"]
+    assert not any("-> " in ln and "unsure:" in ln for ln in lines)  # the match's own line: not again
+    assert lines.count("sfop: default: spectral sizes above k=60 are clipped to 60") == 1  # not once a pair
+    assert not any(isinstance(f, batch.BatchLog) for f in logging.getLogger("sfop").filters)
+
+
+def test_batch_workers_log_like_the_command(unsure_pair, tmp_path):
+    # spawned workers: -q holds for them too, and what they say is prefixed like the command's
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "sfop_cli.main", "batch", str(unsure_pair), "-k", "60", "--jobs", "2"]
+    quiet = subprocess.run([*args, "--out", str(tmp_path / "q"), "-q"], capture_output=True, text=True)
+    assert quiet.returncode == 0, quiet.stderr
+    assert [ln[: len("sfop: unsure a__b")] for ln in quiet.stderr.splitlines()] == [
+        "sfop: unsure a__b",
+        "sfop: unsure b__a",
+    ]
+    loud = subprocess.run([*args, "--out", str(tmp_path / "l")], capture_output=True, text=True)
+    lines = loud.stderr.splitlines()
+    assert lines and all(ln.startswith("sfop: ") for ln in lines)
+    assert sum(ln.startswith("sfop: unsure ") for ln in lines) == 2
