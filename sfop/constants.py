@@ -99,6 +99,12 @@ SUSPECT_COVERAGE = 0.3  # right maps 0.02-0.15 (0 for an area-preserving map); o
 # the best-scored candidate of a -> b (init.scored) stays in the contest only when its map is
 SCORED_DIRICHLET = 1.05  # near-isometric: TOSCA_r maps it fixed 1.009-1.023; FAUST_r 082, 085 -> 094
 #                          a torn basin at 1.13-1.14 (error 41) that would stop the search for the right map
+# part recombination (sfop.recombine): the winner with another map on some of the parts of a
+# where the two are apart, searched only when the winner's map looks torn
+RECOMBINE_DIRICHLET = 1.1  # above this Dirichlet ratio (right maps: FAUST_r 190 p90 1.08, max 1.11;
+#                            TOSCA_r david13 -> david6, legs swapped, 1.18): the search costs ~1.6 s
+RECOMBINE_SHARE = 0.02  # parts of at least this share of a's area (a hand is ~1-2% of a body)
+RECOMBINE_PARTS = 4  # the largest this many parts: every non-empty subset of them is scored
 # a match is reported unsure when another orientation-preserving hypothesis scores within
 # UNSURE_MARGIN of the winner and differs from it: more than UNSURE_APART (sqrt-area units,
 # an error of 10 in the published tables' x100 unit) apart on more than UNSURE_SHARE of a

@@ -21,6 +21,7 @@ import numpy as np
 
 from .constants import (
     DESCRIPTOR_MARGIN,
+    RECOMBINE_DIRICHLET,
     SAME_SHARE,
     SCORED_DIRICHLET,
     SUSPECT_COVERAGE,
@@ -66,6 +67,8 @@ class ContestSettings:
     scored_dirichlet : the best-scored candidate refined beside the best-ranked ones
         (:func:`sfop.init.to_refine`) leaves the contest when its map's Dirichlet ratio
         is above this: picked against the ranking, it must be near-isometric.
+    recombine_dirichlet : part recombination (:func:`sfop.recombine.recombine`) is
+        searched when the winner's Dirichlet ratio is above this.
     """
 
     margin: float = UNSURE_MARGIN
@@ -78,6 +81,7 @@ class ContestSettings:
     turned_descriptor: float = TURNED_DESCRIPTOR
     turned_stop: float = TURNED_STOP
     scored_dirichlet: float = SCORED_DIRICHLET
+    recombine_dirichlet: float = RECOMBINE_DIRICHLET
 
     def suspect(self, h):
         """Hypothesis h is flipped, torn or does not cover b: worth matching in the other
@@ -113,6 +117,9 @@ class Hypothesis:
         (:func:`sfop.symmetry.turn_map`).
     misses : the landmarks its map sends away from their partners (more than the
         contest's ``apart``; :func:`sfop.landmarks.landmark_misses`), 0 without landmarks.
+    parts : the share of a's area on which its start took another map's images
+        (:mod:`sfop.recombine`; direction, k0 and orientation are then that map's);
+        0 for a refined candidate.
     """
 
     direction: str
@@ -133,6 +140,7 @@ class Hypothesis:
     descriptor: float = 0.0
     turned: bool = False
     misses: int = 0
+    parts: float = 0.0
 
 
 @dataclasses.dataclass
@@ -362,6 +370,8 @@ class Run:
     masks : the steps' SFOP masks, shared by every refinement (see :func:`sfop.refine.refine`).
     merged : the contest's :class:`Merged` candidates.
     stopped : the turned probe when it stopped after the first stage (:class:`Stopped`).
+    ranked : the candidates of :func:`sfop.init.rank_initial_maps` of each direction the
+        contest ranked ("a->b", "b->a"), best first.
     """
 
     schedule: object
@@ -376,6 +386,7 @@ class Run:
     merged: list = dataclasses.field(default_factory=list)
     stopped: list = dataclasses.field(default_factory=list)
     landmarks: object = None
+    ranked: dict = dataclasses.field(default_factory=dict)
 
     def level(self, res):
         """``res``, or MATCH where the contest has no samples of its own."""
@@ -558,6 +569,7 @@ def contest(sa, sb, init, run):
                 nn_method=run.nn_method,
                 landmarks=None if lm is None else lm.swapped() if reverse else lm,
             )
+        run.ranked["b->a" if reverse else "a->b"] = ranked
         # the best-scored candidate too, a -> b only: b -> a, searched because a -> b's
         # best map is suspect, it was the body turned front to back (FAUST_r 082, 085 ->
         # 094: Dirichlet ratios 1.02-1.03, errors 55)

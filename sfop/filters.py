@@ -277,6 +277,7 @@ INIT_KEYS = {
     "refined",
     "scored",
     "turned",
+    "recombine",
 }
 DIRECTIONS = ("auto", "both", "forward")
 WEIGHT_KEYS = {"descriptor", "laplacian", "commutativity", "orientation"}
@@ -304,7 +305,7 @@ def parse_init(d, path="init"):
         out["directions"] = d["directions"]
     if "refined" in d:
         out["refined"] = _integer(d["refined"], f"{path}.refined", 1)
-    for key in ("scored", "turned"):
+    for key in ("scored", "turned", "recombine"):
         if key in d:
             if not isinstance(d[key], bool):
                 raise _err(f"{path}.{key}", f"expected true or false, got {json.dumps(d[key])[:40]}")

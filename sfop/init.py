@@ -59,6 +59,8 @@ class InitSettings:
     turned : the contest's best map turned half a turn about a's longest axis is
         refined as a probe for a front/back confusion (:func:`sfop.symmetry.turn_map`):
         it never wins; it is a doubt when it scores as well.
+    recombine : where the winner looks torn, it with another map on some parts of a
+        competes too (:func:`sfop.recombine.recombine`).
     """
 
     k: int = 30
@@ -69,6 +71,7 @@ class InitSettings:
     refined: int = 2
     scored: bool = True
     turned: bool = True
+    recombine: bool = True
     candidates: tuple = tuple(CandidateSpec(k, o) for k in (20, 30, 40, 50) for o in (0.3, 3.0))
 
     @classmethod

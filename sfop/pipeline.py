@@ -21,6 +21,7 @@ from .init import initial_fmap, point_map
 from .landmarks import check_landmarks
 from .options import MatchOptions, contest_count, options_doc, sample_count
 from .parallel import jobs_count
+from .recombine import recombine
 from .result import MatchResult, Timings
 from .sampling import SamplePairs
 from .shape import Shape, Surface, load_surface, prepare_timed
@@ -246,22 +247,31 @@ def _contest(sa, sb, settings, run):
     hypotheses = contest(sa, sb, settings, run)
     ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
     if run.level(Resolution.CONTEST) is Resolution.MATCH:
-        unsure = ranking.doubts()
-        confidence = Confidence.of(ranking.winner, ranking.gap(), run.settings, bool(unsure))
-        return hypotheses, ranking.winner_index, unsure, confidence
+        hypotheses, chosen = recombine(sa, sb, hypotheses, ranking.winner_index, run, settings)
+        ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
+        winner = hypotheses[chosen]
+        unsure = ranking.doubts(winner=winner)
+        confidence = Confidence.of(winner, ranking.gap(winner), run.settings, bool(unsure))
+        return hypotheses, chosen, unsure, confidence
     final, chosen = settle(sa, sb, hypotheses, run, settings)
+    # a composite (sfop.recombine) is refined at the match's resolution, like those refined again
+    final, chosen = recombine(sa, sb, final, chosen, run, settings)
     # each score compared at one resolution: the hypotheses refined again at the
     # match's with the winner's final scores, the others on the contest's samples
-    again = [i for i, h in enumerate(final) if h is not hypotheses[i]]
+    n = len(hypotheses)
+    again = [i for i, h in enumerate(final) if i >= n or h is not hypotheses[i]]
     dense = Ranking([final[i] for i in again], sa.spectrum, sb.spectrum, run.settings)
-    coarse = Ranking(
-        [hypotheses[i] for i in range(len(final)) if i == chosen or i not in again],
-        sa.spectrum,
-        sb.spectrum,
-        run.settings,
-    )
-    unsure = dense.doubts(winner=final[chosen]) + coarse.doubts(winner=hypotheses[chosen], rivals_only=True)
-    gaps = [g for g in (dense.gap(final[chosen]), coarse.gap(hypotheses[chosen])) if g is not None]
+    unsure, gaps = dense.doubts(winner=final[chosen]), [dense.gap(final[chosen])]
+    if chosen < n:  # a composite has no map on the contest's samples to compare there
+        coarse = Ranking(
+            [hypotheses[i] for i in range(n) if i == chosen or i not in again],
+            sa.spectrum,
+            sb.spectrum,
+            run.settings,
+        )
+        unsure += coarse.doubts(winner=hypotheses[chosen], rivals_only=True)
+        gaps.append(coarse.gap(hypotheses[chosen]))
+    gaps = [g for g in gaps if g is not None]
     gap = min(gaps) if gaps else None
     return final, chosen, unsure, Confidence.of(final[chosen], gap, run.settings, bool(unsure))
 

@@ -97,6 +97,7 @@ class MatchResult:
                     "coverage": round(h.quality.coverage, 4),
                     "descriptor": round(h.descriptor, 4),
                     "turned": bool(h.turned),
+                    "parts": round(h.parts, 4),
                     "landmarks_missed": h.misses,
                     "samples": h.n_samples,
                     "chosen": i == self.chosen,

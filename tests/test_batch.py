@@ -284,7 +284,8 @@ def test_batch_workers_log_like_the_command(unsure_pair, tmp_path):
     args = [sys.executable, "-m", "sfop_cli.main", "batch", str(unsure_pair), "-k", "60", "--jobs", "2"]
     quiet = subprocess.run([*args, "--out", str(tmp_path / "q"), "-q"], capture_output=True, text=True)
     assert quiet.returncode == 0, quiet.stderr
-    assert [ln[: len("sfop: unsure a__b")] for ln in quiet.stderr.splitlines()] == [
+    # in the order the pairs finished
+    assert sorted(ln[: len("sfop: unsure a__b")] for ln in quiet.stderr.splitlines()) == [
         "sfop: unsure a__b",
         "sfop: unsure b__a",
     ]

@@ -180,7 +180,9 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         "rank_initial_maps",
         lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k),
     )
-    res = sfop.match(A, B, init={"directions": directions, "refined": 1, "turned": False})
+    # no part recombination either: only the directions' own hypotheses
+    init = {"directions": directions, "refined": 1, "turned": False, "recombine": False}
+    res = sfop.match(A, B, init=init)
     if directions == "forward":
         assert ranks == ["a"] and calls == [0] and np.array_equal(res.p2p, bad)
     else:

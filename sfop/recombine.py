@@ -1,0 +1,162 @@
+"""Part recombination: a map right but on a part, and another map right on that part.
+
+The contest's maps can each be wrong on a different part of a body: the winner
+matches the arms and sends each leg to the other one's place, orientation kept
+(no flip to undo, :mod:`sfop.symmetry`), while a candidate of the other direction
+has the legs right and an arm wrong (TOSCA_r david13 -> david6: 29.8 and 7.0;
+docs/method.md). Where the winner and another map (a contest hypothesis, or a
+candidate initial map of either direction) send a connected part of a far apart
+(more than the contest's ``apart``), the winner with the other map on some of
+those parts is a *composite*. The best-scored composite of all the other maps,
+refined with the schedule (:func:`sfop.contest.hypothesis`), competes with the
+winner: a map right everywhere tears nowhere, so the Dirichlet ratio
+(:mod:`sfop.score`) prefers it.
+"""
+
+import dataclasses
+import itertools
+import logging
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from .constants import RECOMBINE_PARTS, RECOMBINE_SHARE
+from .contest import Resolution, hypothesis, orientation_operators
+from .init import point_map, rank_initial_maps
+from .score import MapScore, map_score
+
+log = logging.getLogger("sfop")
+
+
+@dataclasses.dataclass(frozen=True)
+class Part:
+    """A connected part of a (``mask``: (n_a,) bool) and its share of a's area."""
+
+    share: float
+    mask: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class Composite:
+    """The winner's map with another map's on ``parts`` of a (``share`` of its area):
+    ``p2p`` (n_a,) and its :class:`sfop.score.MapScore`; ``donor`` names the other map."""
+
+    p2p: np.ndarray
+    score: MapScore
+    parts: int
+    share: float
+    donor: str
+
+
+def apart_parts(spec_a, spec_b, p, q, apart, least=RECOMBINE_SHARE, most=RECOMBINE_PARTS):
+    """The connected parts of a (through its mesh edges) where the maps ``p`` and ``q``
+    (n_a,) send each vertex more than ``apart`` apart on b, largest first: those of at
+    least ``least`` of a's area, ``most`` of them at most. A list of :class:`Part`."""
+    far = np.linalg.norm(spec_b.vertices[p] - spec_b.vertices[q], axis=1) > apart
+    F = spec_a.faces
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    e = e[far[e[:, 0]] & far[e[:, 1]]]
+    n = len(far)
+    G = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, label = connected_components(G, directed=False)
+    label = np.where(far, label, -1)
+    ids = np.flatnonzero(np.bincount(label[far], minlength=n)) if far.any() else []
+    share = np.bincount(label[far], weights=spec_a.mass[far], minlength=n) / spec_a.mass.sum()
+    parts = [Part(float(share[i]), label == i) for i in ids if share[i] >= least]
+    parts.sort(key=lambda x: -x.share)
+    return parts[:most]
+
+
+def best_composite(spec_a, spec_b, p, q, apart, donor=""):
+    """The best-scored (lowest :attr:`sfop.score.MapScore.value`) of the maps ``p`` with
+    ``q`` on some of their :func:`apart_parts` (every non-empty subset): a
+    :class:`Composite`, or None where they differ on no such part."""
+    parts = apart_parts(spec_a, spec_b, p, q, apart)
+    best = None
+    for r in range(1, len(parts) + 1):
+        for chosen in itertools.combinations(parts, r):
+            mask = np.logical_or.reduce([x.mask for x in chosen])
+            c = np.where(mask, q, p)
+            score = map_score(spec_a, spec_b, c)
+            if best is None or score.value < best.score.value:
+                share = sum(x.share for x in chosen)
+                best = Composite(c, score, len(chosen), share, donor)
+    return best
+
+
+def donors(sa, sb, hypotheses, chosen, run, init):
+    """The other maps a winner's parts may come from, as (label, fields, dense p2p):
+    the contest's other hypotheses (the turned probe aside), then the candidates of
+    both directions, b -> a not with ``init.directions`` "forward"
+    (:func:`sfop.init.rank_initial_maps`, each direction ranked once; a b -> a
+    candidate read a -> b from its transposed functional map)."""
+    out = []
+    for i, h in enumerate(hypotheses):
+        if i != chosen and not h.turned:
+            fields = dict(direction=h.direction, k0=h.k0, orientation=h.orientation)
+            out.append((f"hypothesis {i}", fields, h.p2p))
+    for reverse, direction in enumerate(("a->b", "b->a")):
+        if reverse and init.directions == "forward":
+            break
+        ranked = run.ranked.get(direction)
+        if ranked is None:
+            with run.timings.stage("init"):
+                X, Y = (sb, sa) if reverse else (sa, sb)
+                lm = run.landmarks
+                ranked = rank_initial_maps(
+                    X,
+                    Y,
+                    init.candidates,
+                    init.descriptor_step,
+                    init.weights,
+                    nn_method=run.nn_method,
+                    landmarks=None if lm is None else lm.swapped() if reverse else lm,
+                )
+            run.ranked[direction] = ranked
+        for c in ranked:
+            with run.timings.stage("init"):
+                p2p = point_map(c.C.T if reverse else c.C, sa, sb, None, run.nn_method)
+            fields = dict(direction=direction, k0=c.k0, orientation=c.orientation)
+            out.append((f"candidate {direction} k0={c.k0} orientation={c.orientation:g}", fields, p2p))
+    return out
+
+
+def recombine(sa, sb, hypotheses, chosen, run, init):
+    """Where the winner ``hypotheses[chosen]`` looks torn (Dirichlet ratio above
+    ``run.settings.recombine_dirichlet``), its best-scored :func:`best_composite` with
+    any of :func:`donors`, when that scores better than the winner by more than the
+    contest's margin, is refined at the match's resolution (flips corrected) and
+    joins the hypotheses; it wins when it still scores better by more than the margin
+    (missing no more landmarks, orientation kept). Returns (hypotheses, chosen)."""
+    winner, s = hypotheses[chosen], run.settings
+    if not init.recombine or winner.quality.dirichlet <= s.recombine_dirichlet:
+        return hypotheses, chosen
+    Qa, Qb = orientation_operators(sa, sb, init)
+    best, best_fields = None, None
+    for label, fields, p2p in donors(sa, sb, hypotheses, chosen, run, init):
+        c = best_composite(sa.spectrum, sb.spectrum, winner.p2p, p2p, s.apart, label)
+        if c is not None and (best is None or c.score.value < best.score.value):
+            best, best_fields = c, fields
+    if best is None or best.score.value >= winner.quality.value - s.margin:
+        log.info("part recombination: no composite beats the winner's %.3f", winner.quality.value)
+        return hypotheses, chosen
+    h = hypothesis(
+        sa, sb, best.p2p, run, Resolution.MATCH, Qa, Qb, C0=winner.C0, parts=best.share, **best_fields
+    )
+    wins = (h.misses, h.flipped) <= (winner.misses, winner.flipped) and (
+        h.quality.value < winner.quality.value - s.margin
+    )
+    log.info(
+        "part recombination: the winner with %s on %d part(s), %.0f%% of the source's area: "
+        "%.3f, refined %.3f, against the winner's %.3f%s",
+        best.donor,
+        best.parts,
+        100 * best.share,
+        best.score.value,
+        h.quality.value,
+        winner.quality.value,
+        "; it wins" if wins else "",
+    )
+    hypotheses = [*hypotheses, h]
+    return hypotheses, len(hypotheses) - 1 if wins else chosen

@@ -1,0 +1,131 @@
+"""Part recombination: the winner with another map on the parts where they are apart."""
+
+import numpy as np
+import pytest
+from test_turned import bumped
+
+import sfop
+from sfop.contest import ContestSettings, Hypothesis, Run
+from sfop.geometry import icosphere
+from sfop.init import InitSettings
+from sfop.recombine import apart_parts, best_composite, recombine
+from sfop.result import Timings
+from sfop.score import map_score
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """A bumpy shape and a shuffled copy (vertex i at inv[i]), a map right but on its two
+    end caps (each sent to the other end: torn there), and the caps."""
+    D, F = icosphere(3)
+    V = bumped(D, [((1.0, 0.4, 0.3), 0.5), ((-0.3, -0.9, -0.5), 0.3), ((0.2, 0.8, 0.9), 0.4)])
+    perm = np.random.default_rng(3).permutation(len(V))
+    inv = np.argsort(perm)
+    A, B = sfop.prepare((V, F), k=60), sfop.prepare((V[perm], inv[F]), k=60)
+    z = A.spectrum.vertices[:, 2]
+    top, bottom = z > 0.75 * z.max(), z < 0.75 * z.min()
+    torn = inv.copy()
+    torn[top] = inv[np.argmin(z)]
+    torn[bottom] = inv[np.argmax(z)]
+    return A, B, inv, torn, top, bottom
+
+
+def share(A, mask):
+    return A.spectrum.mass[mask].sum() / A.spectrum.mass.sum()
+
+
+def test_the_parts_where_two_maps_are_apart_are_the_connected_regions(pair):
+    A, B, right, torn, top, bottom = pair
+    parts = apart_parts(A.spectrum, B.spectrum, right, torn, 0.1, least=0.0)
+    assert len(parts) == 2
+    assert {tuple(np.flatnonzero(p.mask)) for p in parts} == {
+        tuple(np.flatnonzero(top)),
+        tuple(np.flatnonzero(bottom)),
+    }
+    assert sorted(p.share for p in parts) == pytest.approx(sorted([share(A, top), share(A, bottom)]))
+    assert parts[0].share >= parts[1].share  # largest first
+    small = min(share(A, top), share(A, bottom))
+    assert len(apart_parts(A.spectrum, B.spectrum, right, torn, 0.1, least=small + 1e-6)) == 1
+    assert apart_parts(A.spectrum, B.spectrum, right, right, 0.1) == []
+
+
+def test_the_best_composite_takes_the_other_map_where_it_mends_a_tear(pair):
+    A, B, right, torn, top, bottom = pair
+    c = best_composite(A.spectrum, B.spectrum, torn, right, 0.1, donor="right")
+    assert np.array_equal(c.p2p, right) and c.parts == 2 and c.donor == "right"
+    assert c.share == pytest.approx(share(A, top) + share(A, bottom))
+    assert c.score.value < map_score(A.spectrum, B.spectrum, torn).value - 0.1
+    one = np.where(top, right, torn)  # one cap mended: between the two
+    assert (
+        c.score.value
+        < map_score(A.spectrum, B.spectrum, one).value
+        < map_score(A.spectrum, B.spectrum, torn).value
+    )
+    assert best_composite(A.spectrum, B.spectrum, right, right, 0.1) is None
+
+
+def hypothesis_of(A, B, p2p):
+    return Hypothesis(
+        direction="a->b",
+        k0=20,
+        orientation=1.0,
+        flipped=False,
+        quality=map_score(A.spectrum, B.spectrum, p2p),
+        stretch=1.0,
+        p2p=p2p,
+        C=None,
+        C0=np.eye(20),
+        start=p2p,
+    )
+
+
+def run_for(settings=None):
+    return Run(
+        schedule=sfop.get_schedule("zoomout"),
+        nn_method="auto",
+        unflip=True,
+        timings=Timings(),
+        settings=settings or ContestSettings(),
+    )
+
+
+def test_a_winner_torn_on_parts_loses_to_its_composite_with_a_map_right_there(pair):
+    A, B, right, torn, top, bottom = pair
+    hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right[np.arange(len(right))[::-1]])]
+    # the donor is right on the caps only: everywhere else another (wrong) map
+    donor = np.where(top | bottom, right, hyps[1].p2p)
+    hyps[1] = hypothesis_of(A, B, donor)
+    out, chosen = recombine(A, B, hyps, 0, run_for(), InitSettings())
+    assert len(out) == 3 and chosen == 2
+    h = out[2]
+    assert h.parts == pytest.approx(share(A, top) + share(A, bottom), abs=0.02)
+    Vb = B.spectrum.vertices
+    assert np.linalg.norm(Vb[h.p2p] - Vb[right], axis=1).mean() < 0.02  # refined: the right map
+    assert h.quality.value < hyps[0].quality.value - 0.1
+
+
+def test_recombination_is_searched_only_for_a_torn_winner_and_when_asked(pair):
+    A, B, right, torn, top, bottom = pair
+    hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
+    above = ContestSettings(recombine_dirichlet=hyps[0].quality.dirichlet + 0.01)
+    assert recombine(A, B, hyps, 0, run_for(above), InitSettings()) == (hyps, 0)
+    assert recombine(A, B, hyps, 0, run_for(), InitSettings(recombine=False)) == (hyps, 0)
+    # a winner that no composite beats by more than the margin stays
+    out, chosen = recombine(
+        A, B, [hyps[1], hyps[0]], 0, run_for(ContestSettings(recombine_dirichlet=0.0)), InitSettings()
+    )
+    assert chosen == 0 and len(out) == 2
+
+
+def test_the_donors_are_the_other_hypotheses_and_both_directions_candidates(pair):
+    from sfop.recombine import donors
+
+    A, B, right, torn, top, bottom = pair
+    hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
+    run = run_for()
+    labels = [d[0] for d in donors(A, B, hyps, 0, run, InitSettings())]
+    n = len(InitSettings().candidates)
+    assert labels[0] == "hypothesis 1" and len(labels) == 1 + 2 * n
+    assert sum("candidate b->a" in x for x in labels) == n and set(run.ranked) == {"a->b", "b->a"}
+    forward = [d[0] for d in donors(A, B, hyps, 0, run_for(), InitSettings(directions="forward"))]
+    assert forward == labels[: 1 + n]  # "forward": never the reverse direction
