@@ -191,6 +191,34 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         assert (res.p2p_init == truth).mean() > 0.95  # the start of the b -> a hypothesis
 
 
+def test_part_recombination_mends_a_winner_torn_on_a_part(torn, monkeypatch):
+    # the only hypothesis lands on the map torn at the top of a; the candidates are right
+    # there, and the winner with a candidate's map on that part is the composite that wins
+    from sfop import contest
+
+    A, B, truth, _, bad = torn
+    calls = []
+
+    def fake_refine(X, Y, p2p, run, res=None, flips=True, **kw):
+        calls.append(len(calls))
+        q = bad if len(calls) == 1 else p2p  # the composite is returned as it starts
+        return q, fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
+
+    monkeypatch.setattr(contest, "refine_map", fake_refine)
+    init = {"directions": "forward", "refined": 1, "turned": False, "scored": False}
+    res = sfop.match(A, B, init=init)
+    assert calls == [0, 1] and len(res.hypotheses) == 2 and res.chosen == 1
+    top = A.spectrum.vertices[:, 2] > np.quantile(A.spectrum.vertices[:, 2], 0.8)
+    assert (res.p2p[top] == truth[top]).mean() > 0.9 and np.array_equal(res.p2p[~top], bad[~top])
+    share = A.spectrum.mass[top].sum() / A.spectrum.mass.sum()
+    assert res.winner.parts == pytest.approx(share, abs=0.05)
+    assert [h["parts"] > 0 for h in res.report()["hypotheses"]] == [False, True]
+    assert res.winner.quality.value < res.hypotheses[0].quality.value - 0.1
+    calls.clear()
+    off = sfop.match(A, B, init=dict(init, recombine=False))
+    assert calls == [0] and np.array_equal(off.p2p, bad) and len(off.hypotheses) == 1
+
+
 @pytest.mark.slow
 def test_faust_reverse_direction_rescues_a_torn_map(faust_shape):
     """tr_reg_085 -> tr_reg_094: both best a -> b hypotheses swap a part;
