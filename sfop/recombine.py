@@ -127,8 +127,9 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
     ``run.settings.recombine_dirichlet``), its best-scored :func:`best_composite` with
     any of :func:`donors`, when that scores better than the winner by more than the
     contest's margin, is refined at the match's resolution (flips corrected) and
-    joins the hypotheses; it wins when it still scores better by more than the margin
-    (missing no more landmarks, orientation kept). Returns (hypotheses, chosen)."""
+    joins the hypotheses; it wins when it still scores better by more than the margin,
+    misses no more landmarks, keeps its orientation and no longer looks torn
+    (:meth:`sfop.contest.ContestSettings.suspect`). Returns (hypotheses, chosen)."""
     winner, s = hypotheses[chosen], run.settings
     if not init.recombine or winner.quality.dirichlet <= s.recombine_dirichlet:
         return hypotheses, chosen
@@ -144,8 +145,12 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
     h = hypothesis(
         sa, sb, best.p2p, run, Resolution.MATCH, Qa, Qb, C0=winner.C0, parts=best.share, **best_fields
     )
-    wins = (h.misses, h.flipped) <= (winner.misses, winner.flipped) and (
-        h.quality.value < winner.quality.value - s.margin
+    # it must mend the tear: a composite that still looks torn is another wrong map
+    # (FAUST_remeshed qes 099 -> FAUST_r 094: arms swapped, 14.98; composite 16.68 at 1.201)
+    wins = (
+        (h.misses, h.flipped) <= (winner.misses, winner.flipped)
+        and h.quality.value < winner.quality.value - s.margin
+        and not s.suspect(h)
     )
     log.info(
         "part recombination: the winner with %s on %d part(s), %.0f%% of the source's area: "

@@ -129,3 +129,12 @@ def test_the_donors_are_the_other_hypotheses_and_both_directions_candidates(pair
     assert sum("candidate b->a" in x for x in labels) == n and set(run.ranked) == {"a->b", "b->a"}
     forward = [d[0] for d in donors(A, B, hyps, 0, run_for(), InitSettings(directions="forward"))]
     assert forward == labels[: 1 + n]  # "forward": never the reverse direction
+
+
+def test_a_composite_that_still_looks_torn_does_not_win(pair):
+    A, B, right, torn, top, bottom = pair
+    hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
+    every_map_torn = ContestSettings(suspect_dirichlet=0.5)
+    out, chosen = recombine(A, B, hyps, 0, run_for(every_map_torn), InitSettings())
+    assert len(out) == 3 and chosen == 0  # refined and kept among the hypotheses, not chosen
+    assert out[2].quality.value < hyps[0].quality.value - 0.1
