@@ -66,6 +66,8 @@ class BatchLog(logging.Filter):
         msg = record.getMessage()
         if msg in self.said:
             return False
+        if len(self.said) >= 1000:  # a long batch's memory stays bounded
+            self.said.clear()
         self.said.add(msg)
         return True
 

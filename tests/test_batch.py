@@ -293,3 +293,19 @@ def test_batch_workers_log_like_the_command(unsure_pair, tmp_path):
     lines = loud.stderr.splitlines()
     assert lines and all(ln.startswith("sfop: ") for ln in lines)
     assert sum(ln.startswith("sfop: unsure ") for ln in lines) == 2
+
+
+def test_the_batch_log_filter_drops_unsure_lines_and_repeated_warnings():
+    import logging
+
+    f = batch.BatchLog()
+
+    def rec(msg, level=logging.WARNING, **extra):
+        r = logging.LogRecord("sfop", level, __file__, 1, msg, (), None)
+        r.__dict__.update(extra)
+        return r
+
+    assert not f.filter(rec("a -> b: unsure: torn", sfop_unsure=True))
+    assert [f.filter(rec("clipped")), f.filter(rec("clipped")), f.filter(rec("other"))] == [True, False, True]
+    assert f.filter(rec("progress", logging.INFO)) and f.filter(rec("progress", logging.INFO))
+    assert all(f.filter(rec(f"w{i}")) for i in range(3000)) and len(f.said) <= 1000  # bounded
