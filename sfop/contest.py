@@ -553,23 +553,12 @@ def contest(sa, sb, init, run):
         )
         return True
 
-    for reverse, (X, Y) in enumerate([(sa, sb), (sb, sa)]):
+    for reverse in (0, 1):
         if reverse:
             best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
             if init.directions == "forward" or (init.directions == "auto" and not run.settings.suspect(best)):
                 break
-        with run.timings.stage("init"):
-            lm = run.landmarks
-            ranked = rank_initial_maps(
-                X,
-                Y,
-                init.candidates,
-                init.descriptor_step,
-                init.weights,
-                nn_method=run.nn_method,
-                landmarks=None if lm is None else lm.swapped() if reverse else lm,
-            )
-        run.ranked["b->a" if reverse else "a->b"] = ranked
+        ranked = ranked_candidates(sa, sb, init, run, reverse)
         # the best-scored candidate too, a -> b only: b -> a, searched because a -> b's
         # best map is suspect, it was the body turned front to back (FAUST_r 082, 085 ->
         # 094: Dirichlet ratios 1.02-1.03, errors 55)
@@ -605,6 +594,27 @@ def contest(sa, sb, init, run):
             C = fmap_from_pointmap(turned, sa.spectrum.evecs, sa.spectrum.mass, sb.spectrum.evecs, k0, k0)
         compete(C, best.C0, direction=best.direction, k0=best.k0, orientation=best.orientation, turned=True)
     return hypotheses
+
+
+def ranked_candidates(sa, sb, init, run, reverse=False):
+    """The candidates of :func:`sfop.init.rank_initial_maps` for a -> b (b -> a with
+    ``reverse``, the landmarks swapped), best first; ranked once per match and kept in
+    ``run.ranked``."""
+    direction = "b->a" if reverse else "a->b"
+    if direction not in run.ranked:
+        X, Y = (sb, sa) if reverse else (sa, sb)
+        lm = run.landmarks
+        with run.timings.stage("init"):
+            run.ranked[direction] = rank_initial_maps(
+                X,
+                Y,
+                init.candidates,
+                init.descriptor_step,
+                init.weights,
+                nn_method=run.nn_method,
+                landmarks=None if lm is None else lm.swapped() if reverse else lm,
+            )
+    return run.ranked[direction]
 
 
 def same_map_test(sa, sb, run):

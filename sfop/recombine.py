@@ -18,12 +18,11 @@ import itertools
 import logging
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from .constants import RECOMBINE_PARTS, RECOMBINE_SHARE
-from .contest import Resolution, hypothesis, orientation_operators
-from .init import point_map, rank_initial_maps
+from .contest import Resolution, hypothesis, orientation_operators, ranked_candidates
+from .geometry import pair_components
+from .init import point_map
 from .score import MapScore, map_score
 
 log = logging.getLogger("sfop")
@@ -56,14 +55,10 @@ def apart_parts(spec_a, spec_b, p, q, apart, least=RECOMBINE_SHARE, most=RECOMBI
     far = np.linalg.norm(spec_b.vertices[p] - spec_b.vertices[q], axis=1) > apart
     F = spec_a.faces
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    e = e[far[e[:, 0]] & far[e[:, 1]]]
     n = len(far)
-    G = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    _, label = connected_components(G, directed=False)
-    label = np.where(far, label, -1)
-    ids = np.flatnonzero(np.bincount(label[far], minlength=n)) if far.any() else []
+    label = np.where(far, pair_components(n, e[far[e[:, 0]] & far[e[:, 1]]]), -1)
     share = np.bincount(label[far], weights=spec_a.mass[far], minlength=n) / spec_a.mass.sum()
-    parts = [Part(float(share[i]), label == i) for i in ids if share[i] >= least]
+    parts = [Part(float(share[i]), label == i) for i in np.unique(label[far]) if share[i] >= least]
     parts.sort(key=lambda x: -x.share)
     return parts[:most]
 
@@ -89,7 +84,7 @@ def donors(sa, sb, hypotheses, chosen, run, init):
     """The other maps a winner's parts may come from, as (label, fields, dense p2p):
     the contest's other hypotheses (the turned probe aside), then the candidates of
     both directions, b -> a not with ``init.directions`` "forward"
-    (:func:`sfop.init.rank_initial_maps`, each direction ranked once; a b -> a
+    (:func:`sfop.contest.ranked_candidates`, each direction ranked once; a b -> a
     candidate read a -> b from its transposed functional map)."""
     out = []
     for i, h in enumerate(hypotheses):
@@ -99,21 +94,7 @@ def donors(sa, sb, hypotheses, chosen, run, init):
     for reverse, direction in enumerate(("a->b", "b->a")):
         if reverse and init.directions == "forward":
             break
-        ranked = run.ranked.get(direction)
-        if ranked is None:
-            with run.timings.stage("init"):
-                X, Y = (sb, sa) if reverse else (sa, sb)
-                lm = run.landmarks
-                ranked = rank_initial_maps(
-                    X,
-                    Y,
-                    init.candidates,
-                    init.descriptor_step,
-                    init.weights,
-                    nn_method=run.nn_method,
-                    landmarks=None if lm is None else lm.swapped() if reverse else lm,
-                )
-            run.ranked[direction] = ranked
+        ranked = ranked_candidates(sa, sb, init, run, reverse)
         for c in ranked:
             with run.timings.stage("init"):
                 p2p = point_map(c.C.T if reverse else c.C, sa, sb, None, run.nn_method)
