@@ -214,10 +214,33 @@ class Ranking:
     @functools.cached_property
     def winner(self):
         """The winning :class:`Hypothesis` (see the class docstring); a turned one
-        never wins (it is a probe for doubt: :meth:`contender`)."""
+        (a probe for doubt: :meth:`contender`) wins only as :meth:`supported_turn`."""
         pool = [h for h in self.hypotheses if not h.turned] or self.hypotheses
         best = min(pool, key=self.key)  # the first of equal keys
-        return min((h for h in pool if self.alike(h, best)), key=lambda h: h.stretch)
+        best = min((h for h in pool if self.alike(h, best)), key=lambda h: h.stretch)
+        return self.supported_turn(best) or best
+
+    def supported_turn(self, best):
+        """The turned probe, when it wins over ``best``: it is a :meth:`contender` of
+        ``best`` (the scores cannot tell a body from its front/back turn), another
+        start reached its map (a hypothesis not :meth:`different` from it) and no
+        other start reached ``best``'s. Two starts against one decide the tie
+        (FAUST_remeshed dense 081 -> qes 092: the best-scored candidate, error 43, was
+        the turn of k0 = 40's map, error 4.1, which its turned probe joined, 1.5).
+        None otherwise."""
+        if best.turned:
+            return None
+        others = [g for g in self.hypotheses if g is not best and not g.turned and not g.flipped]
+        if any(not self.different(g, best) for g in others):
+            return None
+        return next(
+            (
+                t
+                for t in self.hypotheses
+                if t.turned and self.contender(t, best) and any(not self.different(g, t) for g in others)
+            ),
+            None,
+        )
 
     @property
     def winner_index(self):
@@ -271,6 +294,25 @@ class Ranking:
                 f"(limit {s.suspect_dirichlet}), coverage defect {q.coverage:.3f} "
                 f"(limit {s.suspect_coverage})"
             )
+        if best.turned:
+            # it won as supported_turn: the map it was turned from scored as well
+            h = next(
+                (
+                    h
+                    for h in sorted(self.hypotheses, key=self.key)
+                    if not h.turned and not h.flipped and self.within(h, best) and self.different(h, best)
+                ),
+                None,
+            )
+            if h is not None:
+                out.append(
+                    f"the map turned front to back from {h.direction} k0={h.k0} wins, as another start "
+                    f"reached it, but that map scores as well: {h.quality.value:.3f} against the "
+                    f"winner's {q.value:.3f} (descriptor residual {h.descriptor:.3f} against "
+                    f"{best.descriptor:.3f}), apart from it on {100 * self.apart_share(h, best):.0f}% "
+                    "of the source's area"
+                )
+            return out
         for h in sorted((h for h in self.hypotheses if h is not best), key=self.key):
             if self.contender(h, best):
                 what = (
