@@ -105,6 +105,9 @@ RECOMBINE_DIRICHLET = 1.1  # above this Dirichlet ratio (right maps: FAUST_r 190
 #                            TOSCA_r david13 -> david6, legs swapped, 1.18): the search costs ~1.6 s
 RECOMBINE_SHARE = 0.02  # parts of at least this share of a's area (a hand is ~1-2% of a body)
 RECOMBINE_PARTS = 4  # the largest this many parts: every non-empty subset of them is scored
+RECOMBINE_CUTS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)  # a turned map's parts: a's halves
+#   across its longest axis at these area quantiles (a tenth apart: a part turned is a whole
+#   limb or half a body, and a composite costs a score, ~3 ms at 5,000 vertices)
 # a match is reported unsure when another orientation-preserving hypothesis scores within
 # UNSURE_MARGIN of the winner and differs from it: more than UNSURE_APART (sqrt-area units,
 # an error of 10 in the published tables' x100 unit) apart on more than UNSURE_SHARE of a

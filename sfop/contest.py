@@ -510,8 +510,9 @@ def contest(sa, sb, init, run):
     leaves the rest of b uncovered: the :class:`Ranking` picks among them. With
     ``init.turned``, the best of them composed with a's half turn about its longest
     axis (:func:`sfop.symmetry.turn_map`) is refined too, as a probe: a body matched
-    front to back scores like the right map, so the turned map never wins, but when
-    it scores as well and keeps the descriptors as well it is a doubt
+    front to back scores like the right map, so the turned map wins only when two
+    starts decide the tie (:meth:`Ranking.supported_turn`), but when it scores as
+    well and keeps the descriptors as well it is a doubt
     (:meth:`Ranking.contender`); one that moves them far more after the schedule's
     first stage stops there (:class:`Stopped`, in ``run.stopped``).
 
@@ -695,12 +696,12 @@ def orientation_operators(sa, sb, init):
     ).Q
 
 
-def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
+def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, settled=False, **fields):
     """Refine ``start`` at resolution ``res`` (:func:`refine_map`) and score it: a :class:`Hypothesis`.
 
     Partial flips are corrected at the match's resolution only (on the contest's
-    samples a correction that would take densely often does not), and never for the
-    turned probe. On the contest's
+    samples a correction that would take densely often does not), and for the
+    turned probe only when it is refined again (``settled``: it won the contest). On the contest's
     samples of a coarse-to-fine run, the refinement's :class:`sfop.refine.Checkpoint`
     is kept; ``resume``: one to go on from (at the match's resolution, or on the
     contest's samples after the first stage).
@@ -708,7 +709,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, **fields):
     res = run.level(res)
     keep = Checkpoint() if run.coarse is not None and res is Resolution.CONTEST else None
     # the turned probe is scored as it lands: a flip correction would only cost time
-    flips = res is Resolution.MATCH and not fields.get("turned")
+    flips = res is Resolution.MATCH and (settled or not fields.get("turned"))
     p2p, C = refine_map(sa, sb, start, run, res, flips=flips, checkpoint=keep, resume=resume)
     # reversed by its functional map and on most of a's area: a map right but for a
     # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
@@ -810,7 +811,7 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)
         resume = h.checkpoint if run.coarse is not None else None
-        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
+        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, settled=True, **fields)
         if not (better and i in done and Ranking.key(new) >= Ranking.key(h)):
             out[i] = new
         if i not in done:

@@ -58,7 +58,8 @@ class InitSettings:
     directions : "auto" (also b -> a when a -> b looks torn or flipped), "both", "forward".
     turned : the contest's best map turned half a turn about a's longest axis is
         refined as a probe for a front/back confusion (:func:`sfop.symmetry.turn_map`):
-        it never wins; it is a doubt when it scores as well.
+        it is a doubt when it scores as well, and wins only when two starts decide
+        that tie (:meth:`sfop.contest.Ranking.supported_turn`).
     recombine : where the winner looks torn, it with another map on some parts of a
         competes too (:func:`sfop.recombine.recombine`).
     """

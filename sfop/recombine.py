@@ -19,11 +19,12 @@ import logging
 
 import numpy as np
 
-from .constants import RECOMBINE_PARTS, RECOMBINE_SHARE
+from .constants import RECOMBINE_CUTS, RECOMBINE_PARTS, RECOMBINE_SHARE
 from .contest import Resolution, hypothesis, orientation_operators, ranked_candidates
 from .geometry import pair_components
 from .init import point_map
 from .score import MapScore, map_score
+from .symmetry import long_axis, turn_map
 
 log = logging.getLogger("sfop")
 
@@ -63,13 +64,36 @@ def apart_parts(spec_a, spec_b, p, q, apart, least=RECOMBINE_SHARE, most=RECOMBI
     return parts[:most]
 
 
-def best_composite(spec_a, spec_b, p, q, apart, donor=""):
+def cut_parts(spec_a, spec_b, p, q, apart, cuts=RECOMBINE_CUTS, least=RECOMBINE_SHARE):
+    """The parts of a where ``p`` and ``q`` are more than ``apart`` apart on b, on one
+    side of a plane across a's longest principal axis (:func:`sfop.symmetry.long_axis`),
+    one plane at each area quantile of ``cuts``, each side: where a map and its half
+    turn are apart nearly everywhere, these are the halves of a body that one of them
+    may have right (legs turned, upper body right). A list of :class:`Part`, those of
+    at least ``least`` of a's area."""
+    c, axis = long_axis(spec_a)
+    z = (spec_a.vertices - c) @ axis
+    far = np.linalg.norm(spec_b.vertices[p] - spec_b.vertices[q], axis=1) > apart
+    order = np.argsort(z)
+    at = np.searchsorted(np.cumsum(spec_a.mass[order]), np.asarray(cuts) * spec_a.mass.sum())
+    out = []
+    for t in z[order[np.minimum(at, len(z) - 1)]]:
+        for side in (z < t, z >= t):
+            mask = side & far
+            share = float(spec_a.mass[mask].sum() / spec_a.mass.sum())
+            if share >= least:
+                out.append(Part(share, mask))
+    return out
+
+
+def best_composite(spec_a, spec_b, p, q, apart, donor="", cut=False):
     """The best-scored (lowest :attr:`sfop.score.MapScore.value`) of the maps ``p`` with
-    ``q`` on some of their :func:`apart_parts` (every non-empty subset): a
-    :class:`Composite`, or None where they differ on no such part."""
-    parts = apart_parts(spec_a, spec_b, p, q, apart)
+    ``q`` on some of their :func:`apart_parts` (every non-empty subset), or with
+    ``cut``, on one of their :func:`cut_parts`: a :class:`Composite`, or None where
+    they differ on no such part."""
+    parts = cut_parts(spec_a, spec_b, p, q, apart) if cut else apart_parts(spec_a, spec_b, p, q, apart)
     best = None
-    for r in range(1, len(parts) + 1):
+    for r in range(1, 2 if cut else len(parts) + 1):
         for chosen in itertools.combinations(parts, r):
             mask = np.logical_or.reduce([x.mask for x in chosen])
             c = np.where(mask, q, p)
@@ -81,16 +105,22 @@ def best_composite(spec_a, spec_b, p, q, apart, donor=""):
 
 
 def donors(sa, sb, hypotheses, chosen, run, init):
-    """The other maps a winner's parts may come from, as (label, fields, dense p2p):
-    the contest's other hypotheses (the turned probe aside), then the candidates of
-    both directions, b -> a not with ``init.directions`` "forward"
+    """The other maps a winner's parts may come from, as (label, fields, dense p2p,
+    turned): the contest's other hypotheses, then the winner turned half a turn about
+    a's longest axis (:func:`sfop.symmetry.turn_map`), then the candidates of both
+    directions, b -> a not with ``init.directions`` "forward"
     (:func:`sfop.contest.ranked_candidates`, each direction ranked once; a b -> a
-    candidate read a -> b from its transposed functional map)."""
+    candidate read a -> b from its transposed functional map). ``turned``: a turned
+    map, apart from the winner nearly everywhere, whose parts are :func:`cut_parts`."""
     out = []
     for i, h in enumerate(hypotheses):
-        if i != chosen and not h.turned:
+        if i != chosen:
             fields = dict(direction=h.direction, k0=h.k0, orientation=h.orientation)
-            out.append((f"hypothesis {i}", fields, h.p2p))
+            out.append((f"hypothesis {i}" + (" (turned)" if h.turned else ""), fields, h.p2p, h.turned))
+    w = hypotheses[chosen]
+    if not w.turned:
+        fields = dict(direction=w.direction, k0=w.k0, orientation=w.orientation)
+        out.append(("the winner turned", fields, w.p2p[turn_map(sa.spectrum)], True))
     for reverse, direction in enumerate(("a->b", "b->a")):
         if reverse and init.directions == "forward":
             break
@@ -99,7 +129,7 @@ def donors(sa, sb, hypotheses, chosen, run, init):
             with run.timings.stage("init"):
                 p2p = point_map(c.C.T if reverse else c.C, sa, sb, None, run.nn_method)
             fields = dict(direction=direction, k0=c.k0, orientation=c.orientation)
-            out.append((f"candidate {direction} k0={c.k0} orientation={c.orientation:g}", fields, p2p))
+            out.append((f"candidate {direction} k0={c.k0} orientation={c.orientation:g}", fields, p2p, False))
     return out
 
 
@@ -116,8 +146,8 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
         return hypotheses, chosen
     Qa, Qb = orientation_operators(sa, sb, init)
     best, best_fields = None, None
-    for label, fields, p2p in donors(sa, sb, hypotheses, chosen, run, init):
-        c = best_composite(sa.spectrum, sb.spectrum, winner.p2p, p2p, s.apart, label)
+    for label, fields, p2p, turned in donors(sa, sb, hypotheses, chosen, run, init):
+        c = best_composite(sa.spectrum, sb.spectrum, winner.p2p, p2p, s.apart, label, cut=turned)
         if c is not None and (best is None or c.score.value < best.score.value):
             best, best_fields = c, fields
     if best is None or best.score.value >= winner.quality.value - s.margin:

@@ -108,11 +108,18 @@ def turn_map(spec):
     it scores as well, the match is doubted. The turn is extrinsic (rigid-motion
     equivariant); a shape with no such near-symmetry gives a poor probe, which scores badly.
     """
-    V, m = spec.vertices, spec.mass
-    c = m @ V
-    axis = np.linalg.svd(np.sqrt(m)[:, None] * (V - c), full_matrices=False)[2][0]
+    V = spec.vertices
+    c, axis = long_axis(spec)
     R = 2 * np.outer(axis, axis) - np.eye(3)
     return nearest_neighbors((V - c) @ R.T + c, V, "kdtree")
+
+
+def long_axis(spec):
+    """(centroid (3,), unit axis (3,)): a's area-weighted centroid (its area is 1) and
+    longest principal axis."""
+    V, m = spec.vertices, spec.mass
+    c = m @ V
+    return c, np.linalg.svd(np.sqrt(m)[:, None] * (V - c), full_matrices=False)[2][0]
 
 
 SYMMETRY_ENTRY = "-symmetry"  # a cached shape's self-symmetry: its own entry, beside the shape's

@@ -123,12 +123,14 @@ def test_the_donors_are_the_other_hypotheses_and_both_directions_candidates(pair
     A, B, right, torn, top, bottom = pair
     hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
     run = run_for()
-    labels = [d[0] for d in donors(A, B, hyps, 0, run, InitSettings())]
+    out = donors(A, B, hyps, 0, run, InitSettings())
+    labels, turned = [d[0] for d in out], [d[3] for d in out]
     n = len(InitSettings().candidates)
-    assert labels[0] == "hypothesis 1" and len(labels) == 1 + 2 * n
+    assert labels[:2] == ["hypothesis 1", "the winner turned"] and len(labels) == 2 + 2 * n
+    assert turned[:3] == [False, True, False] and sum(turned) == 1  # its parts: cut_parts
     assert sum("candidate b->a" in x for x in labels) == n and set(run.ranked) == {"a->b", "b->a"}
     forward = [d[0] for d in donors(A, B, hyps, 0, run_for(), InitSettings(directions="forward"))]
-    assert forward == labels[: 1 + n]  # "forward": never the reverse direction
+    assert forward == labels[: 2 + n]  # "forward": never the reverse direction
 
 
 def test_a_composite_that_still_looks_torn_does_not_win(pair):

@@ -100,3 +100,37 @@ def test_a_turned_probe_far_off_the_descriptors_stops_after_the_first_stage(exam
     assert np.array_equal(always.p2p, go_on.p2p)
     assert run(1.05 * stopped.ratio).stopped == []
     assert run(0.95 * stopped.ratio).stopped == [stopped]
+
+
+class Four:
+    """Four points a unit apart, a quarter of the area each: the maps below are apart
+    (UNSURE_APART) wherever they differ."""
+
+    mass = np.full(4, 0.25)
+    vertices = np.eye(4)[:, :3]
+
+
+def test_the_turned_probe_wins_a_tie_that_two_starts_decide(make_hypothesis):
+    """The best map and its turned probe score alike; another start reached the turned
+    map, none reached the best's: the turned map wins, and the pair stays unsure, naming
+    the map it was turned from. One start more on the best's side, and it is a tie again."""
+    from sfop.contest import ContestSettings, Ranking
+
+    right, turned_map = np.array([0, 1, 2, 3]), np.array([1, 0, 3, 2])
+    best = make_hypothesis(turned_map, 1.012, 0.07, descriptor=0.038)
+    probe = make_hypothesis(right, 1.014, 0.07, descriptor=0.030, turned=True)
+    torn = make_hypothesis(right.copy(), 1.39, 0.07, descriptor=0.039)  # an independent start, torn
+    s = ContestSettings()
+    r = Ranking([torn, best, probe], Four, Four, s)
+    assert r.winner is probe
+    (line,) = r.doubts()
+    assert line.startswith("the map turned front to back from a->b k0=20 wins, as another start reached it")
+    # without the other start, the turned probe is only a doubt
+    r = Ranking([best, probe], Four, Four, s)
+    assert r.winner is best and "the map turned front to back" in r.doubts()[0]
+    # a second start at the best's map: two against one no more
+    twin = make_hypothesis(turned_map.copy(), 1.30, 0.07, descriptor=0.04)
+    assert Ranking([torn, twin, best, probe], Four, Four, s).winner is best
+    # a probe that does not tie does not win
+    far = make_hypothesis(right, 1.2, 0.07, descriptor=0.030, turned=True)
+    assert Ranking([torn, best, far], Four, Four, s).winner is best
