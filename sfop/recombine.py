@@ -140,16 +140,18 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
     contest's margin, is refined at the match's resolution (flips corrected) and
     joins the hypotheses; it wins when it still scores better by more than the margin,
     misses no more landmarks, keeps its orientation and no longer looks torn
-    (:meth:`sfop.contest.ContestSettings.suspect`). Returns (hypotheses, chosen)."""
+    (:meth:`sfop.contest.ContestSettings.suspect`). A winning composite that took a
+    part from a turned donor is followed by its own turned probe, refined at the
+    match's resolution, as the contest's is (its doubt). Returns (hypotheses, chosen)."""
     winner, s = hypotheses[chosen], run.settings
     if not init.recombine or winner.quality.dirichlet <= s.recombine_dirichlet:
         return hypotheses, chosen
     Qa, Qb = orientation_operators(sa, sb, init)
-    best, best_fields = None, None
+    best, best_fields, best_turned = None, None, False
     for label, fields, p2p, turned in donors(sa, sb, hypotheses, chosen, run, init):
         c = best_composite(sa.spectrum, sb.spectrum, winner.p2p, p2p, s.apart, label, cut=turned)
         if c is not None and (best is None or c.score.value < best.score.value):
-            best, best_fields = c, fields
+            best, best_fields, best_turned = c, fields, turned
     if best is None or best.score.value >= winner.quality.value - s.margin:
         log.info("part recombination: no composite beats the winner's %.3f", winner.quality.value)
         return hypotheses, chosen
@@ -175,4 +177,22 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
         "; it wins" if wins else "",
     )
     hypotheses = [*hypotheses, h]
-    return hypotheses, len(hypotheses) - 1 if wins else chosen
+    if not wins:
+        return hypotheses, chosen
+    if best_turned:
+        # a part taken from a turned map: the composite's own turned probe, refined at
+        # the match's resolution, is its doubt (a shape the half turn maps onto itself)
+        probe = hypothesis(
+            sa,
+            sb,
+            h.p2p[turn_map(sa.spectrum)],
+            run,
+            Resolution.MATCH,
+            Qa,
+            Qb,
+            C0=winner.C0,
+            turned=True,
+            **best_fields,
+        )
+        return [*hypotheses, probe], len(hypotheses) - 1
+    return hypotheses, len(hypotheses) - 1

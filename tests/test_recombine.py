@@ -140,3 +140,37 @@ def test_a_composite_that_still_looks_torn_does_not_win(pair):
     out, chosen = recombine(A, B, hyps, 0, run_for(every_map_torn), InitSettings())
     assert len(out) == 3 and chosen == 0  # refined and kept among the hypotheses, not chosen
     assert out[2].quality.value < hyps[0].quality.value - 0.1
+
+
+def test_a_half_turned_winner_is_mended_by_its_turn_on_a_half_across_the_long_axis(pair):
+    """The winner right on the upper half and turned front to back on the lower one
+    (orientation kept: no flip to undo) is apart from its own half turn nearly
+    everywhere, so the connected parts of apart_parts are one; across the long axis,
+    the turn's lower half is right, and the best such composite is the right map but
+    for a strip at the seam."""
+    from sfop.recombine import cut_parts
+    from sfop.symmetry import long_axis, turn_map
+
+    A, B, right, torn, top, bottom = pair
+    z = A.spectrum.vertices[:, 2]  # the longest axis of the shape
+    R = turn_map(A.spectrum)
+    half = np.where(z < 0, right[R], right)
+    donor = half[R]  # the winner turned: right below, turned above
+    Vb = B.spectrum.vertices
+    off = np.linalg.norm(Vb[half] - Vb[right], axis=1) > 0.1
+    parts = cut_parts(A.spectrum, B.spectrum, half, donor, 0.1)
+    assert 2 <= len(parts) <= 18 and all(p.share >= 0.02 for p in parts)
+    far = np.linalg.norm(Vb[half] - Vb[donor], axis=1) > 0.1
+    assert all(not (p.mask & ~far).any() for p in parts)  # only where the two are apart
+    c, axis = long_axis(A.spectrum)
+    h = (A.spectrum.vertices - c) @ axis
+    for p in parts:  # the apart vertices on one side of a plane across the axis
+        rest = h[far & ~p.mask]
+        assert rest.size == 0 or h[p.mask].max() < rest.min() or h[p.mask].min() >= rest.max()
+    c = best_composite(A.spectrum, B.spectrum, half, donor, 0.1, cut=True)
+    still = np.linalg.norm(Vb[c.p2p] - Vb[right], axis=1) > 0.1
+    assert share(A, still) < 0.25 * share(A, off)
+    assert c.parts == 1 and c.score.value < map_score(A.spectrum, B.spectrum, half).value - 0.1
+    # the connected parts alone: the donor everywhere it differs, the turned map
+    whole = best_composite(A.spectrum, B.spectrum, half, donor, 0.1)
+    assert whole is None or whole.score.value > c.score.value
