@@ -385,10 +385,16 @@ class Confidence:
         return dataclasses.asdict(self)
 
 
+def apart_mask(p, q, Vb, apart):
+    """(len(p),) bool: the entries that the maps p and q send more than ``apart`` apart
+    on b (vertices ``Vb``)."""
+    return np.linalg.norm(Vb[p] - Vb[q], axis=1) > apart
+
+
 def apart_area(p, q, area, Vb, apart):
     """The area (``area``: per entry of the maps p and q) that p and q send more than
     ``apart`` apart on b (vertices ``Vb``)."""
-    return float(area[np.linalg.norm(Vb[p] - Vb[q], axis=1) > apart].sum())
+    return float(area[apart_mask(p, q, Vb, apart)].sum())
 
 
 class Resolution(enum.Enum):

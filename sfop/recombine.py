@@ -20,7 +20,7 @@ import logging
 import numpy as np
 
 from .constants import RECOMBINE_CUTS, RECOMBINE_PARTS, RECOMBINE_SHARE
-from .contest import Resolution, hypothesis, orientation_operators, ranked_candidates
+from .contest import Resolution, apart_mask, hypothesis, orientation_operators, ranked_candidates
 from .geometry import pair_components
 from .init import point_map
 from .score import MapScore, map_score
@@ -53,7 +53,7 @@ def apart_parts(spec_a, spec_b, p, q, apart, least=RECOMBINE_SHARE, most=RECOMBI
     """The connected parts of a (through its mesh edges) where the maps ``p`` and ``q``
     (n_a,) send each vertex more than ``apart`` apart on b, largest first: those of at
     least ``least`` of a's area, ``most`` of them at most. A list of :class:`Part`."""
-    far = np.linalg.norm(spec_b.vertices[p] - spec_b.vertices[q], axis=1) > apart
+    far = apart_mask(p, q, spec_b.vertices, apart)
     F = spec_a.faces
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
     n = len(far)
@@ -73,7 +73,7 @@ def cut_parts(spec_a, spec_b, p, q, apart, cuts=RECOMBINE_CUTS, least=RECOMBINE_
     at least ``least`` of a's area."""
     c, axis = long_axis(spec_a)
     z = (spec_a.vertices - c) @ axis
-    far = np.linalg.norm(spec_b.vertices[p] - spec_b.vertices[q], axis=1) > apart
+    far = apart_mask(p, q, spec_b.vertices, apart)
     order = np.argsort(z)
     at = np.searchsorted(np.cumsum(spec_a.mass[order]), np.asarray(cuts) * spec_a.mass.sum())
     out = []
