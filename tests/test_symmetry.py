@@ -282,7 +282,8 @@ def test_both_sides_kept_only_the_last_is_refined_at_the_resolution(pair, monkey
 @pytest.mark.slow
 def test_faust_partial_flip_is_undone(faust_shape):
     """tr_reg_089 -> tr_reg_094 (one leg raised): the refined map has its upper body
-    left/right swapped; correct_flips finds the part and the corrected map is right."""
+    left/right swapped; correct_flips finds the part and the corrected map is right.
+    Part recombination is off: it mends this map too (its turned donors on a half)."""
     Va, Fa, ga = faust_shape("tr_reg_089")
     Vb, Fb, gb = faust_shape("tr_reg_094")
     A, B = sfop.prepare((Va, Fa)), sfop.prepare((Vb, Fb))
@@ -290,8 +291,11 @@ def test_faust_partial_flip_is_undone(faust_shape):
     def err(p):
         return np.linalg.norm(Vb[p[ga]] - Vb[gb], axis=1).mean() / np.sqrt(0.6)
 
-    one = {"directions": "forward", "refined": 1}  # the flip check alone, no other hypotheses
+    # the flip check alone: no other hypotheses, no part recombination
+    one = {"directions": "forward", "refined": 1, "recombine": False}
     raw = sfop.match(A, B, unflip=False, init=one).p2p
     fixed = sfop.match(A, B, init=one).p2p
     assert err(raw) > 0.08  # the flip: Euclidean error above 8 (x100)
     assert err(fixed) < 0.04  # undone: below 4
+    mended = sfop.match(A, B, unflip=False, init={**one, "recombine": True}).p2p
+    assert err(mended) < 0.04  # part recombination alone mends it too
