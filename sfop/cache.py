@@ -1,6 +1,7 @@
 """On-disk cache of prepared shapes, as flat arrays (:meth:`sfop.shape.Shape.to_arrays`).
 
-An entry is keyed by a hash of the mesh content (vertex and face arrays) and of
+An entry is keyed by a hash of the mesh content (vertex and face arrays; a point
+cloud's points and normals) and of
 every parameter that changes the result (k, WKS energies, Laplacian, cache
 format), so a stale entry is never used. Entries are written to a temporary
 file and renamed: racing writers or a killed process never leave a partial
@@ -19,11 +20,19 @@ log = logging.getLogger("sfop")
 FORMAT = "sfop-shape-v6"  # v6: the spectrum in slices from 2,000 vertices (v5: small components left out)
 
 
-def shape_key(V, F, k, n_energies, laplacian="auto"):
-    """Hex digest identifying the prepared shape of (V, F) with these parameters."""
+def shape_key(V, F, k, n_energies, laplacian="auto", normals=None):
+    """Hex digest identifying the prepared shape of (V, F) with these parameters.
+
+    A point cloud has ``F`` None (or empty) and its ``normals`` (n, 3) where it has them,
+    hashed at full precision: the normals decide its Laplacian and orientation."""
     h = hashlib.sha256()
     h.update(FORMAT.encode())
-    for arr in (np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64)):
+    F = np.zeros((0, 3)) if F is None else F
+    arrays = [np.ascontiguousarray(V, dtype=np.float64), np.ascontiguousarray(F, dtype=np.int64)]
+    if normals is not None:
+        h.update(b"normals")
+        arrays.append(np.ascontiguousarray(normals, dtype=np.float64))
+    for arr in arrays:
         h.update(str(arr.shape).encode())
         h.update(arr.tobytes())
     h.update(f"k={int(k)};E={int(n_energies)};L={laplacian}".encode())

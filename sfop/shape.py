@@ -330,10 +330,11 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
     work = _Work(surface, Vw, Fw, rep, k, n_energies, laplacian, cache_dir)
     if cache_dir is None:
         return work, None
-    N = surface.normals if surface.normals is not None else np.zeros((0, 3))
-    work.key = cache.shape_key(
-        V, N if surface.is_cloud else F, k, n_energies, CLOUD_KEY if surface.is_cloud else laplacian
-    )
+    if surface.is_cloud:
+        N = surface.normals if surface.normals is not None else np.zeros((0, 3))
+        work.key = cache.shape_key(V, None, k, n_energies, CLOUD_KEY, normals=N)
+    else:
+        work.key = cache.shape_key(V, F, k, n_energies, laplacian)
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)
     if hit is not None:
         log.info("%s: spectrum from cache %s", name, work.key)

@@ -165,6 +165,25 @@ def test_cloud_spectrum_matches_the_sphere():
     np.testing.assert_allclose(spec.evals[1:], mesh.evals[1:], rtol=0.05)
 
 
+def test_a_cloud_with_other_normals_has_its_own_cache_entry(tmp_path):
+    # the normals decide a cloud's Laplacian: the same points with normals tilted by 10
+    # degrees (every component stays within (-1, 1), so integer-rounded normals would
+    # agree) must not read the first cloud's entry
+    V, _ = _sphere(3)
+    t = np.radians(10.0)
+    R = np.array([[np.cos(t), -np.sin(t), 0.0], [np.sin(t), np.cos(t), 0.0], [0.0, 0.0, 1.0]])
+    tilted = np.where((np.abs(V) < 0.9).all(axis=1, keepdims=True), V @ R.T, V)
+    for name, N in (("a.ply", V), ("b.ply", tilted)):
+        _write_ply_points(tmp_path / name, V, N)
+    d = str(tmp_path / "cache")
+    first = sfop.prepare(str(tmp_path / "a.ply"), k=12, cache_dir=d)
+    second = sfop.prepare(str(tmp_path / "b.ply"), k=12, cache_dir=d)
+    assert len([f for f in os.listdir(d) if f.endswith(".npz")]) == 2
+    fresh = sfop.prepare(str(tmp_path / "b.ply"), k=12)
+    np.testing.assert_array_equal(second.spectrum.evals, fresh.spectrum.evals)
+    assert first.cache_entry[1] != second.cache_entry[1]
+
+
 def test_repeated_points_share_their_first_copy_map(mesh_a):
     V = mesh_a[0]
     P = np.vstack([V, V[:5]])
