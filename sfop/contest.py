@@ -38,7 +38,7 @@ from .pointmap import fmap_from_pointmap
 from .refine import Checkpoint, refine
 from .sampling import sample_area
 from .score import MapScore, descriptor_residual, map_score
-from .symmetry import flip_region, map_stretch, orientation_field, turn_map, unflip
+from .symmetry import flip_region, map_stretch, orientation_field, shape_turn, unflip
 
 log = logging.getLogger("sfop")
 
@@ -638,7 +638,7 @@ def contest(sa, sb, init, run):
     if init.turned and hypotheses:
         best = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings).winner
         with run.timings.stage("init"):
-            turned = best.p2p[turn_map(sa.spectrum)]
+            turned = best.p2p[shape_turn(sa)]
             k0 = best.C_start.shape[0]
             C = fmap_from_pointmap(turned, sa.spectrum.evecs, sa.spectrum.mass, sb.spectrum.evecs, k0, k0)
         compete(C, best.C0, direction=best.direction, k0=best.k0, orientation=best.orientation, turned=True)

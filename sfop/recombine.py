@@ -24,7 +24,7 @@ from .contest import Resolution, apart_mask, hypothesis, orientation_operators, 
 from .geometry import pair_components
 from .init import point_map
 from .score import MapScore, map_score
-from .symmetry import long_axis, turn_map
+from .symmetry import long_axis, shape_turn
 
 log = logging.getLogger("sfop")
 
@@ -120,7 +120,7 @@ def donors(sa, sb, hypotheses, chosen, run, init):
     w = hypotheses[chosen]
     if not w.turned:
         fields = dict(direction=w.direction, k0=w.k0, orientation=w.orientation)
-        out.append(("the winner turned", fields, w.p2p[turn_map(sa.spectrum)], True))
+        out.append(("the winner turned", fields, w.p2p[shape_turn(sa)], True))
     for reverse, direction in enumerate(("a->b", "b->a")):
         if reverse and init.directions == "forward":
             break
@@ -185,7 +185,7 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
         probe = hypothesis(
             sa,
             sb,
-            h.p2p[turn_map(sa.spectrum)],
+            h.p2p[shape_turn(sa)],
             run,
             Resolution.MATCH,
             Qa,

@@ -47,6 +47,8 @@ class Shape:
     samples : (s,) farthest-point samples of the working mesh, in sampling order.
     symmetry : (n,) the shape's self-symmetry map, computed when first needed
         (:func:`sfop.symmetry.symmetry_map`).
+    turn : (n,) its half turn about its longest axis, computed when first needed
+        (:func:`sfop.symmetry.shape_turn`).
     operators : descriptor step -> :class:`sfop.init.Operators` at the largest
         size asked for so far (see :func:`sfop.init.fmap_operators`).
     cache_entry : (folder, key) of the shape's entry in a cache (None: not cached);
@@ -59,6 +61,7 @@ class Shape:
     repair: Repair = None
     samples: np.ndarray = None
     symmetry: np.ndarray = None
+    turn: np.ndarray = None
     operators: dict = None
     cache_entry: tuple = None
 
@@ -331,8 +334,7 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
     if cache_dir is None:
         return work, None
     if surface.is_cloud:
-        N = surface.normals if surface.normals is not None else np.zeros((0, 3))
-        work.key = cache.shape_key(V, None, k, n_energies, CLOUD_KEY, normals=N)
+        work.key = cache.shape_key(V, None, k, n_energies, CLOUD_KEY, normals=surface.normals)
     else:
         work.key = cache.shape_key(V, F, k, n_energies, laplacian)
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)

@@ -114,6 +114,15 @@ def turn_map(spec):
     return nearest_neighbors((V - c) @ R.T + c, V, "kdtree")
 
 
+def shape_turn(shape):
+    """:func:`turn_map` of a :class:`sfop.Shape`'s spectrum, memoised on the shape
+    (``shape.turn``): the contest's probe and part recombination's turned donors
+    share it, as do the pairs of a collection with the same source."""
+    if shape.turn is None:
+        shape.turn = turn_map(shape.spectrum)
+    return shape.turn
+
+
 def long_axis(spec):
     """(centroid (3,), unit axis (3,)): a's area-weighted centroid (its area is 1) and
     longest principal axis."""
