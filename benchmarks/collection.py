@@ -9,7 +9,7 @@ subprocess, its wall-clock seconds); then, on a copy of OUT, ``sfop batch ... --
 template labels (mean geodesic error x100 on the target's working mesh, as in
 ``benchmarks/remeshed.py``). Printed per policy and run: mean, median, worst pair, pairs
 above 10 and at most 5 (for the plain batch, with how many of each its summary marks
-unsure), maps replaced, seconds. Writes ``benchmarks/results/NAME.json`` (default
+unsure: the pair's own doubts and the collection check's), maps replaced, seconds. Writes ``benchmarks/results/NAME.json`` (default
 ``collection``). A policy may be a folder made by ``benchmarks/variants.py``
 (``--data`` then points at its parent).
 """
@@ -126,7 +126,11 @@ def main():
             if args.keep:
                 shutil.rmtree(root, ignore_errors=True)
             sec, first = sfop_batch(paths, plain, args.jobs, args.cache)
+            # marked: by the pair's own contest, or by the batch's collection check
             unsure = {r["pair"]: bool(r.get("unsure")) for r in first if r["status"] == "ok"}
+            for r in first:
+                if r["status"] == "doubted":
+                    unsure[r["pair"]] = True
             before = errors(args.data, policy, poses, plain, errs)
             shutil.copytree(plain, checked)
             sec_c, recs = sfop_batch(paths, checked, args.jobs, args.cache, ["--consistent"])

@@ -108,12 +108,21 @@ def prepare_cmd(meshes, cache_dir, k, laplacian, jobs, verbose, quiet):
     "needs pip install 'sfop[dask]'); --out and --cache must be visible to its workers.",
 )
 @click.option(
+    "--collection-check/--no-collection-check",
+    default=True,
+    show_default=True,
+    help="After the pairwise maps, check them against each other where the pairs share shapes "
+    "(a shape with three partners or more, two of them matched): a map that disagrees with "
+    "the rest of the collection is reported unsure (summary status 'doubted'). Runs here, "
+    "after the pairs, over every pair of the list whose map exists (a few seconds for 55 maps); "
+    "not with --shard (run once more without it).",
+)
+@click.option(
     "--consistent",
     is_flag=True,
-    help="After the pairwise maps, check them against each other over the shapes they share "
-    "and replace the maps that disagree with the rest of the collection (re-derived through "
-    "another shape, refined); the summary says which and why. Runs here, after the pairs, "
-    "over every pair of the list whose map exists (after sharded runs: once more without --shard).",
+    help="Check as --collection-check does and replace the maps that disagree with the rest "
+    "of the collection (re-derived through another shape, refined); the summary says which "
+    "and why (after sharded runs: once more without --shard).",
 )
 @user_errors
 @verbosity
@@ -131,6 +140,7 @@ def batch_cmd(
     landmarks_dir,
     force,
     scheduler,
+    collection_check,
     consistent,
     options,
     verbose,
@@ -151,6 +161,7 @@ def batch_cmd(
       sfop batch --template tpl.off scans/*.ply --out maps/ --shard $SLURM_ARRAY_TASK_ID/16
       sfop batch --all-pairs FAUST_r/off/tr_reg_08*.off --out maps/ --gt-dir FAUST_r/corres
       sfop batch --all-pairs scans/*.ply --out maps/ --jobs 2 --consistent
+      sfop batch --all-pairs shapes/*.off --out maps/ --no-collection-check
       sfop batch --template tpl.off scans/*.off --out maps/ --landmarks-dir landmarks/
       sfop batch pairs.txt --out /shared/maps --cache /shared/spectra --scheduler tcp://head:8786
     """
@@ -186,6 +197,7 @@ def batch_cmd(
         scheduler=scheduler,
         consistent=consistent,
         landmarks_dir=landmarks_dir,
+        check=collection_check and not shard,  # a shard holds part of the evidence
     )
     if show:
         click.echo("", err=True)
@@ -196,6 +208,10 @@ def batch_cmd(
         click.echo(f"sfop: failed {r['pair']}: {r['error']}", err=True)
     for r in matched:
         for line in r.get("unsure", []):
+            click.echo(f"sfop: unsure {r['pair']}: {line}", err=True)
+    doubted = [r for r in records if r["status"] == "doubted"]
+    for r in doubted:
+        for line in r["unsure"]:
             click.echo(f"sfop: unsure {r['pair']}: {line}", err=True)
     for r in records:
         if r["status"] == "replaced":
@@ -210,6 +226,8 @@ def batch_cmd(
         errs = [r["geodesic_error"] for r in last.values() if r.get("geodesic_error") is not None]
         mean = f"; mean geodesic error {sum(errs) / len(errs):.3f} over {len(errs)} pairs" if errs else ""
         fixed = f", {len(replaced)} replaced by --consistent" if consistent else ""
+        if doubted:
+            fixed += f", {len(doubted)} doubted by the collection"
         click.echo(
             f"{len(matched) - len(failed)} matched, {len(failed)} failed, {skipped} already done"
             f"{fixed}; summary in {os.path.join(out_dir, batch.SUMMARY)}{mean}"

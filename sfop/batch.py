@@ -34,7 +34,7 @@ import time
 
 from threadpoolctl import threadpool_limits
 
-from .collection import check_collection
+from .collection import check_collection, checkable
 from .errors import InputError
 from .evaluate import Geodesics, geodesic_error
 from .io import read_ground_truth, read_map, write_map
@@ -321,6 +321,7 @@ def run_batch(
     scheduler=None,
     consistent=False,
     landmarks_dir=None,
+    check=True,
 ):
     """Match every pair whose output is missing (every pair with ``force``).
 
@@ -333,14 +334,19 @@ def run_batch(
     ``scheduler``: address of a Dask distributed scheduler (``tcp://host:8786``)
     to run the pairs on instead of local processes; the output and cache
     folders must then be shared with the workers.
-    ``consistent``: after the pairwise maps, check them against each other
-    (:func:`sfop.collection.check_collection`, on this machine, over every pair
-    whose map exists, earlier runs' included) and replace those that disagree; each
-    replacement is a summary record with status ``replaced`` (the shape it disagreed
-    at, the shape it was re-derived through, the scores before and after, the reason;
-    ``geodesic_error`` again with ``gt_dir``), and shapes the collection could not
-    decide on one with status ``undecided``; a map that disagrees but whose re-derived
-    map scores worse is kept, with status ``kept``.
+    ``check``: after the pairwise maps, check them against each other
+    (:func:`sfop.collection.check_collection`, on this machine, over every pair whose map
+    exists, earlier runs' included, when their shapes form a collection that can:
+    :func:`sfop.collection.checkable`); each map that disagrees with the rest is a
+    summary record with status ``doubted`` (the shape it disagreed at, the reason, and
+    ``unsure``: the line to report). Shapes the collection could not decide on get one
+    with status ``undecided``.
+    ``consistent``: check (whatever ``check`` says) and replace the maps that disagree;
+    each replacement is a summary record with status ``replaced`` (the shape it
+    disagreed at, the shape it was re-derived through, the scores before and after, the
+    reason; ``geodesic_error`` again with ``gt_dir``); a map that disagrees but whose
+    re-derived map scores worse is kept, with status ``kept``, and one with no trusted
+    path to re-derive it is ``doubted``.
     ``landmarks_dir``: folder of ``STEM.txt`` landmark files, one vertex a line, row l of
     every file the same landmark (:func:`sfop.landmarks.read_landmark_dir`, read and checked
     before any pair: a bad file stops the batch); a pair whose two shapes have files is
@@ -404,27 +410,28 @@ def run_batch(
         finally:
             if pool is not None:
                 pool.terminate()
-        if consistent:
+        if (consistent or check) and checkable([(p.source, p.target) for p in pairs]):
             if scheduler or jobs > 1:
                 _init_worker(state)  # the check runs here, with this process's prepared shapes
             with open(summary, "a") as fh:
-                for rec in _consistency(pairs):
+                for rec in _consistency(pairs, replace=consistent):
                     fh.write(json.dumps(rec) + "\n")
                     fh.flush()
                     records.append(rec)
         return records, skipped
 
 
-def _consistency(pairs):
+def _consistency(pairs, replace=True):
     """Summary records of :func:`sfop.collection.check_collection` over the pairs whose
-    map exists; replaced maps are written over the old ones (atomically)."""
+    map exists; with ``replace``, replaced maps are written over the old ones
+    (atomically), else the maps that disagree are only reported (``doubted``)."""
     out_dir, one_based, opts = _WORKER["out"], _WORKER["one_based"], _WORKER["options"]
     done = [p for p in pairs if os.path.exists(os.path.join(out_dir, p.name + ".txt"))]
     paths = list(dict.fromkeys(x for p in done for x in (p.source, p.target)))
     try:
         shapes = dict(zip(paths, _prepared(paths, keep=None), strict=True))
     except InputError as exc:
-        return [{"status": "undecided", "shape": None, "error": f"--consistent: {exc}"}]
+        return [{"status": "undecided", "shape": None, "error": f"the collection check: {exc}"}]
     by_key = {(p.source, p.target): p for p in done}
     maps = {}
     for key, p in by_key.items():
@@ -435,7 +442,7 @@ def _consistency(pairs):
         lm = _landmarks(by_key.get((a, b)) or _pair(a, b), shapes[a], shapes[b])
         return match(shapes[a], shapes[b], options=opts, p2p_init=p2p, landmarks=lm).p2p
 
-    result = check_collection(shapes, maps, refine=refine)
+    result = check_collection(shapes, maps, refine=refine, rederive=replace)
     records = []
     for r in result.replaced:
         pair = by_key[r.pair]
@@ -456,6 +463,15 @@ def _consistency(pairs):
     for r in result.kept:
         pair = by_key[r.pair]
         records.append(dict(_base(pair), status="kept", reason=r.reason))
+    for r in result.doubted:
+        # not re-derived: a plain batch, or no trusted path to re-derive it through
+        why = f"{r.reason}; no trusted path to re-derive it" if replace else r.reason
+        line = f"the collection disagrees: {why} (score {r.score:.3f})"
+        if not replace:
+            line += "; --consistent re-derives it through the maps that agree"
+        records.append(
+            dict(_base(by_key[r.pair]), status="doubted", shape=r.shape, reason=why, unsure=[line])
+        )
     for x in result.undecided:
         v = result.verdicts[x]
         records.append(

@@ -21,9 +21,11 @@ direction; the other is read from it, :func:`sfop.pointmap.invert_map`):
    the contest's margin; then the cluster with the lowest median score is right, if that
    median is below that limit; else (or when x's maps form one cluster above it) x is
    undecided: its maps are kept and reported;
-3. every map in another cluster of x is re-derived through a shape w whose two maps
-   (x's side and the other side) are both trusted, the best-scored such composition
-   refined with the schedule (:func:`sfop.match` from ``p2p_init``), and replaced.
+3. every map in another cluster of x is a :class:`Suspect`; with ``rederive`` (``sfop
+   batch --consistent``) it is re-derived through a shape w whose two maps (x's side
+   and the other side) are both trusted, the best-scored such composition refined with
+   the schedule (:func:`sfop.match` from ``p2p_init``), and replaced. Without (a plain
+   ``sfop batch``) the suspects are only reported: they are the batch's doubts.
 
 Everything is measured on samples (:attr:`ConsistencySettings.samples` per shape)
 but the compositions and refinements of the maps replaced.
@@ -64,6 +66,18 @@ class ConsistencySettings:
     margin: float = UNSURE_MARGIN
 
 
+@dataclasses.dataclass(frozen=True)
+class Suspect:
+    """A given map outside the right cluster of one of its shapes. ``pair``: its key
+    (source, target); ``shape``: the shape whose maps it disagreed with; ``reason``: why;
+    ``score``: its :attr:`sfop.score.MapScore.value`."""
+
+    pair: tuple
+    shape: str
+    reason: str
+    score: float
+
+
 @dataclasses.dataclass
 class Replacement:
     """A map the collection replaced. ``pair``: its key (source, target); ``shape``: the
@@ -95,13 +109,21 @@ class ShapeVerdict:
 @dataclasses.dataclass
 class Consistency:
     """The result of :func:`check_collection`: a :class:`ShapeVerdict` per shape checked,
-    the :class:`Replacement` maps, the shapes left undecided, and the re-derived maps
-    not taken (they scored worse than the old map and than the collection's maps)."""
+    the :class:`Replacement` maps, the shapes left undecided, the re-derived maps not
+    taken (they scored worse than the old map and than the collection's maps), and every
+    :class:`Suspect` (replaced, kept or neither: ``doubted`` are those neither replaced
+    nor kept, not re-derived or with no trusted path to re-derive them)."""
 
     verdicts: dict
     replaced: list
     undecided: list
     kept: list = dataclasses.field(default_factory=list)
+    suspects: list = dataclasses.field(default_factory=list)
+
+    @property
+    def doubted(self):
+        done = {r.pair for r in self.replaced} | {r.pair for r in self.kept}
+        return [s for s in self.suspects if s.pair not in done]
 
 
 class _Maps:
@@ -243,7 +265,18 @@ def _suspects(verdicts):
     return out
 
 
-def check_collection(shapes, maps, refine=None, settings=None):
+def checkable(pairs):
+    """Whether a collection with maps between ``pairs`` ((source, target) keys) can check
+    anything: some shape has at least three neighbours, two of them joined by a map
+    (a template's maps alone cannot: its scans have one neighbour each)."""
+    nb = {}
+    for a, b in pairs:
+        nb.setdefault(a, set()).add(b)
+        nb.setdefault(b, set()).add(a)
+    return any(len(nb[x]) >= 3 for a, b in pairs if a != b for x in nb[a] & nb[b] if x not in (a, b))
+
+
+def check_collection(shapes, maps, refine=None, settings=None, rederive=True):
     """Check a collection's maps against each other; re-derive the ones that disagree.
 
     shapes : name -> :class:`sfop.Shape` (prepared). maps : (source, target) ->
@@ -251,6 +284,7 @@ def check_collection(shapes, maps, refine=None, settings=None):
     refine : ``refine(source, target, p2p_init) -> p2p`` (input vertices), e.g. a
         :func:`sfop.match` from ``p2p_init`` with the batch's options; None: the
         compositions are taken as they are.
+    rederive : False: the suspects are found (``suspects``) but none is re-derived.
 
     A map that a shape's verdict puts outside its right cluster is not used to test
     the others' agreement in the next round (a wrong shape's maps would make the
@@ -268,13 +302,19 @@ def check_collection(shapes, maps, refine=None, settings=None):
             break
         suspect = found
     undecided = [x for x, v in verdicts.items() if v.right is None and v.clusters]
+    suspects = [
+        Suspect(
+            pair=key, shape=suspect[frozenset(key)][0], reason=suspect[frozenset(key)][1], score=m.score[key]
+        )
+        for key in sorted(m.given)
+        if frozenset(key) in suspect
+    ]
     replaced, kept = [], []
     # a re-derived map must score as well as the old one or as the collection's maps do
     limit = float(np.quantile(list(m.score.values()), settings.quantile)) + settings.margin
-    for key in sorted(m.given):
-        if frozenset(key) not in suspect:
-            continue
-        r = _rederive(*key, *suspect[frozenset(key)], m, suspect, refine)
+    for sus in suspects if rederive else []:
+        key = sus.pair
+        r = _rederive(*key, sus.shape, sus.reason, m, suspect, refine)
         if r is None:
             continue
         if r.after <= max(r.before + settings.margin, limit):
@@ -283,7 +323,9 @@ def check_collection(shapes, maps, refine=None, settings=None):
             r.reason += f", but scores {r.after:.3f} against the old map's {r.before:.3f}: old map kept"
             log.warning("%s -> %s: %s", *key, r.reason)
             kept.append(r)
-    return Consistency(verdicts=verdicts, replaced=replaced, undecided=undecided, kept=kept)
+    return Consistency(
+        verdicts=verdicts, replaced=replaced, undecided=undecided, kept=kept, suspects=suspects
+    )
 
 
 def _rederive(a, b, x, why, m, suspect, refine):

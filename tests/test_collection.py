@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from click.testing import CliRunner
 from scipy.spatial import cKDTree
 
 import sfop
-from sfop.collection import check_collection
+from sfop.collection import check_collection, checkable
 from sfop.geometry import icosphere
 from sfop.io import read_map, write_map, write_off
 from sfop_cli.main import main
@@ -104,23 +105,70 @@ def run(*args):
     return CliRunner().invoke(main, [str(a) for a in args])
 
 
-def test_batch_consistent_replaces_a_planted_map(tmp_path, collection):
-    """``sfop batch --all-pairs --consistent``: maps of shape 0 overwritten with turned
-    ones are found, replaced and reported in the summary; the others are kept."""
-    _, truth, turn, meshes = collection
-    paths = [write_off(tmp_path / f"s{i}.off", V, F) for i, (V, F) in enumerate(meshes)]
-    out = tmp_path / "out"
-    r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60, "--quiet")
+@pytest.fixture(scope="module")
+def matched(tmp_path_factory, collection):
+    """The five blobs written and matched by ``sfop batch --all-pairs`` (the maps right, so
+    the collection check doubts none): (mesh paths, output folder)."""
+    _, _, _, meshes = collection
+    root = tmp_path_factory.mktemp("matched")
+    paths = [write_off(root / f"s{i}.off", V, F) for i, (V, F) in enumerate(meshes)]
+    out = root / "out"
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60)
     assert r.exit_code == 0, r.output
+    assert "10 matched, 0 failed, 0 already done; summary in" in r.output and "doubted" not in r.output
+    return paths, out
+
+
+def planted_copy(tmp_path, matched, collection):
+    """A copy of the matched output with the maps s0 -> s1, s2, s3 turned the same way."""
+    _, truth, turn, _ = collection
+    out = tmp_path / "out"
+    shutil.copytree(matched[1], out)
     for j in (1, 2, 3):
         write_map(out / f"s0__s{j}.txt", truth[0][j][turn])
+    return out
+
+
+def summary(out):
+    with open(out / "summary.jsonl") as fh:
+        return [json.loads(ln) for ln in fh]
+
+
+def test_batch_doubts_a_planted_map(tmp_path, matched, collection):
+    """A plain ``sfop batch`` checks its collection: the planted maps are reported unsure
+    (status ``doubted``) and left as they are; ``--no-collection-check`` does not check."""
+    paths = matched[0]
+    out = planted_copy(tmp_path, matched, collection)
+    before = {f: (out / f).read_text() for f in os.listdir(out) if f.endswith(".txt")}
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60)
+    assert r.exit_code == 0, r.output
+    assert "0 matched, 0 failed, 10 already done, 3 doubted by the collection; summary in" in r.output
+    doubted = [x for x in summary(out) if x["status"] == "doubted"]
+    assert sorted(x["pair"] for x in doubted) == ["s0__s1", "s0__s2", "s0__s3"]
+    assert all(x["shape"] == paths[0] for x in doubted)
+    assert (
+        f"sfop: unsure s0__s1: the collection disagrees: at {paths[0]} it agrees with 2 other map(s)"
+        in r.stderr
+    )
+    assert "--consistent re-derives it through the maps that agree" in doubted[0]["unsure"][0]
+    assert {f: (out / f).read_text() for f in before} == before
+    n = len(summary(out))
+    r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60, "--no-collection-check")
+    assert r.exit_code == 0, r.output
+    assert "doubted" not in r.output and "unsure" not in r.stderr and len(summary(out)) == n
+
+
+def test_batch_consistent_replaces_a_planted_map(tmp_path, matched, collection):
+    """``sfop batch --all-pairs --consistent``: maps of shape 0 overwritten with turned
+    ones are found, replaced and reported in the summary; the others are kept."""
+    _, truth, _, meshes = collection
+    paths = matched[0]
+    out = planted_copy(tmp_path, matched, collection)
     kept = {f: (out / f).read_text() for f in os.listdir(out) if f.startswith("s1__")}
     r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60, "--consistent")
     assert r.exit_code == 0, r.output
-    assert "0 matched, 0 failed, 10 already done, 3 replaced by --consistent" in r.output
-    with open(out / "summary.jsonl") as fh:
-        recs = [json.loads(ln) for ln in fh]
-    replaced = [x for x in recs if x["status"] == "replaced"]
+    assert "0 matched, 0 failed, 10 already done, 3 replaced by --consistent; summary in" in r.output
+    replaced = [x for x in summary(out) if x["status"] == "replaced"]
     assert sorted(x["pair"] for x in replaced) == ["s0__s1", "s0__s2", "s0__s3"]
     assert all(x["shape"] == paths[0] and x["through"] == paths[4] for x in replaced)
     assert all(x["score_after"] < x["score_before"] for x in replaced)
@@ -129,3 +177,12 @@ def test_batch_consistent_replaces_a_planted_map(tmp_path, collection):
         p = read_map(out / f"s0__s{j}.txt")
         assert mean_distance(meshes[j][0], p, truth[0][j]) < 0.02
     assert {f: (out / f).read_text() for f in kept} == kept
+
+
+def test_what_a_collection_can_check():
+    """A shape with three neighbours, two of them joined, can be checked; a template's
+    maps (each scan one neighbour) and a chain cannot."""
+    assert checkable([("t", "a"), ("t", "b"), ("t", "c"), ("a", "b")])
+    assert not checkable([("t", "a"), ("t", "b"), ("t", "c"), ("t", "d")])
+    assert not checkable([("a", "b"), ("b", "c"), ("c", "d"), ("d", "e")])
+    assert not checkable([("a", "b"), ("b", "c"), ("a", "c")])  # two neighbours each
