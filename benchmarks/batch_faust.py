@@ -5,10 +5,11 @@ Every unordered pair of tr_reg_080 ... tr_reg_099 through the real command line,
 each of the 20 shapes is decomposed once, by whichever process needs it first)
 and again into a fresh output folder with the cache filled (warm). Prints the
 wall time of each run, the seconds per pair and the mean geodesic error from
-the batch summary.
+the batch summary, and how many maps the batch's collection check doubted (the 190
+pairs are a collection of 20 shapes).
 
     python benchmarks/batch_faust.py [--data ../shared/data] [--jobs 2] [--cache DIR] [--warm-only] [--no-gt]
-                                     [--preset NAME]
+                                     [--preset NAME] [--keep DIR]
 
 With --gt-dir each pair also pays for its geodesic evaluation (heat method from
 the 5,000 ground-truth points); --no-gt times the matching alone.
@@ -18,6 +19,7 @@ import argparse
 import itertools
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -54,8 +56,11 @@ def run(pairs_file, out, cache, corres, jobs, preset="default"):
     with open(os.path.join(out, "summary.jsonl")) as fh:
         recs = [json.loads(ln) for ln in fh]
     ok = [r for r in recs if r["status"] == "ok"]
+    failed = sum(r["status"] == "failed" for r in recs)
+    doubted = sum(r["status"] == "doubted" for r in recs)
     errs = [r["geodesic_error"] for r in ok if r.get("geodesic_error") is not None]
-    return wall, len(ok), len(recs) - len(ok), (sum(errs) / len(errs) if errs else None), proc.returncode
+    mean = sum(errs) / len(errs) if errs else None
+    return wall, len(ok), failed, doubted, mean, proc.returncode
 
 
 def main():
@@ -71,6 +76,7 @@ def main():
     )
     ap.add_argument("--preset", default="default", help="filter preset for every pair")
     ap.add_argument("--name", default="batch_faust", help="results file name")
+    ap.add_argument("--keep", default=None, help="copy the last run's output folder here")
     args = ap.parse_args()
     root = os.path.join(args.data, "FAUST_r")
     if not os.path.isdir(root):
@@ -87,11 +93,12 @@ def main():
         "as a user runs it (no thread variables set)"
     )
     meta = harness.stamp("python benchmarks/batch_faust.py " + " ".join(sys.argv[1:]))
-    table = harness.Table(["run", "wall s", "s / pair", "matched", "failed", "mean error x100"])
+    table = harness.Table(["run", "wall s", "s / pair", "matched", "failed", "doubted", "mean error x100"])
     for label in ["warm"] if args.warm_only else ["cold", "warm"]:
-        wall, ok, bad, err, rc = run(
+        out = os.path.join(tmp, "out_" + label)
+        wall, ok, bad, doubted, err, rc = run(
             pairs,
-            os.path.join(tmp, "out_" + label),
+            out,
             cache,
             None if args.no_gt else os.path.join(root, "corres"),
             args.jobs,
@@ -99,7 +106,10 @@ def main():
         )
         err = "-" if err is None else f"{err:.2f}"
         label = f"{label} cache{'' if args.no_gt else ', with --gt-dir'}, --preset {args.preset}"
-        table.add(label, f"{wall:.0f}", f"{wall / 190:.2f}", ok, bad, err)
+        table.add(label, f"{wall:.0f}", f"{wall / 190:.2f}", ok, bad, doubted, err)
+    if args.keep:
+        shutil.rmtree(args.keep, ignore_errors=True)
+        shutil.copytree(out, args.keep)
     table.write(args.name, meta)
 
 

@@ -9,9 +9,9 @@ subprocess, its wall-clock seconds); then, on a copy of OUT, ``sfop batch ... --
 template labels (mean geodesic error x100 on the target's working mesh, as in
 ``benchmarks/remeshed.py``). Printed per policy and run: mean, median, worst pair, pairs
 above 10 and at most 5 (for the plain batch, with how many of each its summary marks
-unsure: the pair's own doubts and the collection check's), maps replaced, seconds. Writes ``benchmarks/results/NAME.json`` (default
-``collection``). A policy may be a folder made by ``benchmarks/variants.py``
-(``--data`` then points at its parent).
+unsure: the pair's own doubts and the collection check's), maps replaced, seconds.
+Writes ``benchmarks/results/NAME.json`` (default ``collection``). A policy may be a
+folder made by ``benchmarks/variants.py`` (``--data`` then points at its parent).
 """
 
 import argparse
