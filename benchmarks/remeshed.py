@@ -136,13 +136,13 @@ def run_pair(job):
         via, path = cloud_vertices(data, pb, b)
         V, F = sfop.read_mesh(path)
         err = 100 * geodesic_error(via[res.p2p], V, F, ia, via[ib]).mean
-        return kind, pa, a, pb, b, len(res.p2p), err, sec
+        return kind, pa, a, pb, b, len(res.p2p), err, sec, bool(res.unsure)
     # geodesics on the target's working mesh (welded, small components left out), where
     # its heat method is well posed; input vertices reach it through the repair record
     Vw, Fw, rep = repair_mesh(*sfop.read_mesh(tgt), name=tgt)
     near = rep.nearest
     err = 100 * geodesic_error(near[res.p2p], Vw, Fw, ia, near[ib]).mean
-    return kind, pa, a, pb, b, len(res.p2p), err, sec
+    return kind, pa, a, pb, b, len(res.p2p), err, sec, bool(res.unsure)
 
 
 def main():
@@ -178,10 +178,11 @@ def main():
     print(f"# {meta['date']}, {meta['commit']}, preset {args.preset}, seed {args.seed}, {len(jobs)} pairs")
     results = map(run_pair, jobs)  # one pair after another, as a user's script runs them
     per, records = {}, []
-    for kind, pa, a, pb, b, n, err, sec in results:
+    for kind, pa, a, pb, b, n, err, sec, unsure in results:
         group = f"{kind} {pb if kind == 'from_faust' else pa}"
         print(
-            f"{group}: {pa} {a} -> {pb} {b} ({n} vertices): {err:.2f} ({sec:.1f} s)",
+            f"{group}: {pa} {a} -> {pb} {b} ({n} vertices): {err:.2f} ({sec:.1f} s)"
+            + (" unsure" if unsure else ""),
             file=sys.stderr,
             flush=True,
         )
@@ -196,6 +197,7 @@ def main():
                 "vertices": n,
                 "error": round(err, 3),
                 "seconds": round(sec, 2),
+                "unsure": unsure,
             }
         )
     groups = {g: harness.summary(e, s) for g, (e, s) in per.items()}
