@@ -338,9 +338,10 @@ def run_batch(
     (:func:`sfop.collection.check_collection`, on this machine, over every pair whose map
     exists, earlier runs' included, when their shapes form a collection that can:
     :func:`sfop.collection.checkable`); each map that disagrees with the rest is a
-    summary record with status ``doubted`` (the shape it disagreed at, the reason, and
-    ``unsure``: the line to report). Shapes the collection could not decide on get one
-    with status ``undecided``.
+    summary record with status ``doubted`` (the shape it disagreed at, the reason,
+    ``unsure``: the line to report, and ``confidence``: level "low", ``by``
+    "collection"). Shapes the collection could not decide on get one with status
+    ``undecided``.
     ``consistent``: check (whatever ``check`` says) and replace the maps that disagree;
     each replacement is a summary record with status ``replaced`` (the shape it
     disagreed at, the shape it was re-derived through, the scores before and after, the
@@ -469,8 +470,18 @@ def _consistency(pairs, replace=True):
         line = f"the collection disagrees: {why} (score {r.score:.3f})"
         if not replace:
             line += "; --consistent re-derives it through the maps that agree"
+        # the pair's confidence, once the collection has doubted it (the contest's is in
+        # its "ok" record): low, as for any unsure map
+        conf = {"value": 0.0, "level": "low", "score": round(r.score, 4), "by": "collection"}
         records.append(
-            dict(_base(by_key[r.pair]), status="doubted", shape=r.shape, reason=why, unsure=[line])
+            dict(
+                _base(by_key[r.pair]),
+                status="doubted",
+                shape=r.shape,
+                reason=why,
+                unsure=[line],
+                confidence=conf,
+            )
         )
     for x in result.undecided:
         v = result.verdicts[x]

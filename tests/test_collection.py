@@ -151,6 +151,7 @@ def test_batch_doubts_a_planted_map(tmp_path, matched, collection):
         in r.stderr
     )
     assert "--consistent re-derives it through the maps that agree" in doubted[0]["unsure"][0]
+    assert all(x["confidence"]["level"] == "low" and x["confidence"]["by"] == "collection" for x in doubted)
     assert {f: (out / f).read_text() for f in before} == before
     n = len(summary(out))
     r = run("batch", "--all-pairs", *paths, "--out", out, "-k", 60, "--no-collection-check")
