@@ -195,11 +195,12 @@ def _deciders(landmarks):
         return (
             "; a few landmarks would decide it (sfop match --landmarks FILE, one 'i j' pair of "
             "source and target vertices a line; sfop.match(..., landmarks=(ia, ib))), or other "
-            "shapes of a collection (sfop batch --consistent)"
+            "shapes of a collection (sfop batch checks its maps against each other; --consistent "
+            "replaces those that disagree)"
         )
     return (
         f"; the {len(landmarks)} landmark(s) given did not: more landmarks, or other shapes of a "
-        "collection (sfop batch --consistent), would"
+        "collection (sfop batch, --consistent), would"
     )
 
 
