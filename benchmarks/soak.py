@@ -11,7 +11,8 @@ side; the others are drawn among the rest (seeded). One ``sfop.batch.run_batch``
 ``fast`` preset and k = 30, in this process as ``sfop batch --jobs 1`` runs, with a spectrum
 cache; the resident memory (VmRSS) is read after every pair. Printed and written to
 ``benchmarks/results/NAME.json``: the memory after each tenth of the pairs, the pairs
-that failed (each should be a bad pair, once) and the seconds.
+that failed (each should be a bad pair, once), the seconds, and what the batch's
+collection check reported at the end (the pairs share shapes).
 """
 
 import argparse
@@ -107,17 +108,20 @@ def main():
     )
     seconds = time.perf_counter() - t
     failed = [r["pair"] for r in records if r["status"] == "failed"]
+    matched = [r for r in records if r["status"] in ("ok", "failed")]
+    checked = {s: sum(r["status"] == s for r in records) for s in ("doubted", "undecided")}
     table = harness.Table(["pairs done", "resident memory (MiB)"])
     for i in range(0, len(memory), max(1, len(memory) // 10)):
         table.add(i + 1, round(memory[i], 1))
     table.add(len(memory), round(memory[-1], 1))
     table.write(args.name, meta)
     print(
-        f"{len(records)} records for {len(pairs)} pairs, {len(failed)} failed "
+        f"{len(matched)} pair records for {len(pairs)} pairs, {len(failed)} failed "
         f"({len(set(failed))} distinct; {len(bad_names)} bad pairs; failed and not bad: "
         f"{len(set(failed) - bad_names)}; bad and not failed: {len(bad_names - set(failed))}); "
         f"{seconds:.0f} s, {seconds / len(pairs):.2f} s a pair; memory {memory[0]:.0f} -> "
-        f"{max(memory):.0f} MiB at most, {memory[-1]:.0f} at the end"
+        f"{max(memory):.0f} MiB at most, {memory[-1]:.0f} at the end; the collection check: "
+        f"{checked['doubted']} maps doubted, {checked['undecided']} shapes undecided"
     )
     for r in records:
         if r["status"] == "failed" and r["pair"] not in bad_names:
