@@ -206,12 +206,9 @@ def batch_cmd(
     replaced = {r["pair"]: r for r in records if r["status"] == "replaced"}
     for r in failed:
         click.echo(f"sfop: failed {r['pair']}: {r['error']}", err=True)
-    for r in matched:
-        for line in r.get("unsure", []):
-            click.echo(f"sfop: unsure {r['pair']}: {line}", err=True)
     doubted = [r for r in records if r["status"] == "doubted"]
-    for r in doubted:
-        for line in r["unsure"]:
+    for r in matched + doubted:  # the pair's own doubts, then the collection check's
+        for line in r.get("unsure", []):
             click.echo(f"sfop: unsure {r['pair']}: {line}", err=True)
     for r in records:
         if r["status"] == "replaced":

@@ -303,9 +303,7 @@ def check_collection(shapes, maps, refine=None, settings=None, rederive=True):
         suspect = found
     undecided = [x for x, v in verdicts.items() if v.right is None and v.clusters]
     suspects = [
-        Suspect(
-            pair=key, shape=suspect[frozenset(key)][0], reason=suspect[frozenset(key)][1], score=m.score[key]
-        )
+        Suspect(key, *suspect[frozenset(key)], score=m.score[key])
         for key in sorted(m.given)
         if frozenset(key) in suspect
     ]
