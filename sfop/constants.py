@@ -108,6 +108,8 @@ RECOMBINE_PARTS = 4  # the largest this many parts: every non-empty subset of th
 RECOMBINE_CUTS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)  # a turned map's parts: a's halves
 #   across its longest axis at these area quantiles (a tenth apart: a part turned is a whole
 #   limb or half a body, and a composite costs a score, ~3 ms at 5,000 vertices)
+REPLACE_LANDMARKS = 16  # torn parts placed again from their distances to this many samples of the rest
+#   (8-32 give one map on FAUST_remeshed mc 092 -> dense 089; each costs a Dijkstra, ~10 ms at 15K)
 # a match is reported unsure when another orientation-preserving hypothesis scores within
 # UNSURE_MARGIN of the winner and differs from it: more than UNSURE_APART (sqrt-area units,
 # an error of 10 in the published tables' x100 unit) apart on more than UNSURE_SHARE of a

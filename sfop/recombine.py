@@ -11,6 +11,13 @@ those parts is a *composite*. The best-scored composite of all the other maps,
 refined with the schedule (:func:`sfop.contest.hypothesis`), competes with the
 winner: a map right everywhere tears nowhere, so the Dirichlet ratio
 (:mod:`sfop.score`) prefers it.
+
+Where no map has the part right (both arms swapped, orientation kept, in every
+hypothesis: FAUST_remeshed mc 092 -> dense 089, 22.0), the winner's own tears say
+where it is wrong: cut a's edges whose images are apart, and the parts cut off from
+the largest piece (:func:`torn_parts`) are placed again from their distances along
+the surface to that piece's points (:func:`replaced`), whose images the winner has
+right; refined, that map competes in the same way.
 """
 
 import dataclasses
@@ -19,10 +26,13 @@ import logging
 
 import numpy as np
 
-from .constants import RECOMBINE_CUTS, RECOMBINE_PARTS, RECOMBINE_SHARE
+from .constants import RECOMBINE_CUTS, RECOMBINE_PARTS, RECOMBINE_SHARE, REPLACE_LANDMARKS
 from .contest import Resolution, apart_mask, hypothesis, orientation_operators, ranked_candidates
-from .geometry import pair_components
+from .geometry import edge_table, pair_components
 from .init import point_map
+from .landmarks import landmark_distances
+from .pointmap import nearest_neighbors
+from .sampling import farthest_point_sampling
 from .score import MapScore, map_score
 from .symmetry import long_axis, shape_turn
 
@@ -104,6 +114,43 @@ def best_composite(spec_a, spec_b, p, q, apart, donor="", cut=False):
     return best
 
 
+def torn_parts(spec_a, spec_b, p2p, apart, least=RECOMBINE_SHARE):
+    """Where the map ``p2p`` (n_a,) tears: the largest piece of a left when every edge
+    whose two ends it sends more than ``apart`` (sqrt-area units) apart on b is cut,
+    as an (n_a,) bool mask, and the pieces of at least ``least`` of a's area cut off
+    from it, in the same connected component of a's mesh (a list of :class:`Part`,
+    largest first). A right map cuts nothing off: its images of an edge's two ends
+    are an edge or two apart, a hundredth of ``apart``."""
+    edges = edge_table(spec_a.faces)[0]
+    Y = spec_b.vertices[np.asarray(p2p, dtype=np.int64)]
+    far = np.linalg.norm(Y[edges[:, 0]] - Y[edges[:, 1]], axis=1) > apart
+    n = spec_a.n_vertices
+    whole, piece = pair_components(n, edges), pair_components(n, edges[~far])
+    share = np.bincount(piece, weights=spec_a.mass, minlength=n) / spec_a.mass.sum()
+    main = int(np.argmax(share))
+    body = whole[piece == main][0]
+    cut = np.unique(piece[(whole == body) & (piece != main)])
+    parts = [Part(float(share[i]), piece == i) for i in cut if share[i] >= least]
+    parts.sort(key=lambda x: -x.share)
+    return piece == main, parts
+
+
+def replaced(spec_a, spec_b, p2p, main, mask, landmarks=REPLACE_LANDMARKS):
+    """``p2p`` (n_a,) with the vertices of ``mask`` sent again, each to the vertex of b
+    whose distances along the surface to the images of ``landmarks`` farthest-point
+    samples of ``main`` (bool masks of a) are nearest to its own distances to those
+    samples (:func:`sfop.landmarks.landmark_distances`): where ``p2p`` is right on
+    ``main``, a part that is torn off and sent to the wrong limb comes back to its own
+    side, which distances from the rest of the body tell apart as no intrinsic
+    descriptor does. A copy."""
+    on = np.flatnonzero(main)
+    s = on[farthest_point_sampling(spec_a.vertices[on], min(int(landmarks), len(on)))]
+    da, db = landmark_distances(spec_a, s), landmark_distances(spec_b, p2p[s])
+    out = np.array(p2p, dtype=np.int64)
+    out[mask] = nearest_neighbors(da[mask], db)
+    return out
+
+
 def donors(sa, sb, hypotheses, chosen, run, init):
     """The other maps a winner's parts may come from, as (label, fields, dense p2p,
     turned): the contest's other hypotheses, then the winner turned half a turn about
@@ -142,9 +189,60 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
     misses no more landmarks, keeps its orientation and no longer looks torn
     (:meth:`sfop.contest.ContestSettings.suspect`). A winning composite that took a
     part from a turned donor is followed by its own turned probe, refined at the
-    match's resolution, as the contest's is (its doubt). Returns (hypotheses, chosen)."""
+    match's resolution, as the contest's is (its doubt). Where the winner then still
+    looks torn and :func:`torn_parts` cuts parts off it, the winner with those parts
+    :func:`replaced` competes in the same way. Returns (hypotheses, chosen)."""
+    if not init.recombine:
+        return hypotheses, chosen
+    hypotheses, chosen = _composite(sa, sb, hypotheses, chosen, run, init)
+    return replace_torn(sa, sb, hypotheses, chosen, run, init)
+
+
+def _wins(h, winner, s):
+    # it must mend the tear: a map that still looks torn is another wrong map
+    # (FAUST_remeshed qes 099 -> FAUST_r 094: arms swapped, 14.98; composite 16.68 at 1.201)
+    return (
+        (h.misses, h.flipped) <= (winner.misses, winner.flipped)
+        and h.quality.value < winner.quality.value - s.margin
+        and not s.suspect(h)
+    )
+
+
+def replace_torn(sa, sb, hypotheses, chosen, run, init):
+    """Where the winner ``hypotheses[chosen]`` looks torn (Dirichlet ratio above
+    ``run.settings.recombine_dirichlet``) and :func:`torn_parts` cuts parts off its map,
+    the winner with those parts :func:`replaced`, refined at the match's resolution,
+    joins the hypotheses, and wins as a composite does (:func:`recombine`). Returns
+    (hypotheses, chosen)."""
     winner, s = hypotheses[chosen], run.settings
-    if not init.recombine or winner.quality.dirichlet <= s.recombine_dirichlet:
+    if winner.quality.dirichlet <= s.recombine_dirichlet:
+        return hypotheses, chosen
+    main, parts = torn_parts(sa.spectrum, sb.spectrum, winner.p2p, s.apart)
+    if not parts:
+        log.info("torn parts: none cut off the winner's map")
+        return hypotheses, chosen
+    mask = np.logical_or.reduce([x.mask for x in parts])
+    share = sum(x.share for x in parts)
+    start = replaced(sa.spectrum, sb.spectrum, winner.p2p, main, mask)
+    Qa, Qb = orientation_operators(sa, sb, init)
+    fields = dict(direction=winner.direction, k0=winner.k0, orientation=winner.orientation)
+    h = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, C0=winner.C0, parts=share, **fields)
+    wins = _wins(h, winner, s)
+    log.info(
+        "torn parts: the winner with %d part(s), %.0f%% of the source's area, placed again from "
+        "the rest: refined %.3f, against the winner's %.3f%s",
+        len(parts),
+        100 * share,
+        h.quality.value,
+        winner.quality.value,
+        "; it wins" if wins else "",
+    )
+    return [*hypotheses, h], len(hypotheses) if wins else chosen
+
+
+def _composite(sa, sb, hypotheses, chosen, run, init):
+    winner, s = hypotheses[chosen], run.settings
+    if winner.quality.dirichlet <= s.recombine_dirichlet:
         return hypotheses, chosen
     Qa, Qb = orientation_operators(sa, sb, init)
     best, best_fields, best_turned = None, None, False
@@ -158,13 +256,7 @@ def recombine(sa, sb, hypotheses, chosen, run, init):
     h = hypothesis(
         sa, sb, best.p2p, run, Resolution.MATCH, Qa, Qb, C0=winner.C0, parts=best.share, **best_fields
     )
-    # it must mend the tear: a composite that still looks torn is another wrong map
-    # (FAUST_remeshed qes 099 -> FAUST_r 094: arms swapped, 14.98; composite 16.68 at 1.201)
-    wins = (
-        (h.misses, h.flipped) <= (winner.misses, winner.flipped)
-        and h.quality.value < winner.quality.value - s.margin
-        and not s.suspect(h)
-    )
+    wins = _wins(h, winner, s)
     log.info(
         "part recombination: the winner with %s on %d part(s), %.0f%% of the source's area: "
         "%.3f, refined %.3f, against the winner's %.3f%s",

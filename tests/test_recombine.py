@@ -138,8 +138,11 @@ def test_a_composite_that_still_looks_torn_does_not_win(pair):
     hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
     every_map_torn = ContestSettings(suspect_dirichlet=0.5)
     out, chosen = recombine(A, B, hyps, 0, run_for(every_map_torn), InitSettings())
-    assert len(out) == 3 and chosen == 0  # refined and kept among the hypotheses, not chosen
+    # the composite, then the winner with its torn parts placed again: each refined and
+    # kept among the hypotheses, neither chosen
+    assert len(out) == 4 and chosen == 0
     assert out[2].quality.value < hyps[0].quality.value - 0.1
+    assert out[3].parts == pytest.approx(share(A, top) + share(A, bottom), abs=0.02)
 
 
 def test_a_half_turned_winner_is_mended_by_its_turn_on_a_half_across_the_long_axis(pair):
