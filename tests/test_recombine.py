@@ -177,3 +177,57 @@ def test_a_half_turned_winner_is_mended_by_its_turn_on_a_half_across_the_long_ax
     # the connected parts alone: the donor everywhere it differs, the turned map
     whole = best_composite(A.spectrum, B.spectrum, half, donor, 0.1)
     assert whole is None or whole.score.value > c.score.value
+
+
+def test_the_parts_a_map_tears_off_are_its_pieces_cut_at_its_long_image_edges(pair):
+    from sfop.recombine import torn_parts
+
+    A, B, right, torn, top, bottom = pair
+    main, parts = torn_parts(A.spectrum, B.spectrum, torn, 0.1, least=0.0)
+    assert {tuple(np.flatnonzero(p.mask)) for p in parts} == {
+        tuple(np.flatnonzero(top)),
+        tuple(np.flatnonzero(bottom)),
+    }
+    assert np.array_equal(main, ~(top | bottom))
+    assert parts[0].share >= parts[1].share
+    assert sum(p.share for p in parts) == pytest.approx(share(A, top) + share(A, bottom))
+    # a right map tears nothing off; nor do parts below ``least``
+    main, parts = torn_parts(A.spectrum, B.spectrum, right, 0.1)
+    assert parts == [] and main.all()
+    small = min(share(A, top), share(A, bottom))
+    assert len(torn_parts(A.spectrum, B.spectrum, torn, 0.1, least=small + 1e-6)[1]) == 1
+
+
+def test_torn_parts_placed_again_from_their_distances_to_the_rest_are_right(pair):
+    """An isometric (shuffled) copy: every vertex's distances along the surface to
+    samples of the part the map has right are its image's distances to their images,
+    so the caps come back exactly, whatever the map sent them to."""
+    from sfop.recombine import replaced
+
+    A, B, right, torn, top, bottom = pair
+    caps = top | bottom
+    out = replaced(A.spectrum, B.spectrum, torn, ~caps, caps)
+    assert np.array_equal(out[~caps], torn[~caps])  # the rest is left as it was
+    assert (out[caps] == right[caps]).mean() > 0.95
+    Vb = B.spectrum.vertices
+    assert np.linalg.norm(Vb[out] - Vb[right], axis=1).max() < 0.05
+    assert not np.array_equal(torn, out)  # a copy: the input map is unchanged
+    assert (torn[top] == right[np.argmin(A.spectrum.vertices[:, 2])]).all()
+
+
+def test_a_winner_torn_where_no_map_is_right_is_mended_by_its_parts_placed_again(pair):
+    from sfop.recombine import replace_torn
+
+    A, B, right, torn, top, bottom = pair
+    hyps = [hypothesis_of(A, B, torn)]
+    out, chosen = replace_torn(A, B, hyps, 0, run_for(), InitSettings())
+    assert len(out) == 2 and chosen == 1
+    h = out[1]
+    assert h.parts == pytest.approx(share(A, top) + share(A, bottom))
+    Vb = B.spectrum.vertices
+    assert np.linalg.norm(Vb[h.p2p] - Vb[right], axis=1).mean() < 0.02
+    assert h.quality.value < hyps[0].quality.value - 0.1
+    # searched only for a torn winner: a right one, or a threshold above the winner's ratio
+    assert replace_torn(A, B, [hypothesis_of(A, B, right)], 0, run_for(), InitSettings())[1] == 0
+    above = ContestSettings(recombine_dirichlet=hyps[0].quality.dirichlet + 0.01)
+    assert replace_torn(A, B, hyps, 0, run_for(above), InitSettings()) == (hyps, 0)
