@@ -122,8 +122,8 @@ def torn_parts(spec_a, spec_b, p2p, apart, least=RECOMBINE_SHARE):
     largest first). A right map cuts nothing off: its images of an edge's two ends
     are an edge or two apart, a hundredth of ``apart``."""
     edges = edge_table(spec_a.faces)[0]
-    Y = spec_b.vertices[np.asarray(p2p, dtype=np.int64)]
-    far = np.linalg.norm(Y[edges[:, 0]] - Y[edges[:, 1]], axis=1) > apart
+    p2p = np.asarray(p2p, dtype=np.int64)
+    far = apart_mask(p2p[edges[:, 0]], p2p[edges[:, 1]], spec_b.vertices, apart)
     n = spec_a.n_vertices
     whole, piece = pair_components(n, edges), pair_components(n, edges[~far])
     share = np.bincount(piece, weights=spec_a.mass, minlength=n) / spec_a.mass.sum()
