@@ -32,6 +32,7 @@ import os
 import sys
 import time
 
+import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .collection import check_collection, checkable
@@ -217,8 +218,10 @@ def _pair_error(pair, p2p, target):
     cache = _WORKER["geodesics"]
     geo = cache.get(pair.target)
     if geo is None:
-        if target.repair.changed:
-            raise InputError(f"{pair.target}: ground-truth error needs a mesh without repairs")
+        rep = target.repair
+        if rep.changed and not np.array_equal(rep.original, np.arange(rep.n_input)):
+            # a repair that only dropped faces (duplicated, degenerate) keeps the indices
+            raise InputError(f"{pair.target}: ground-truth error needs a mesh whose vertices were kept")
         # the unit-area working mesh: the sqrt-area error does not depend on the scale
         geo = Geodesics(target.spectrum.vertices, target.spectrum.faces)
         if len(cache) >= 8:
