@@ -79,13 +79,11 @@ DIRICHLET_K = 100  # eigenfunctions that low-pass the pulled-back coordinates: s
 COVERAGE_K = 30  # eigenfunctions that measure where the map carries a's area on b
 DESCRIPTOR_BAND = 0.3  # the highest 30% of the WKS energies: the local features that tell a
 #                        body's front from its back (the lowest energies see whole limbs)
-DESCRIPTOR_MARGIN = 0.25  # a rival alike in score is no doubt when its descriptor residual is above
-#                          (1 + this) x the winner's: FAUST_r, 4 pairs, the right map against its
-#                          front/back turn (alike in score) 1.36-2.3x
-TURNED_DESCRIPTOR = 1.0  # the turned probe is a doubt only when its residual is below this x the
-#                          winner's (it keeps the local features better): alike in score, a right
-#                          winner's probe keeps them 0.57-1.25x as well, a wrong one's 0.75-1.04x
-#                          (FAUST_remeshed mixed, mixedend, front_ends collections; docs/method.md)
+DESCRIPTOR_MARGIN = 0.25  # a rival alike in score, the turned probe included, is no doubt when its
+#                          descriptor residual is above (1 + this) x the winner's: FAUST_r, 4 pairs, the
+#                          right map against its front/back turn (alike in score) 1.36-2.3x; FAUST_r and
+#                          FAUST_a, right winners' turned probes at every vertex 0.53-4.5x (most >= 1.3),
+#                          a wrong winner's probe that reached the right map 1.10-1.44x
 
 TURNED_STOP = 3.0  # and the probe stops after the schedule's first stage when its residual there (on
 #                    the contest's samples) is at least this x the winner's: 168 pairs of 7 sets

@@ -26,7 +26,6 @@ from .constants import (
     SCORED_DIRICHLET,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
-    TURNED_DESCRIPTOR,
     TURNED_STOP,
     UNSURE_APART,
     UNSURE_MARGIN,
@@ -55,15 +54,15 @@ class ContestSettings:
         schedule's first stage are one map (only the first goes on).
     suspect_dirichlet, suspect_coverage : a map above either score looks torn or
         folded (:meth:`Ranking.suspect`).
-    descriptor_margin : a rival alike in score whose descriptor residual
-        (:func:`sfop.score.descriptor_residual`) is above ``1 + descriptor_margin``
-        times the winner's is no doubt (:meth:`Ranking.contender`).
-    turned_descriptor : nor is the turned probe unless its residual is below
-        ``turned_descriptor`` times the winner's.
+    descriptor_margin : a rival alike in score (the turned probe included) whose
+        descriptor residual (:func:`sfop.score.descriptor_residual`) is above
+        ``1 + descriptor_margin`` times the winner's is no doubt
+        (:meth:`Ranking.contender`), and a turned probe that scores better wins only
+        below it (:meth:`Ranking.better_turn`).
     turned_stop : the turned probe stops after the schedule's first stage (on the
         contest's samples of a coarse-to-fine run) when its residual there is at
         least ``turned_stop`` times the winner's: it would not end below
-        ``turned_descriptor`` times (:class:`Stopped`).
+        ``1 + descriptor_margin`` times (:class:`Stopped`).
     scored_dirichlet : the best-scored candidate refined beside the best-ranked ones
         (:func:`sfop.init.to_refine`) leaves the contest when its map's Dirichlet ratio
         is above this: picked against the ranking, it must be near-isometric.
@@ -78,7 +77,6 @@ class ContestSettings:
     suspect_dirichlet: float = SUSPECT_DIRICHLET
     suspect_coverage: float = SUSPECT_COVERAGE
     descriptor_margin: float = DESCRIPTOR_MARGIN
-    turned_descriptor: float = TURNED_DESCRIPTOR
     turned_stop: float = TURNED_STOP
     scored_dirichlet: float = SCORED_DIRICHLET
     recombine_dirichlet: float = RECOMBINE_DIRICHLET
@@ -214,11 +212,29 @@ class Ranking:
     @functools.cached_property
     def winner(self):
         """The winning :class:`Hypothesis` (see the class docstring); a turned one
-        (a probe for doubt: :meth:`contender`) wins only as :meth:`supported_turn`."""
+        (a probe for doubt: :meth:`contender`) wins only as :meth:`supported_turn`, or
+        as :meth:`better_turn` once the two are refined at the match's resolution
+        (:func:`judge_probes`)."""
         pool = [h for h in self.hypotheses if not h.turned] or self.hypotheses
         best = min(pool, key=self.key)  # the first of equal keys
         best = min((h for h in pool if self.alike(h, best)), key=lambda h: h.stretch)
         return self.supported_turn(best) or best
+
+    def better_turn(self, best):
+        """The turned probe, when it scores better than ``best`` by more than the margin
+        and is :meth:`distinct` from it (it keeps the descriptors about as well, and misses
+        no more landmarks): the scores prefer the turn, and the descriptors do not object
+        (FAUST_a 098 -> 099: the winner errs 34.1, its probe 2.2 and scores 0.090 better
+        at a descriptor residual 1.10 times the winner's). None otherwise. Decided at the
+        match's resolution only (:func:`judge_probes`): on the contest's samples the best
+        map's score is not yet its own (a right map there can score 0.1 worse)."""
+        if best.turned:
+            return None
+        limit = best.quality.value - self.settings.margin
+        return next(
+            (t for t in self.hypotheses if t.turned and t.quality.value < limit and self.distinct(t, best)),
+            None,
+        )
 
     def supported_turn(self, best):
         """The turned probe, when it wins over ``best``: it is a :meth:`contender` of
@@ -250,16 +266,12 @@ class Ranking:
     def distinct(self, h, of):
         """h is a different orientation-preserving map than ``of`` whose descriptors
         it does not clearly move more: its descriptor residual is at most
-        ``1 + settings.descriptor_margin`` times of's (the turned probe's: below
-        ``settings.turned_descriptor`` times, as a body turned front to back scores
-        like the right map but moves the local features); with landmarks, it misses
-        no more of them."""
+        ``1 + settings.descriptor_margin`` times of's (a body turned front to back
+        scores like the right map but moves the local features: FAUST_r, the probes
+        of right maps 1.35-3.2 times); with landmarks, it misses no more of them."""
         s = self.settings
-        keeps = (
-            h.descriptor < s.turned_descriptor * of.descriptor
-            if h.turned
-            else h.descriptor <= (1 + s.descriptor_margin) * of.descriptor
-        )
+        # (plus a rounding floor: two exact maps of a symmetric shape, 0 and 1e-28)
+        keeps = h.descriptor <= (1 + s.descriptor_margin) * of.descriptor + 1e-12
         return h is not of and not h.flipped and h.misses <= of.misses and keeps and self.different(h, of)
 
     def contender(self, h, of):
@@ -751,6 +763,10 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, settled=False, **fi
     return h
 
 
+# what a hypothesis refined again keeps of the one it replaces
+AGAIN_FIELDS = ("direction", "k0", "orientation", "C0", "C_start", "warm", "turned")
+
+
 def settle(sa, sb, hypotheses, run, init):
     """After a contest on its own samples: refine its hypotheses again at the match's
     resolution, the contest's winner and its :meth:`Ranking.rivals` first, then the
@@ -777,6 +793,41 @@ def settle(sa, sb, hypotheses, run, init):
         dense = dataclasses.replace(run, coarse_to_fine=False)
         best = _refine_again(sa, sb, out, done, order, len(close), dense, Qa, Qb, better=True)
     return out, next(j for j in done if out[j] is best)
+
+
+def judge_probes(sa, sb, final, hypotheses, chosen, run, init):
+    """(hypotheses, index of the winner): ``final`` (the hypotheses after :func:`settle`,
+    ``final[chosen]`` the winner) with the turned probes that were not refined again
+    (still ``hypotheses[i]``) refined again at the match's resolution, so that the winner
+    and its turn are compared at one resolution: on the contest's samples a turned map
+    refined there can look far worse than it is (FAUST_a 098 -> 099: 0.12 worse on 2,000
+    samples; at every vertex 0.090 better, and right). A probe is refined without flip
+    correction (it judges); one that then wins (:meth:`Ranking.better_turn`) is refined
+    again with it and returned as the winner."""
+    Qa, Qb = orientation_operators(sa, sb, init)
+    out = list(final)
+
+    def again(h, settled):
+        with run.timings.stage("init"):
+            start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
+        fields = {f: getattr(h, f) for f in AGAIN_FIELDS}
+        resume = h.checkpoint if run.coarse is not None else None
+        res = Resolution.MATCH
+        return hypothesis(sa, sb, start, run, res, Qa, Qb, resume=resume, settled=settled, **fields)
+
+    probes = [i for i, h in enumerate(hypotheses) if h.turned and out[i] is h]
+    for i in probes:
+        out[i] = again(hypotheses[i], settled=False)
+    ranking = Ranking([out[i] for i in probes], sa.spectrum, sb.spectrum, run.settings)
+    turn = ranking.better_turn(out[chosen]) if probes else None
+    if turn is not None:
+        i = next(i for i in probes if out[i] is turn)
+        settled = again(hypotheses[i], settled=True)
+        # flip correction may take it back within the margin: then judged as it was
+        if Ranking([settled], sa.spectrum, sb.spectrum, run.settings).better_turn(final[chosen]):
+            out[i], chosen = settled, i
+            log.info("the turned probe, refined at the match's resolution, scores better: it wins")
+    return out, chosen
 
 
 def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
@@ -811,13 +862,11 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
         else:
             with run.timings.stage("init"):
                 start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
-        fields = {
-            f: getattr(h, f) for f in ("direction", "k0", "orientation", "C0", "C_start", "warm", "turned")
-        }
+        fields = {f: getattr(h, f) for f in AGAIN_FIELDS}
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)
         resume = h.checkpoint if run.coarse is not None else None
-        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, settled=True, **fields)
+        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
         if not (better and i in done and Ranking.key(new) >= Ranking.key(h)):
             out[i] = new
         if i not in done:

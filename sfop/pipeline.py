@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from .constants import DEFAULT_K
-from .contest import Confidence, Ranking, Resolution, Run, contest, refine_map, settle
+from .contest import Confidence, Ranking, Resolution, Run, contest, judge_probes, refine_map, settle
 from .errors import InputError
 from .init import initial_fmap, point_map
 from .landmarks import check_landmarks
@@ -257,6 +257,8 @@ def _contest(sa, sb, settings, run):
     final, chosen = settle(sa, sb, hypotheses, run, settings)
     # a composite (sfop.recombine) is refined at the match's resolution, like those refined again
     final, chosen = recombine(sa, sb, final, chosen, run, settings)
+    if not final[chosen].turned:
+        final, chosen = judge_probes(sa, sb, final, hypotheses, chosen, run, settings)
     # each score compared at one resolution: the hypotheses refined again at the
     # match's with the winner's final scores, the others on the contest's samples
     n = len(hypotheses)

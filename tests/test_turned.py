@@ -134,3 +134,41 @@ def test_the_turned_probe_wins_a_tie_that_two_starts_decide(make_hypothesis):
     # a probe that does not tie does not win
     far = make_hypothesis(right, 1.2, 0.07, descriptor=0.030, turned=True)
     assert Ranking([torn, best, far], Four, Four, s).winner is best
+
+
+def test_the_turned_probe_is_judged_at_the_winners_resolution():
+    """With the contest on its own samples, the turned probe is refined again at the
+    match's resolution before it is compared with the winner (on the samples a turned map
+    can look far worse than it is), as the winner is."""
+    a, b, _ = half_turn_pair()
+    A, B = sfop.prepare(a, k=60), sfop.prepare(b, k=60)
+    res = sfop.match(A, B, contest_samples=300)
+    (probe,) = [h for h in res.hypotheses if h.turned]
+    assert not res.winner.turned
+    assert res.winner.n_samples == 0 and probe.n_samples == 0  # every vertex, both
+    assert any(h.n_samples == 300 for h in res.hypotheses)  # the contest did run on samples
+    assert abs(probe.quality.value - res.winner.quality.value) < 0.02
+
+
+def test_a_turned_probe_that_scores_better_wins_when_it_keeps_the_descriptors(make_hypothesis):
+    """The probe scores better than the best map by more than the margin: it wins (at the
+    match's resolution) when its descriptor residual is at most 1 + descriptor_margin times
+    the best's, and is then no doubt of itself; within the margin, or moving the
+    descriptors more, it is at most a doubt."""
+    from sfop.contest import ContestSettings, Ranking
+
+    right, turned_map = np.array([0, 1, 2, 3]), np.array([1, 0, 3, 2])
+    s = ContestSettings()
+    best = make_hypothesis(turned_map, 1.10, 0.05, descriptor=0.100)
+
+    def ranking(value, descriptor):
+        probe = make_hypothesis(right, value - 0.05, 0.05, descriptor=descriptor, turned=True)
+        return Ranking([best, probe], Four, Four, s), probe
+
+    r, probe = ranking(1.12, 0.110)  # the best scores 1.15
+    assert r.better_turn(best) is probe and r.doubts(winner=probe) == []
+    assert r.winner is best  # on the contest's samples: decided at the match's resolution
+    r, probe = ranking(1.12, 0.126)  # above 1.25 times the best's residual
+    assert r.better_turn(best) is None and r.doubts() == []
+    r, probe = ranking(1.135, 0.110)  # within the margin: a doubt, not the winner
+    assert r.better_turn(best) is None and "the map turned front to back" in r.doubts()[0]
