@@ -15,7 +15,12 @@ direction; the other is read from it, :func:`sfop.pointmap.invert_map`):
    into clusters: two maps x -> y and x -> z are in one cluster when the map y -> z
    carries the first onto the second, on x's samples (apart, as the contest measures
    it, on at most :attr:`ConsistencySettings.share` of them);
-2. x's largest cluster is right, unless its maps' median score
+2. a cluster of two maps or more is another way of seeing x (all of x's maps turned
+   front to back agree with each other as the right ones do): it is right when its
+   median score (:attr:`sfop.score.MapScore.value`) is below the largest cluster's by
+   more than the contest's margin times ``sqrt(len(largest) / len(cluster))`` (a median
+   of fewer maps spreads more) and below the limit below (the best such); else
+   x's largest cluster is right, unless its maps' median score
    (:attr:`sfop.score.MapScore.value`) is above the collection's
    :attr:`ConsistencySettings.quantile` of the scores of the maps not touching x, plus
    the contest's margin; then the cluster with the lowest median score is right, if that
@@ -232,6 +237,19 @@ def _verdict(x, maps, distrust):
         return v  # nothing tested, or nothing to compare with: undecided
     # scores within the contest's margin of each other cannot be told apart
     limit = float(np.quantile(others, maps.settings.quantile)) + maps.settings.margin
+    # another way of seeing x (all of x's maps turned front to back agree with each other
+    # as the right ones do): a cluster of two maps or more whose median score is below the
+    # largest's by more than the margin, times sqrt(len(largest) / len(cluster)) (a median
+    # of fewer maps spreads more), wins
+    s, big = maps.settings, len(clusters[0])
+    views = [
+        i
+        for i, g in enumerate(clusters[1:], 1)
+        if len(g) >= 2 and medians[i] < medians[0] - s.margin * np.sqrt(big / len(g)) and medians[i] <= limit
+    ]
+    if views:
+        v.right = min(views, key=lambda i: medians[i])
+        return v
     if medians[0] <= limit:
         v.right = 0
         return v

@@ -187,3 +187,44 @@ def test_what_a_collection_can_check():
     assert not checkable([("t", "a"), ("t", "b"), ("t", "c"), ("t", "d")])
     assert not checkable([("a", "b"), ("b", "c"), ("c", "d"), ("d", "e")])
     assert not checkable([("a", "b"), ("b", "c"), ("a", "c")])  # two neighbours each
+
+
+class Votes:
+    """A stand-in for the collection's maps at one shape ``x``: which of its neighbours'
+    maps agree (``groups``: each a set of neighbours agreeing with each other, none with
+    another group's) and the score of each map."""
+
+    def __init__(self, groups, scores, others):
+        from sfop.collection import ConsistencySettings
+
+        self.settings = ConsistencySettings()
+        nb = sorted(y for g in groups for y in g)
+        self.agree = {"x": {(y, z): any(y in g and z in g for g in groups) for y in nb for z in nb if y != z}}
+        self.score = {("x", y): s for y, s in scores.items()} | others
+
+    def value(self, a, b):
+        return self.score[(a, b)] if (a, b) in self.score else self.score[(b, a)]
+
+
+def test_the_better_scored_way_of_seeing_a_shape_wins_over_the_larger():
+    """Shape x's maps turned front to back agree with each other as the right ones do: four
+    turned maps (score 1.15, within what the collection's other maps score) against two
+    right ones (1.09). The two win: their median is below the four's by more than the
+    margin times sqrt(4 / 2); at 1.14 they do not, and a single map never does."""
+    from sfop.collection import _verdict
+
+    turned, right = {"y1", "y2", "y3", "y4"}, {"y5", "y6"}
+    others = {(f"o{i}", f"p{i}"): 1.05 + 0.02 * i for i in range(11)}  # 1.05 ... 1.25
+
+    def verdict(scores, groups=(turned, right)):
+        v = _verdict("x", Votes(groups, scores, others), set())
+        return [sorted(g) for g in v.clusters], v.right
+
+    scores = dict.fromkeys(turned, 1.15) | dict.fromkeys(right, 1.09)
+    assert verdict(scores) == ([["y1", "y2", "y3", "y4"], ["y5", "y6"]], 1)
+    # the limit: 1.15 - 0.02 * sqrt(4 / 2) = 1.1217
+    assert verdict(scores | dict.fromkeys(right, 1.12))[1] == 1
+    assert verdict(scores | dict.fromkeys(right, 1.125))[1] == 0
+    # one map alone is the pair's own score, not another way of seeing x
+    single = dict.fromkeys(turned | {"y5"}, 1.15) | {"y6": 1.0}
+    assert verdict(single, (turned | {"y5"}, {"y6"}))[1] == 0
