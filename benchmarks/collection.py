@@ -11,7 +11,13 @@ template labels (mean geodesic error x100 on the target's working mesh, as in
 above 10 and at most 5 (for the plain batch, with how many of each its summary marks
 unsure: the pair's own doubts and the collection check's), maps replaced, seconds.
 Writes ``benchmarks/results/NAME.json`` (default ``collection``). A policy may be a
-folder made by ``benchmarks/variants.py`` (``--data`` then points at its parent).
+folder made by ``benchmarks/variants.py`` (``--data`` then points at its parent), or a set
+in FAUST_r's layout (``off/`` and ``corres/`` with ``.vts`` rows: ``FAUST_a``, or
+``variants.py --kinds aniso_r``): every shape of it (or ``--shapes`` of them), the
+errors from the batch's own ``--gt-dir`` evaluation (each replaced map evaluated again).
+Each record also holds the median and slowest pair's seconds.
+
+    python benchmarks/collection.py --policies FAUST_a --shapes 20 --cache C --name collection_faust_a
 """
 
 import argparse
@@ -32,6 +38,23 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import harness  # noqa: E402
 import remeshed  # noqa: E402
+
+
+def vts_set(data, policy):
+    """(off folder, corres folder) of a set in FAUST_r's layout under ``data``; None."""
+    root = os.path.join(data, policy)
+    off, corres = os.path.join(root, "off"), os.path.join(root, "corres")
+    return (off, corres) if os.path.isdir(off) and os.path.isdir(corres) else None
+
+
+def vts_errors(records):
+    """pair name -> geodesic error of the batch's own evaluation (replacements last)."""
+    res = {r["pair"]: r["geodesic_error"] for r in records if r["status"] == "ok"}
+    res.update({r["pair"]: r["geodesic_error"] for r in records if r["status"] == "replaced"})
+    if None in res.values():
+        bad = next(r for r in records if r.get("geodesic_error_note"))
+        raise SystemExit(f"no ground-truth error: {bad['geodesic_error_note']}")
+    return res
 
 
 def poses_for(policy, n, seed):
@@ -115,8 +138,18 @@ def main():
     )
     records = []
     for policy in args.policies:
-        poses = poses_for(policy, args.shapes, args.seed)
-        paths = [remeshed.mesh_path(args.data, policy, p) for p in poses]
+        vts = vts_set(args.data, policy)
+        extra = []
+        if vts is not None:
+            stems = sorted(f[: -len(".off")] for f in os.listdir(vts[0]) if f.endswith(".off"))
+            rng = np.random.default_rng([args.seed, sum(map(ord, policy))])
+            n = min(args.shapes, len(stems))
+            poses = stems if n == len(stems) else sorted(rng.choice(stems, n, replace=False).tolist())
+            paths = [os.path.join(vts[0], p + ".off") for p in poses]
+            extra = ["--gt-dir", vts[1]]
+        else:
+            poses = poses_for(policy, args.shapes, args.seed)
+            paths = [remeshed.mesh_path(args.data, policy, p) for p in poses]
         for p in paths:
             harness.require(p)
         errs = harness.Errors(keep=args.shapes)
@@ -125,16 +158,20 @@ def main():
             plain, checked = os.path.join(root, "plain"), os.path.join(root, "checked")
             if args.keep:
                 shutil.rmtree(root, ignore_errors=True)
-            sec, first = sfop_batch(paths, plain, args.jobs, args.cache)
+            sec, first = sfop_batch(paths, plain, args.jobs, args.cache, extra)
             # marked: by the pair's own contest, or by the batch's collection check
             unsure = {r["pair"]: bool(r.get("unsure")) for r in first if r["status"] == "ok"}
             for r in first:
                 if r["status"] == "doubted":
                     unsure[r["pair"]] = True
-            before = errors(args.data, policy, poses, plain, errs)
             shutil.copytree(plain, checked)
-            sec_c, recs = sfop_batch(paths, checked, args.jobs, args.cache, ["--consistent"])
-            after = errors(args.data, policy, poses, checked, errs)
+            sec_c, recs = sfop_batch(paths, checked, args.jobs, args.cache, [*extra, "--consistent"])
+            if vts is not None:
+                before, after = vts_errors(first), vts_errors(first + recs)
+            else:
+                before = errors(args.data, policy, poses, plain, errs)
+                after = errors(args.data, policy, poses, checked, errs)
+            pair_seconds = [r["seconds"] for r in first if r["status"] == "ok"]
         rep = [r for r in recs if r["status"] == "replaced"]
         undecided = [os.path.basename(r["shape"] or "") for r in recs if r["status"] == "undecided"]
         for run, e, s, n in (("batch", before, sec, 0), ("--consistent", after, sec_c, len(rep))):
@@ -153,6 +190,12 @@ def main():
                 d["seconds"],
             )
             records.append(dict(d, set=policy, run=run, poses=poses, undecided=undecided))
+        slow = max((r for r in first if r["status"] == "ok"), key=lambda r: r["seconds"])
+        records[-2].update(
+            pair_seconds_median=round(float(np.median(pair_seconds)), 2),
+            pair_seconds_max=round(float(max(pair_seconds)), 2),
+            slowest_pair=slow["pair"],
+        )
         for r in rep:
             print(
                 f"{policy}: replaced {r['pair']}: {before[r['pair']]:.2f} -> "

@@ -3,6 +3,7 @@
     pip install pyfqmr   # the decimation (quadric edge collapse); needed by the mesh kinds only
     python benchmarks/variants.py --out /tmp/variants [--kinds ends front_ends] [--seed 0]
     python benchmarks/variants.py --out /tmp/variants --kinds cloud_uneven cloud_outliers cloud_bare
+    python benchmarks/variants.py --out /tmp/variants --kinds aniso_r
 
 Each variant is an ``iso`` pose with some regions decimated to a quarter of their
 vertices, the rest untouched (seeded, like ``FAUST_remeshed/mixed`` and ``mixedend``):
@@ -11,6 +12,17 @@ vertices, the rest untouched (seeded, like ``FAUST_remeshed/mixed`` and ``mixede
   area each): the parts that tell a body's front from its back are coarse on both;
 - ``front_ends``: the same, and the front or the back half (a plane across the thinnest
   principal axis) as well.
+
+An anisotropic kind of other bodies, from FAUST_r's training shapes (``tr_reg_000`` ...
+``tr_reg_079``, every 8th: 8 people in 10 poses), for checking what is developed on
+FAUST_a on shapes it was not developed on:
+
+- ``aniso_r``: a half of the body on one side of a plane of random direction through a
+  random point (30-60% of the area) decimated to a quarter of its vertices, so that the
+  edges there are about twice as long (as FAUST_a's: resolution varying across a body),
+  written in FAUST_r's layout: ``OUT/aniso_r/off/tr_reg_NNN.off`` and
+  ``OUT/aniso_r/corres/tr_reg_NNN.vts`` (FAUST_r's rows, each the vertex nearest to the
+  original one), so that ``sfop batch --gt-dir`` reads it.
 
 Point-cloud kinds, from the ``cloud`` poses (seeded the same way):
 
@@ -42,6 +54,8 @@ import harness  # noqa: E402
 POSES = [f"{i:03d}" for i in range(80, 100)]
 KINDS = ("ends", "front_ends")
 CLOUD_KINDS = ("cloud_uneven", "cloud_outliers", "cloud_bare")
+ANISO_KINDS = ("aniso_r",)
+ANISO_POSES = [f"{i:03d}" for i in range(0, 80, 8)]
 
 
 def decimate_region(V, F, faces, keep=0.25):
@@ -89,6 +103,40 @@ def regions(V, F, kind, rng):
     return mask
 
 
+def half_space(V, F, rng):
+    """The faces on one side of a plane of random direction through the surface, holding
+    30-60% of its area (a smooth sizing field: one coarse region, one fine)."""
+    C = V[F].mean(axis=1)
+    area = np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
+    d = rng.standard_normal(3)
+    t = C @ (d / np.linalg.norm(d))
+    order = np.argsort(t)
+    share = np.cumsum(area[order]) / area.sum()
+    mask = np.zeros(len(F), dtype=bool)
+    mask[order[share <= rng.uniform(0.3, 0.6)]] = True
+    return mask
+
+
+def aniso_variant(data, out, seed):
+    """``aniso_r``: FAUST_r training shapes with a half decimated (see the module docstring)."""
+    import sfop
+
+    root = os.path.join(data, "FAUST_r")
+    harness.require(root)
+    for sub in ("off", "corres"):
+        os.makedirs(os.path.join(out, "aniso_r", sub), exist_ok=True)
+    for n, pose in enumerate(ANISO_POSES):
+        rng = np.random.default_rng([seed, 20, n])
+        V, F = sfop.read_mesh(os.path.join(root, "off", f"tr_reg_{pose}.off"))
+        vts = np.loadtxt(os.path.join(root, "corres", f"tr_reg_{pose}.vts"), dtype=np.int64) - 1
+        V2, F2 = decimate_region(V, F, half_space(V, F, rng))
+        near = cKDTree(V2).query(V[vts])[1]
+        stem = os.path.join(out, "aniso_r", "{}", f"tr_reg_{pose}")
+        trimesh.Trimesh(V2, F2, process=False).export(stem.format("off") + ".off")
+        np.savetxt(stem.format("corres") + ".vts", near + 1, fmt="%d")
+        print(f"aniso_r {pose}: {len(V)} -> {len(V2)} vertices", flush=True)
+
+
 def cloud_variant(P, N, labels, kind, rng):
     """(P', N' or None, labels') of one cloud for a point-cloud kind."""
     c0 = P.mean(axis=0)
@@ -124,12 +172,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=harness.DATA)
     ap.add_argument("--out", required=True)
-    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS + CLOUD_KINDS)
+    ap.add_argument("--kinds", nargs="+", default=list(KINDS), choices=KINDS + CLOUD_KINDS + ANISO_KINDS)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    if "aniso_r" in args.kinds:
+        aniso_variant(args.data, args.out, args.seed)
+    kinds = [k for k in args.kinds if k not in ANISO_KINDS]
+    if not kinds:
+        return
     iso = harness.require(os.path.join(args.data, "FAUST_remeshed", "iso"))
     clouds = os.path.join(args.data, "FAUST_remeshed", "cloud")
-    for kind in args.kinds:
+    for kind in kinds:
         folder = os.path.join(args.out, kind)
         os.makedirs(folder, exist_ok=True)
         for n, pose in enumerate(POSES):
