@@ -57,8 +57,7 @@ class ContestSettings:
     descriptor_margin : a rival alike in score (the turned probe included) whose
         descriptor residual (:func:`sfop.score.descriptor_residual`) is above
         ``1 + descriptor_margin`` times the winner's is no doubt
-        (:meth:`Ranking.contender`), and a turned probe that scores better wins only
-        below it (:meth:`Ranking.better_turn`).
+        (:meth:`Ranking.contender`).
     turned_stop : the turned probe stops after the schedule's first stage (on the
         contest's samples of a coarse-to-fine run) when its residual there is at
         least ``turned_stop`` times the winner's: it would not end below
@@ -212,29 +211,11 @@ class Ranking:
     @functools.cached_property
     def winner(self):
         """The winning :class:`Hypothesis` (see the class docstring); a turned one
-        (a probe for doubt: :meth:`contender`) wins only as :meth:`supported_turn`, or
-        as :meth:`better_turn` once the two are refined at the match's resolution
-        (:func:`judge_probes`)."""
+        (a probe for doubt: :meth:`contender`) wins only as :meth:`supported_turn`."""
         pool = [h for h in self.hypotheses if not h.turned] or self.hypotheses
         best = min(pool, key=self.key)  # the first of equal keys
         best = min((h for h in pool if self.alike(h, best)), key=lambda h: h.stretch)
         return self.supported_turn(best) or best
-
-    def better_turn(self, best):
-        """The turned probe, when it scores better than ``best`` by more than the margin
-        and is :meth:`distinct` from it (it keeps the descriptors about as well, and misses
-        no more landmarks): the scores prefer the turn, and the descriptors do not object
-        (FAUST_a 098 -> 099: the winner errs 34.1, its probe 2.2 and scores 0.090 better
-        at a descriptor residual 1.10 times the winner's). None otherwise. Decided at the
-        match's resolution only (:func:`judge_probes`): on the contest's samples the best
-        map's score is not yet its own (a right map there can score 0.1 worse)."""
-        if best.turned:
-            return None
-        limit = best.quality.value - self.settings.margin
-        return next(
-            (t for t in self.hypotheses if t.turned and t.quality.value < limit and self.distinct(t, best)),
-            None,
-        )
 
     def supported_turn(self, best):
         """The turned probe, when it wins over ``best``: it is a :meth:`contender` of
@@ -795,39 +776,27 @@ def settle(sa, sb, hypotheses, run, init):
     return out, next(j for j in done if out[j] is best)
 
 
-def judge_probes(sa, sb, final, hypotheses, chosen, run, init):
-    """(hypotheses, index of the winner): ``final`` (the hypotheses after :func:`settle`,
-    ``final[chosen]`` the winner) with the turned probes that were not refined again
-    (still ``hypotheses[i]``) refined again at the match's resolution, so that the winner
-    and its turn are compared at one resolution: on the contest's samples a turned map
-    refined there can look far worse than it is (FAUST_a 098 -> 099: 0.12 worse on 2,000
-    samples; at every vertex 0.090 better, and right). A probe is refined without flip
-    correction (it judges); one that then wins (:meth:`Ranking.better_turn`) is refined
-    again with it and returned as the winner."""
+def judge_probes(sa, sb, final, hypotheses, run, init):
+    """``final`` (the hypotheses after :func:`settle`) with the turned probes that were not
+    refined again (still ``hypotheses[i]``) refined again at the match's resolution,
+    without flip correction (a probe only judges), so that the doubt compares the winner
+    with its turn at one resolution: on the contest's samples a turned map can score far
+    worse than it does at every vertex (FAUST_a 098 -> 099: 0.12 worse on 2,000 samples,
+    0.090 better at every vertex, and right). The winner is chosen before: a probe that
+    scores better is a doubt (:meth:`Ranking.contender`), not the winner (FAUST_a: 098 ->
+    099 would go 34.1 -> 2.2, 084 -> 096 2.3 -> 58.1, both at a descriptor residual
+    1.10-1.15 times the winner's)."""
     Qa, Qb = orientation_operators(sa, sb, init)
     out = list(final)
-
-    def again(h, settled):
+    for i, h in enumerate(hypotheses):
+        if not h.turned or out[i] is not h:
+            continue
         with run.timings.stage("init"):
             start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
         fields = {f: getattr(h, f) for f in AGAIN_FIELDS}
         resume = h.checkpoint if run.coarse is not None else None
-        res = Resolution.MATCH
-        return hypothesis(sa, sb, start, run, res, Qa, Qb, resume=resume, settled=settled, **fields)
-
-    probes = [i for i, h in enumerate(hypotheses) if h.turned and out[i] is h]
-    for i in probes:
-        out[i] = again(hypotheses[i], settled=False)
-    ranking = Ranking([out[i] for i in probes], sa.spectrum, sb.spectrum, run.settings)
-    turn = ranking.better_turn(out[chosen]) if probes else None
-    if turn is not None:
-        i = next(i for i in probes if out[i] is turn)
-        settled = again(hypotheses[i], settled=True)
-        # flip correction may take it back within the margin: then judged as it was
-        if Ranking([settled], sa.spectrum, sb.spectrum, run.settings).better_turn(final[chosen]):
-            out[i], chosen = settled, i
-            log.info("the turned probe, refined at the match's resolution, scores better: it wins")
-    return out, chosen
+        out[i] = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
+    return out
 
 
 def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):

@@ -258,7 +258,7 @@ def _contest(sa, sb, settings, run):
     # a composite (sfop.recombine) is refined at the match's resolution, like those refined again
     final, chosen = recombine(sa, sb, final, chosen, run, settings)
     if not final[chosen].turned:
-        final, chosen = judge_probes(sa, sb, final, hypotheses, chosen, run, settings)
+        final = judge_probes(sa, sb, final, hypotheses, run, settings)
     # each score compared at one resolution: the hypotheses refined again at the
     # match's with the winner's final scores, the others on the contest's samples
     n = len(hypotheses)

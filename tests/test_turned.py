@@ -150,25 +150,21 @@ def test_the_turned_probe_is_judged_at_the_winners_resolution():
     assert abs(probe.quality.value - res.winner.quality.value) < 0.02
 
 
-def test_a_turned_probe_that_scores_better_wins_when_it_keeps_the_descriptors(make_hypothesis):
-    """The probe scores better than the best map by more than the margin: it wins (at the
-    match's resolution) when its descriptor residual is at most 1 + descriptor_margin times
-    the best's, and is then no doubt of itself; within the margin, or moving the
-    descriptors more, it is at most a doubt."""
+def test_a_turned_probe_that_scores_better_is_a_doubt_not_the_winner(make_hypothesis):
+    """The probe scores better than the best map, even by more than the margin: it is a
+    doubt when it keeps the descriptors within 1 + descriptor_margin times the best's
+    residual, and nothing when it moves them more; it never wins on scores."""
     from sfop.contest import ContestSettings, Ranking
 
     right, turned_map = np.array([0, 1, 2, 3]), np.array([1, 0, 3, 2])
-    s = ContestSettings()
-    best = make_hypothesis(turned_map, 1.10, 0.05, descriptor=0.100)
+    best = make_hypothesis(turned_map, 1.10, 0.05, descriptor=0.100)  # scores 1.15
 
     def ranking(value, descriptor):
         probe = make_hypothesis(right, value - 0.05, 0.05, descriptor=descriptor, turned=True)
-        return Ranking([best, probe], Four, Four, s), probe
+        return Ranking([best, probe], Four, Four, ContestSettings())
 
-    r, probe = ranking(1.12, 0.110)  # the best scores 1.15
-    assert r.better_turn(best) is probe and r.doubts(winner=probe) == []
-    assert r.winner is best  # on the contest's samples: decided at the match's resolution
-    r, probe = ranking(1.12, 0.126)  # above 1.25 times the best's residual
-    assert r.better_turn(best) is None and r.doubts() == []
-    r, probe = ranking(1.135, 0.110)  # within the margin: a doubt, not the winner
-    assert r.better_turn(best) is None and "the map turned front to back" in r.doubts()[0]
+    for value in (1.12, 1.135, 1.16):  # better by more than the margin, within it, worse within it
+        r = ranking(value, 0.110)
+        assert r.winner is best and "the map turned front to back" in r.doubts()[0]
+        assert ranking(value, 0.126).doubts() == []  # above 1.25 times the best's residual
+    assert ranking(1.175, 0.110).doubts() == []  # worse by more than the margin
