@@ -81,9 +81,10 @@ DESCRIPTOR_BAND = 0.3  # the highest 30% of the WKS energies: the local features
 #                        body's front from its back (the lowest energies see whole limbs)
 DESCRIPTOR_MARGIN = 0.25  # a rival alike in score, the turned probe included, is no doubt when its
 #                          descriptor residual is above (1 + this) x the winner's: FAUST_r, 4 pairs, the
-#                          right map against its front/back turn (alike in score) 1.36-2.3x; FAUST_r and
-#                          FAUST_a, right winners' turned probes at every vertex 0.53-4.5x (most >= 1.3),
-#                          a wrong winner's probe that reached the right map 1.10-1.44x
+#                          right map against its front/back turn (alike in score) 1.36-2.3x. The turned
+#                          probe by the same rule: at every vertex, right winners' probes FAUST_r 0.91-2.3x
+#                          (3 of 14 alike in score at most 1.25x), FAUST_a 0.53-4.5x; wrong winners' probes
+#                          that reached the right map 1.10-1.44x (docs/method.md)
 
 TURNED_STOP = 3.0  # and the probe stops after the schedule's first stage when its residual there (on
 #                    the contest's samples) is at least this x the winner's: 168 pairs of 7 sets

@@ -248,8 +248,9 @@ class Ranking:
         """h is a different orientation-preserving map than ``of`` whose descriptors
         it does not clearly move more: its descriptor residual is at most
         ``1 + settings.descriptor_margin`` times of's (a body turned front to back
-        scores like the right map but moves the local features: FAUST_r, the probes
-        of right maps 1.35-3.2 times); with landmarks, it misses no more of them."""
+        scores like the right map but moves the local features: FAUST_r, right maps
+        against their turns alike in score 1.36-2.3 times); with landmarks, it misses no
+        more of them."""
         s = self.settings
         # (plus a rounding floor: two exact maps of a symmetric shape, 0 and 1e-28)
         keeps = h.descriptor <= (1 + s.descriptor_margin) * of.descriptor + 1e-12
@@ -835,7 +836,7 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
         # coarse to fine goes on from the contest's refinement on the same samples
         # (its steps below the largest size are those of the coarse part)
         resume = h.checkpoint if run.coarse is not None else None
-        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
+        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, settled=True, **fields)
         if not (better and i in done and Ranking.key(new) >= Ranking.key(h)):
             out[i] = new
         if i not in done:
