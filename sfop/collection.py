@@ -148,6 +148,14 @@ class _Maps:
         self._inv = {}
         self.agree = {}  # shape -> its maps' agreements (_agreements)
 
+    def replace(self, key, p2p, score):
+        """The map ``key`` (source, target) replaced by ``p2p`` (input vertices) scoring ``score``."""
+        a, b = key
+        sa, sb = self.shapes[a], self.shapes[b]
+        self.work[key] = sb.repair.nearest[np.asarray(p2p)[sa.repair.original]]
+        self.score[key] = score
+        self._inv.pop((b, a), None)
+
     def samples(self, x):
         return self.shapes[x].fps(self.settings.samples)
 
@@ -328,13 +336,18 @@ def check_collection(shapes, maps, refine=None, settings=None, rederive=True):
     replaced, kept = [], []
     # a re-derived map must score as well as the old one or as the collection's maps do
     limit = float(np.quantile(list(m.score.values()), settings.quantile)) + settings.margin
+    untrusted = dict(suspect)
     for sus in suspects if rederive else []:
         key = sus.pair
-        r = _rederive(*key, sus.shape, sus.reason, m, suspect, refine)
+        r = _rederive(*key, sus.shape, sus.reason, m, untrusted, refine)
         if r is None:
             continue
         if r.after <= max(r.before + settings.margin, limit):
             replaced.append(r)
+            # re-derived through trusted maps and taken: a trusted leg for the suspects after it
+            # (FAUST_a 092 -> 098: its paths ran through 092 -> 094, replaced before it)
+            m.replace(key, r.p2p, r.after)
+            untrusted.pop(frozenset(key))
         else:
             r.reason += f", but scores {r.after:.3f} against the old map's {r.before:.3f}: old map kept"
             log.warning("%s -> %s: %s", *key, r.reason)
