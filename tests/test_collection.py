@@ -75,17 +75,20 @@ def test_a_shape_wrong_in_all_but_one_map_is_found_and_corrected(collection):
     """Shape 0's maps to 1, 2, 3 are all turned the same way (so they agree with each
     other through the right maps between 1, 2, 3); its map to 4 is right. The turned
     cluster scores worse than the collection's other maps, so the right one is the
-    single map 0 -> 4, and the three are re-derived through shape 4."""
+    single map 0 -> 4, and the three are re-derived: the first through shape 4, the
+    others through 4 or a map replaced before them (a trusted leg once replaced)."""
     shapes, truth, turn, meshes = collection
     planted = [(0, j, truth[0][j][turn]) for j in (1, 2, 3)]
     res = check_collection(shapes, maps_of(truth, planted))
     v = res.verdicts["0"]
     assert [sorted(g) for g in v.clusters] == [["1", "2", "3"], ["4"]] and v.right == 1
     assert sorted(r.pair for r in res.replaced) == [("0", "1"), ("0", "2"), ("0", "3")]
+    throughs = [r.through for r in res.replaced]
+    assert throughs[0] == "4" and set(throughs) <= {"1", "2", "4"} and set(throughs) != {"4"}
     for r in res.replaced:
         j = int(r.pair[1])
         V = meshes[j][0]
-        assert r.through == "4" and r.after < r.before
+        assert r.after < r.before
         assert mean_distance(V, r.p2p, truth[0][j]) < 0.02
         assert mean_distance(V, truth[0][j][turn], truth[0][j]) > 0.2
 
@@ -171,7 +174,9 @@ def test_batch_consistent_replaces_a_planted_map(tmp_path, matched, collection):
     assert "0 matched, 0 failed, 10 already done, 3 replaced by --consistent; summary in" in r.output
     replaced = [x for x in summary(out) if x["status"] == "replaced"]
     assert sorted(x["pair"] for x in replaced) == ["s0__s1", "s0__s2", "s0__s3"]
-    assert all(x["shape"] == paths[0] and x["through"] == paths[4] for x in replaced)
+    assert all(x["shape"] == paths[0] for x in replaced) and replaced[0]["through"] == paths[4]
+    # the later ones through s4, or through a map of s0 replaced before them
+    assert {x["through"] for x in replaced} <= {paths[1], paths[2], paths[4]}
     assert all(x["score_after"] < x["score_before"] for x in replaced)
     assert f"sfop: replaced s0__s1: at {paths[0]} it agrees with 2 other map(s), but their median" in r.stderr
     for j in (1, 2, 3):
