@@ -79,12 +79,15 @@ DIRICHLET_K = 100  # eigenfunctions that low-pass the pulled-back coordinates: s
 COVERAGE_K = 30  # eigenfunctions that measure where the map carries a's area on b
 DESCRIPTOR_BAND = 0.3  # the highest 30% of the WKS energies: the local features that tell a
 #                        body's front from its back (the lowest energies see whole limbs)
-DESCRIPTOR_MARGIN = 0.25  # a rival alike in score, the turned probe included, is no doubt when its
-#                          descriptor residual is above (1 + this) x the winner's: FAUST_r, 4 pairs, the
-#                          right map against its front/back turn (alike in score) 1.36-2.3x. The turned
-#                          probe by the same rule: at every vertex, right winners' probes FAUST_r 0.91-2.3x
-#                          (3 of 14 alike in score at most 1.25x), FAUST_a 0.53-4.5x; wrong winners' probes
-#                          that reached the right map 1.10-1.44x (docs/method.md)
+DESCRIPTOR_MARGIN = 0.25  # a rival alike in score is no doubt when its descriptor residual is above
+#                          (1 + this) x the winner's: FAUST_r, 4 pairs, the right map against its
+#                          front/back turn (alike in score) 1.36-2.3x
+TURNED_DESCRIPTOR = 1.0  # the turned probe is a doubt only when its residual is below this x the
+#                          winner's (it keeps the local features better): alike in score, a right
+#                          winner's probe keeps them 0.57-1.25x as well, a wrong one's 0.75-1.04x
+#                          (FAUST_remeshed mixed, mixedend, front_ends collections; docs/method.md).
+#                          1 + DESCRIPTOR_MARGIN instead, with the probe judged at every vertex,
+#                          marked 11 of mixed's 47 right maps (3 with this) and 12 of FAUST_r's 187
 
 TURNED_STOP = 3.0  # and the probe stops after the schedule's first stage when its residual there (on
 #                    the contest's samples) is at least this x the winner's: 168 pairs of 7 sets

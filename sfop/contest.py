@@ -26,6 +26,7 @@ from .constants import (
     SCORED_DIRICHLET,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
+    TURNED_DESCRIPTOR,
     TURNED_STOP,
     UNSURE_APART,
     UNSURE_MARGIN,
@@ -54,14 +55,15 @@ class ContestSettings:
         schedule's first stage are one map (only the first goes on).
     suspect_dirichlet, suspect_coverage : a map above either score looks torn or
         folded (:meth:`Ranking.suspect`).
-    descriptor_margin : a rival alike in score (the turned probe included) whose
-        descriptor residual (:func:`sfop.score.descriptor_residual`) is above
-        ``1 + descriptor_margin`` times the winner's is no doubt
-        (:meth:`Ranking.contender`).
+    descriptor_margin : a rival alike in score whose descriptor residual
+        (:func:`sfop.score.descriptor_residual`) is above ``1 + descriptor_margin``
+        times the winner's is no doubt (:meth:`Ranking.contender`).
+    turned_descriptor : nor is the turned probe unless its residual is below
+        ``turned_descriptor`` times the winner's.
     turned_stop : the turned probe stops after the schedule's first stage (on the
         contest's samples of a coarse-to-fine run) when its residual there is at
         least ``turned_stop`` times the winner's: it would not end below
-        ``1 + descriptor_margin`` times (:class:`Stopped`).
+        ``turned_descriptor`` times (:class:`Stopped`).
     scored_dirichlet : the best-scored candidate refined beside the best-ranked ones
         (:func:`sfop.init.to_refine`) leaves the contest when its map's Dirichlet ratio
         is above this: picked against the ranking, it must be near-isometric.
@@ -76,6 +78,7 @@ class ContestSettings:
     suspect_dirichlet: float = SUSPECT_DIRICHLET
     suspect_coverage: float = SUSPECT_COVERAGE
     descriptor_margin: float = DESCRIPTOR_MARGIN
+    turned_descriptor: float = TURNED_DESCRIPTOR
     turned_stop: float = TURNED_STOP
     scored_dirichlet: float = SCORED_DIRICHLET
     recombine_dirichlet: float = RECOMBINE_DIRICHLET
@@ -247,13 +250,16 @@ class Ranking:
     def distinct(self, h, of):
         """h is a different orientation-preserving map than ``of`` whose descriptors
         it does not clearly move more: its descriptor residual is at most
-        ``1 + settings.descriptor_margin`` times of's (a body turned front to back
-        scores like the right map but moves the local features: FAUST_r, right maps
-        against their turns alike in score 1.36-2.3 times); with landmarks, it misses no
-        more of them."""
+        ``1 + settings.descriptor_margin`` times of's (the turned probe's: below
+        ``settings.turned_descriptor`` times, as a body turned front to back scores
+        like the right map but moves the local features); with landmarks, it misses
+        no more of them."""
         s = self.settings
-        # (plus a rounding floor: two exact maps of a symmetric shape, 0 and 1e-28)
-        keeps = h.descriptor <= (1 + s.descriptor_margin) * of.descriptor + 1e-12
+        keeps = (
+            h.descriptor < s.turned_descriptor * of.descriptor
+            if h.turned
+            else h.descriptor <= (1 + s.descriptor_margin) * of.descriptor
+        )
         return h is not of and not h.flipped and h.misses <= of.misses and keeps and self.different(h, of)
 
     def contender(self, h, of):

@@ -152,8 +152,8 @@ def test_the_turned_probe_is_judged_at_the_winners_resolution():
 
 def test_a_turned_probe_that_scores_better_is_a_doubt_not_the_winner(make_hypothesis):
     """The probe scores better than the best map, even by more than the margin: it is a
-    doubt when it keeps the descriptors within 1 + descriptor_margin times the best's
-    residual, and nothing when it moves them more; it never wins on scores."""
+    doubt when it keeps the descriptors better than the best (``turned_descriptor``), and
+    nothing when it moves them more; it never wins on scores."""
     from sfop.contest import ContestSettings, Ranking
 
     right, turned_map = np.array([0, 1, 2, 3]), np.array([1, 0, 3, 2])
@@ -164,7 +164,7 @@ def test_a_turned_probe_that_scores_better_is_a_doubt_not_the_winner(make_hypoth
         return Ranking([best, probe], Four, Four, ContestSettings())
 
     for value in (1.12, 1.135, 1.16):  # better by more than the margin, within it, worse within it
-        r = ranking(value, 0.110)
+        r = ranking(value, 0.090)
         assert r.winner is best and "the map turned front to back" in r.doubts()[0]
-        assert ranking(value, 0.126).doubts() == []  # above 1.25 times the best's residual
-    assert ranking(1.175, 0.110).doubts() == []  # worse by more than the margin
+        assert ranking(value, 0.110).doubts() == []  # it moves the descriptors more
+    assert ranking(1.175, 0.090).doubts() == []  # worse by more than the margin
