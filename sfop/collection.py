@@ -137,10 +137,7 @@ class _Maps:
 
     def __init__(self, shapes, maps, settings):
         self.shapes, self.settings = shapes, settings
-        self.work = {}
-        for (a, b), p2p in maps.items():
-            sa, sb = shapes[a], shapes[b]
-            self.work[(a, b)] = sb.repair.nearest[np.asarray(p2p)[sa.repair.original]]
+        self.work = {key: self.working(key, p2p) for key, p2p in maps.items()}
         self.given = set(self.work)
         self.score = {
             k: map_score(shapes[k[0]].spectrum, shapes[k[1]].spectrum, m).value for k, m in self.work.items()
@@ -148,13 +145,16 @@ class _Maps:
         self._inv = {}
         self.agree = {}  # shape -> its maps' agreements (_agreements)
 
+    def working(self, key, p2p):
+        """The map ``key`` (source, target) given on input vertices, on the working meshes."""
+        sa, sb = self.shapes[key[0]], self.shapes[key[1]]
+        return sb.repair.nearest[np.asarray(p2p)[sa.repair.original]]
+
     def replace(self, key, p2p, score):
         """The map ``key`` (source, target) replaced by ``p2p`` (input vertices) scoring ``score``."""
-        a, b = key
-        sa, sb = self.shapes[a], self.shapes[b]
-        self.work[key] = sb.repair.nearest[np.asarray(p2p)[sa.repair.original]]
+        self.work[key] = self.working(key, p2p)
         self.score[key] = score
-        self._inv.pop((b, a), None)
+        self._inv.pop(key[::-1], None)
 
     def samples(self, x):
         return self.shapes[x].fps(self.settings.samples)
@@ -377,8 +377,7 @@ def _rederive(a, b, x, why, m, suspect, refine):
     p2p = sa.repair.pull_map(p, sb.repair)
     if refine is not None:
         p2p = np.asarray(refine(a, b, p2p))
-    work = sb.repair.nearest[p2p[sa.repair.original]]
-    after = map_score(sa.spectrum, sb.spectrum, work).value
+    after = map_score(sa.spectrum, sb.spectrum, m.working((a, b), p2p)).value
     reason = f"{why}; re-derived through {w}"
     return Replacement(
         pair=(a, b), shape=x, through=w, before=m.score[(a, b)], after=after, p2p=p2p, reason=reason

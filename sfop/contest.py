@@ -796,14 +796,21 @@ def judge_probes(sa, sb, final, hypotheses, run, init):
     Qa, Qb = orientation_operators(sa, sb, init)
     out = list(final)
     for i, h in enumerate(hypotheses):
-        if not h.turned or out[i] is not h:
-            continue
+        if h.turned and out[i] is h:
+            out[i] = _again(sa, sb, h, None, run, Qa, Qb, settled=False)
+    return out
+
+
+def _again(sa, sb, h, start, run, Qa, Qb, settled=True):
+    """Hypothesis ``h`` refined again at the match's resolution from ``start`` (None: read
+    from its start's functional map), going on from its contest refinement when coarse
+    to fine (its steps below the largest size are those of the coarse part)."""
+    if start is None:
         with run.timings.stage("init"):
             start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
-        fields = {f: getattr(h, f) for f in AGAIN_FIELDS}
-        resume = h.checkpoint if run.coarse is not None else None
-        out[i] = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, **fields)
-    return out
+    fields = {f: getattr(h, f) for f in AGAIN_FIELDS}
+    resume = h.checkpoint if run.coarse is not None else None
+    return hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, settled=settled, **fields)
 
 
 def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
@@ -833,16 +840,8 @@ def _refine_again(sa, sb, out, done, order, n_first, run, Qa, Qb, better=False):
             )
             continue
         taken.append((i, h.p2p))
-        if i in done:  # refined again before (coarse to fine): the same start at this resolution
-            start = h.start
-        else:
-            with run.timings.stage("init"):
-                start = point_map(h.C_start, sa, sb, run.pairs, run.nn_method)
-        fields = {f: getattr(h, f) for f in AGAIN_FIELDS}
-        # coarse to fine goes on from the contest's refinement on the same samples
-        # (its steps below the largest size are those of the coarse part)
-        resume = h.checkpoint if run.coarse is not None else None
-        new = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, resume=resume, settled=True, **fields)
+        # refined again before (coarse to fine): the same start at this resolution
+        new = _again(sa, sb, h, h.start if i in done else None, run, Qa, Qb)
         if not (better and i in done and Ranking.key(new) >= Ranking.key(h)):
             out[i] = new
         if i not in done:
