@@ -8,8 +8,8 @@ against a list of meshes. Each pair's map is written atomically to
 resumes where it stopped. Every finished pair appends one JSON line to
 ``OUT/summary.jsonl``: pair, source, target, status, seconds, output, and
 ``error`` (the message) for a failed pair; for a matched one ``unsure`` (the
-reasons the map may be wrong, see :meth:`sfop.contest.Ranking.doubts`; empty when none),
-``confidence`` (:class:`sfop.contest.Confidence`: value, level and the scores behind it),
+reasons the map may be wrong, see :meth:`sfop.ranking.Ranking.doubts`; empty when none),
+``confidence`` (:class:`sfop.ranking.Confidence`: value, level and the scores behind it),
 the chosen map's ``dirichlet`` and ``coverage`` scores (:mod:`sfop.score`), and
 ``geodesic_error`` (x100) when ground truth is given, ``landmarks`` (how many the pair was
 matched with, from ``--landmarks-dir``), and ``blas_threads`` (the BLAS threads the pair
@@ -189,15 +189,22 @@ def _init_worker(options):
 
 
 def _prepared(paths, keep=32):
-    """The prepared shapes of ``paths``, memoised per worker (the last ``keep``; None:
-    all); every mesh not yet prepared is read and checked before any spectrum is computed."""
+    """The prepared shapes of ``paths``, memoised per worker (the ``keep`` most recently
+    used, never evicting one of ``paths``; None: all); every mesh not yet prepared is read
+    and checked before any spectrum is computed."""
 
     shapes = _WORKER["shapes"]
-    meshes = {p: load_surface(p) for p in dict.fromkeys(paths) if p not in shapes}
+    wanted = dict.fromkeys(paths)
+    for p in wanted:
+        if p in shapes:
+            shapes[p] = shapes.pop(p)  # the least recently used go first
+    meshes = {p: load_surface(p) for p in wanted if p not in shapes}
     opts, (k_default, k_min) = _WORKER["options"], _WORKER["sizes"]
     for path, mesh in meshes.items():
-        if keep is not None and len(shapes) >= keep:
-            shapes.pop(next(iter(shapes)))
+        old = [p for p in shapes if p not in wanted]
+        if keep is not None and len(shapes) >= keep and old:
+            # never one of this call's own shapes: the pair needs it
+            shapes.pop(old[0])
         shapes[path] = prepare_arrays(
             mesh,
             k=opts.k,

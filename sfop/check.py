@@ -4,9 +4,10 @@ import numpy as np
 
 from . import io
 from .cloud import outlying_points, validate_cloud
-from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE
+from .constants import COMPONENT_KEEP, NEGATIVE_WEIGHTS_NOTE, PART_BOUNDARY
 from .errors import MeshError
 from .geometry import component_labels, edge_table, face_areas, first_copies, pair_components, prescale
+from .partial import boundary_ratio
 from .repair import component_area_shares, repeats_vertex, weld_classes
 from .spectrum import laplacian, negative_weight_share
 
@@ -54,6 +55,7 @@ def mesh_report(V, F):
         r["boundary_edges"] = int((counts == 1).sum())
         r["non_manifold_edges"] = int((counts > 2).sum())
         bnd = edges[counts == 1]
+        r["boundary_ratio"] = round(boundary_ratio(Vs, good), 4) if area.sum() > 0 else 0.0
         if len(bnd):
             comp = pair_components(n, bnd)
             r["boundary_loops"] = int(len(np.unique(comp[np.unique(bnd.ravel())])))
@@ -90,6 +92,7 @@ def mesh_report(V, F):
             boundary_edges=0,
             non_manifold_edges=0,
             boundary_loops=0,
+            boundary_ratio=0.0,
             non_manifold_vertices=0,
             components=0,
             euler_characteristic=0,
@@ -137,6 +140,11 @@ def mesh_report(V, F):
     ):
         if r[key]:
             warnings.append(f"{r[key]} {what}")
+    if r["boundary_ratio"] > PART_BOUNDARY:
+        warnings.append(
+            f"a boundary of {r['boundary_ratio']:.2f} sqrt(area), above {PART_BOUNDARY}: a part of a shape "
+            "(sfop matches whole shapes and says so when one side is a part)"
+        )
     r["negative_cotangent_weights"] = 0.0
     if not problems and len(good):  # a positive total area: some face is not degenerate
         W, _ = laplacian(Vs, Fv[~(repeat | tiny)], "cotan")

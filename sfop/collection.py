@@ -48,8 +48,8 @@ from .constants import (
     UNSURE_APART,
     UNSURE_MARGIN,
 )
-from .contest import apart_area
 from .pointmap import invert_map
+from .ranking import apart_area
 from .score import map_score
 
 log = logging.getLogger("sfop")

@@ -124,6 +124,12 @@ SAME_SHARE = 0.01  # two contest candidates apart (UNSURE_APART) on at most this
 #                    schedule's first stage are one map: only the first goes on (FAUST_r: the pairs
 #                    that merge are apart on <= 0.1% then, and 0% at the end)
 
+# --- part or whole (sfop.partial) ----------------------------------------------------
+PART_BOUNDARY = 0.5  # a surface whose boundary is longer than this x sqrt(its area) is a part: the
+#                      rim of a hole of 2% of the area (2 sqrt(pi 0.02) = 0.50). Whole shapes here:
+#                      0 but TOSCA_r victoria10 (0.18, one small hole); cut, holed and one-view parts
+#                      of them (benchmarks/partial.py) 1.2-5.2
+
 # --- point clouds (sfop.cloud) ------------------------------------------------------
 CLOUD_NORMALS = 10  # neighbours whose spread gives a normal where the file has none
 CLOUD_NEIGHBOURS = 30  # neighbours whose local Delaunay triangles build the Laplacian (as

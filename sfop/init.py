@@ -59,9 +59,9 @@ class InitSettings:
     turned : the contest's best map turned half a turn about a's longest axis is
         refined as a probe for a front/back confusion (:func:`sfop.symmetry.turn_map`):
         it is a doubt when it scores as well, and wins only when two starts decide
-        that tie (:meth:`sfop.contest.Ranking.supported_turn`).
+        that tie (:meth:`sfop.ranking.Ranking.supported_turn`).
     recombine : where the winner looks torn, it with another map on some parts of a
-        competes too (:func:`sfop.recombine.recombine`).
+        competes too (:func:`sfop.starts.composite`, :func:`sfop.starts.torn`).
     """
 
     k: int = 30

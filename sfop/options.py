@@ -13,11 +13,11 @@ import textwrap
 import numpy as np
 
 from .constants import CONTEST_SAMPLES, DEFAULT_SAMPLES, SAMPLE_THRESHOLD
-from .contest import ContestSettings
 from .errors import InputError
 from .filters import DIRECTIONS, get_schedule
 from .init import InitSettings
 from .pointmap import NN_METHODS
+from .ranking import ContestSettings
 from .spectrum import LAPLACIANS, check_laplacian
 
 
@@ -106,7 +106,7 @@ class MatchOptions:
     )
     contest: ContestSettings = _option(
         None,
-        "the thresholds of the hypothesis contest (sfop.contest.ContestSettings)",
+        "the thresholds of the hypothesis contest (sfop.ranking.ContestSettings)",
         factory=ContestSettings,
     )
     init_settings: InitSettings = dataclasses.field(default=None, init=False, repr=False, compare=False)

@@ -15,15 +15,16 @@ import time
 import numpy as np
 
 from .constants import DEFAULT_K
-from .contest import Confidence, Ranking, Resolution, Run, contest, judge_probes, refine_map, settle
+from .contest import search
 from .errors import InputError
 from .init import initial_fmap, point_map
 from .landmarks import check_landmarks
 from .options import MatchOptions, contest_count, options_doc, sample_count
 from .parallel import jobs_count
-from .recombine import recombine
+from .partial import coverage
 from .result import MatchResult, Timings
 from .sampling import SamplePairs
+from .settle import Run, refine_map
 from .shape import Shape, Surface, load_surface, prepare_timed
 
 log = logging.getLogger("sfop")
@@ -65,7 +66,7 @@ def match(
         are matched on their working copies; ``p2p`` and ``p2p_init`` always index the
         input vertices. A contest on samples refines every hypothesis on
         ``contest_samples`` samples, then the best (and its close rivals) again at the
-        resolution of ``samples``, coarse to fine (:func:`sfop.contest.settle`); a
+        resolution of ``samples``, coarse to fine (:func:`sfop.settle.settle`); a
         candidate that is the same map as an earlier one after the schedule's first
         stage stops there (``MatchResult.merged``).
 
@@ -100,6 +101,7 @@ def match(
         shapes[i] = p.shape
         setattr(timings, f"spectrum_{'ab'[i]}", p.seconds)
     sa, sb = shapes
+    cover = coverage(sa, sb)
     k = min(sa.spectrum.k, sb.spectrum.k)
     if schedule.k_max > k:
         log.warning("%s: spectral sizes above k=%d are clipped to %d", schedule.name, k, k)
@@ -115,14 +117,17 @@ def match(
         C0 = None
         p2p, C = refine_map(sa, sb, start, run)
     elif settings.candidates:
-        hypotheses, chosen, unsure, confidence = _contest(sa, sb, settings, run)
+        decision = search(sa, sb, settings, run)
+        hypotheses, chosen, unsure, confidence = (
+            decision.hypotheses,
+            decision.chosen,
+            decision.unsure,
+            decision.confidence,
+        )
         best = hypotheses[chosen]
         p2p, C, C0, start = best.p2p, best.C, best.C0, best.start
         if unsure:
             unsure[-1] += _deciders(landmarks)
-        for line in unsure:
-            # marked: a batch reports a pair's unsure lines in its summary instead
-            log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line, extra={"sfop_unsure": True})
     else:
         with timings.stage("init"):
             C0 = initial_fmap(
@@ -136,6 +141,14 @@ def match(
             )
             start = point_map(C0, sa, sb, run.pairs, opts.nn_method)
         p2p, C = refine_map(sa, sb, start, run)
+    part = cover.doubt()
+    if part is not None:
+        unsure.append(part)
+        if confidence is not None:
+            confidence = dataclasses.replace(confidence, value=0.0, level="low")
+    for line in unsure:
+        # marked: a batch reports a pair's unsure lines in its summary instead
+        log.warning("%s -> %s: unsure: %s", sa.name, sb.name, line, extra={"sfop_unsure": True})
     p2p = sa.repair.pull_map(p2p, sb.repair)
     start = sa.repair.pull_map(start, sb.repair) if run.pairs is None else None
     if landmarks is not None:
@@ -153,6 +166,7 @@ def match(
         chosen=chosen,
         merged=run.merged,
         stopped=run.stopped,
+        coverage=cover,
     )
 
 
@@ -210,7 +224,7 @@ def _with_landmarks(idx, vertices):
 
 
 def _run(sa, sb, opts, timings, contested, landmarks=None):
-    """The :class:`sfop.contest.Run` of a match: its samples, and the contest's own (each
+    """The :class:`sfop.settle.Run` of a match: its samples, and the contest's own (each
     with the landmarks among them)."""
 
     def pairs(n):
@@ -240,43 +254,6 @@ def _run(sa, sb, opts, timings, contested, landmarks=None):
         contest_pairs=contest_samples,
         landmarks=landmarks,
     )
-
-
-def _contest(sa, sb, settings, run):
-    """The contest, settled at the match's resolution when it ran on its own samples:
-    (hypotheses, index of the winner, doubts, :class:`sfop.contest.Confidence`)."""
-    hypotheses = contest(sa, sb, settings, run)
-    ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
-    if run.level(Resolution.CONTEST) is Resolution.MATCH:
-        hypotheses, chosen = recombine(sa, sb, hypotheses, ranking.winner_index, run, settings)
-        ranking = Ranking(hypotheses, sa.spectrum, sb.spectrum, run.settings)
-        winner = hypotheses[chosen]
-        unsure = ranking.doubts(winner=winner)
-        confidence = Confidence.of(winner, ranking.gap(winner), run.settings, bool(unsure))
-        return hypotheses, chosen, unsure, confidence
-    final, chosen = settle(sa, sb, hypotheses, run, settings)
-    # a composite (sfop.recombine) is refined at the match's resolution, like those refined again
-    final, chosen = recombine(sa, sb, final, chosen, run, settings)
-    if not final[chosen].turned:
-        final = judge_probes(sa, sb, final, hypotheses, run, settings)
-    # each score compared at one resolution: the hypotheses refined again at the
-    # match's with the winner's final scores, the others on the contest's samples
-    n = len(hypotheses)
-    again = [i for i, h in enumerate(final) if i >= n or h is not hypotheses[i]]
-    dense = Ranking([final[i] for i in again], sa.spectrum, sb.spectrum, run.settings)
-    unsure, gaps = dense.doubts(winner=final[chosen]), [dense.gap(final[chosen])]
-    if chosen < n:  # a composite has no map on the contest's samples to compare there
-        coarse = Ranking(
-            [hypotheses[i] for i in range(n) if i == chosen or i not in again],
-            sa.spectrum,
-            sb.spectrum,
-            run.settings,
-        )
-        unsure += coarse.doubts(winner=hypotheses[chosen], rivals_only=True)
-        gaps.append(coarse.gap(hypotheses[chosen]))
-    gaps = [g for g in gaps if g is not None]
-    gap = min(gaps) if gaps else None
-    return final, chosen, unsure, Confidence.of(final[chosen], gap, run.settings, bool(unsure))
 
 
 def _signature():

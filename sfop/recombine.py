@@ -8,35 +8,32 @@ docs/method.md). Where the winner and another map (a contest hypothesis, or a
 candidate initial map of either direction) send a connected part of a far apart
 (more than the contest's ``apart``), the winner with the other map on some of
 those parts is a *composite*. The best-scored composite of all the other maps,
-refined with the schedule (:func:`sfop.contest.hypothesis`), competes with the
-winner: a map right everywhere tears nowhere, so the Dirichlet ratio
-(:mod:`sfop.score`) prefers it.
+refined with the schedule, competes with the winner (:func:`sfop.starts.composite`):
+a map right everywhere tears nowhere, so the Dirichlet ratio (:mod:`sfop.score`)
+prefers it.
 
 Where no map has the part right (both arms swapped, orientation kept, in every
 hypothesis: FAUST_remeshed mc 092 -> dense 089, 22.0), the winner's own tears say
 where it is wrong: cut a's edges whose images are apart, and the parts cut off from
 the largest piece (:func:`torn_parts`) are placed again from their distances along
 the surface to that piece's points (:func:`replaced`), whose images the winner has
-right; refined, that map competes in the same way.
+right; refined, that map competes in the same way (:func:`sfop.starts.torn`). This
+module holds the geometry of both; the starts are made in :mod:`sfop.starts`.
 """
 
 import dataclasses
 import itertools
-import logging
 
 import numpy as np
 
 from .constants import RECOMBINE_CUTS, RECOMBINE_PARTS, RECOMBINE_SHARE, REPLACE_LANDMARKS
-from .contest import Resolution, apart_mask, hypothesis, orientation_operators, ranked_candidates
 from .geometry import edge_table, pair_components
-from .init import point_map
 from .landmarks import landmark_distances
 from .pointmap import nearest_neighbors
+from .ranking import apart_mask
 from .sampling import farthest_point_sampling
 from .score import MapScore, map_score
-from .symmetry import long_axis, shape_turn
-
-log = logging.getLogger("sfop")
+from .symmetry import long_axis
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,142 +146,3 @@ def replaced(spec_a, spec_b, p2p, main, mask, landmarks=REPLACE_LANDMARKS):
     out = np.array(p2p, dtype=np.int64)
     out[mask] = nearest_neighbors(da[mask], db)
     return out
-
-
-def donors(sa, sb, hypotheses, chosen, run, init):
-    """The other maps a winner's parts may come from, as (label, fields, dense p2p,
-    turned): the contest's other hypotheses, then the winner turned half a turn about
-    a's longest axis (:func:`sfop.symmetry.turn_map`), then the candidates of both
-    directions, b -> a not with ``init.directions`` "forward"
-    (:func:`sfop.contest.ranked_candidates`, each direction ranked once; a b -> a
-    candidate read a -> b from its transposed functional map). ``turned``: a turned
-    map, apart from the winner nearly everywhere, whose parts are :func:`cut_parts`."""
-    out = []
-    for i, h in enumerate(hypotheses):
-        if i != chosen:
-            fields = dict(direction=h.direction, k0=h.k0, orientation=h.orientation)
-            out.append((f"hypothesis {i}" + (" (turned)" if h.turned else ""), fields, h.p2p, h.turned))
-    w = hypotheses[chosen]
-    if not w.turned:
-        fields = dict(direction=w.direction, k0=w.k0, orientation=w.orientation)
-        out.append(("the winner turned", fields, w.p2p[shape_turn(sa)], True))
-    for reverse, direction in enumerate(("a->b", "b->a")):
-        if reverse and init.directions == "forward":
-            break
-        ranked = ranked_candidates(sa, sb, init, run, reverse)
-        for c in ranked:
-            with run.timings.stage("init"):
-                p2p = point_map(c.C.T if reverse else c.C, sa, sb, None, run.nn_method)
-            fields = dict(direction=direction, k0=c.k0, orientation=c.orientation)
-            out.append((f"candidate {direction} k0={c.k0} orientation={c.orientation:g}", fields, p2p, False))
-    return out
-
-
-def recombine(sa, sb, hypotheses, chosen, run, init):
-    """Where the winner ``hypotheses[chosen]`` looks torn (Dirichlet ratio above
-    ``run.settings.recombine_dirichlet``), its best-scored :func:`best_composite` with
-    any of :func:`donors`, when that scores better than the winner by more than the
-    contest's margin, is refined at the match's resolution (flips corrected) and
-    joins the hypotheses; it wins when it still scores better by more than the margin,
-    misses no more landmarks, keeps its orientation and no longer looks torn
-    (:meth:`sfop.contest.ContestSettings.suspect`). A winning composite that took a
-    part from a turned donor is followed by its own turned probe, refined at the
-    match's resolution, as the contest's is (its doubt). Where the winner then still
-    looks torn and :func:`torn_parts` cuts parts off it, the winner with those parts
-    :func:`replaced` competes in the same way. Returns (hypotheses, chosen)."""
-    if not init.recombine:
-        return hypotheses, chosen
-    hypotheses, chosen = _composite(sa, sb, hypotheses, chosen, run, init)
-    return replace_torn(sa, sb, hypotheses, chosen, run, init)
-
-
-def _wins(h, winner, s):
-    # it must mend the tear: a map that still looks torn is another wrong map
-    # (FAUST_remeshed qes 099 -> FAUST_r 094: arms swapped, 14.98; composite 16.68 at 1.201)
-    return (
-        (h.misses, h.flipped) <= (winner.misses, winner.flipped)
-        and h.quality.value < winner.quality.value - s.margin
-        and not s.suspect(h)
-    )
-
-
-def replace_torn(sa, sb, hypotheses, chosen, run, init):
-    """Where the winner ``hypotheses[chosen]`` looks torn (Dirichlet ratio above
-    ``run.settings.recombine_dirichlet``) and :func:`torn_parts` cuts parts off its map,
-    the winner with those parts :func:`replaced`, refined at the match's resolution,
-    joins the hypotheses, and wins as a composite does (:func:`recombine`). Returns
-    (hypotheses, chosen)."""
-    winner, s = hypotheses[chosen], run.settings
-    if winner.quality.dirichlet <= s.recombine_dirichlet:
-        return hypotheses, chosen
-    main, parts = torn_parts(sa.spectrum, sb.spectrum, winner.p2p, s.apart)
-    if not parts:
-        log.info("torn parts: none cut off the winner's map")
-        return hypotheses, chosen
-    mask = np.logical_or.reduce([x.mask for x in parts])
-    share = sum(x.share for x in parts)
-    start = replaced(sa.spectrum, sb.spectrum, winner.p2p, main, mask)
-    Qa, Qb = orientation_operators(sa, sb, init)
-    fields = dict(direction=winner.direction, k0=winner.k0, orientation=winner.orientation)
-    h = hypothesis(sa, sb, start, run, Resolution.MATCH, Qa, Qb, C0=winner.C0, parts=share, **fields)
-    wins = _wins(h, winner, s)
-    log.info(
-        "torn parts: the winner with %d part(s), %.0f%% of the source's area, placed again from "
-        "the rest: refined %.3f, against the winner's %.3f%s",
-        len(parts),
-        100 * share,
-        h.quality.value,
-        winner.quality.value,
-        "; it wins" if wins else "",
-    )
-    return [*hypotheses, h], len(hypotheses) if wins else chosen
-
-
-def _composite(sa, sb, hypotheses, chosen, run, init):
-    winner, s = hypotheses[chosen], run.settings
-    if winner.quality.dirichlet <= s.recombine_dirichlet:
-        return hypotheses, chosen
-    Qa, Qb = orientation_operators(sa, sb, init)
-    best, best_fields, best_turned = None, None, False
-    for label, fields, p2p, turned in donors(sa, sb, hypotheses, chosen, run, init):
-        c = best_composite(sa.spectrum, sb.spectrum, winner.p2p, p2p, s.apart, label, cut=turned)
-        if c is not None and (best is None or c.score.value < best.score.value):
-            best, best_fields, best_turned = c, fields, turned
-    if best is None or best.score.value >= winner.quality.value - s.margin:
-        log.info("part recombination: no composite beats the winner's %.3f", winner.quality.value)
-        return hypotheses, chosen
-    h = hypothesis(
-        sa, sb, best.p2p, run, Resolution.MATCH, Qa, Qb, C0=winner.C0, parts=best.share, **best_fields
-    )
-    wins = _wins(h, winner, s)
-    log.info(
-        "part recombination: the winner with %s on %d part(s), %.0f%% of the source's area: "
-        "%.3f, refined %.3f, against the winner's %.3f%s",
-        best.donor,
-        best.parts,
-        100 * best.share,
-        best.score.value,
-        h.quality.value,
-        winner.quality.value,
-        "; it wins" if wins else "",
-    )
-    hypotheses = [*hypotheses, h]
-    if not wins:
-        return hypotheses, chosen
-    if best_turned:
-        # a part taken from a turned map: the composite's own turned probe, refined at
-        # the match's resolution, is its doubt (a shape the half turn maps onto itself)
-        probe = hypothesis(
-            sa,
-            sb,
-            h.p2p[shape_turn(sa)],
-            run,
-            Resolution.MATCH,
-            Qa,
-            Qb,
-            C0=winner.C0,
-            turned=True,
-            **best_fields,
-        )
-        return [*hypotheses, probe], len(hypotheses) - 1
-    return hypotheses, len(hypotheses) - 1

@@ -48,18 +48,20 @@ class MatchResult:
         started from (input vertices), to refine the same start with another
         schedule (``match(..., p2p_init=result.p2p_init)``); None when the
         refinement ran on samples (its start is then a map of the samples only).
-    hypotheses : the :class:`sfop.contest.Hypothesis` list of the contest, in the
+    hypotheses : the :class:`sfop.ranking.Hypothesis` list of the contest, in the
         order refined (empty when no contest ran).
     chosen : index of the returned map's hypothesis in ``hypotheses`` (None: no contest).
     unsure : why the map may be wrong, one sentence each with the scores (empty when
-        nothing is suspicious; see :meth:`sfop.contest.Ranking.doubts`). Also logged
+        nothing is suspicious; see :meth:`sfop.ranking.Ranking.doubts`). Also logged
         as warnings.
-    merged : the :class:`sfop.contest.Merged` candidates of the contest: those that
+    merged : the :class:`sfop.ranking.Merged` candidates of the contest: those that
         had become the same map as an earlier hypothesis after the schedule's first stage.
-    stopped : the turned probe as :class:`sfop.contest.Stopped` when it stopped after
+    stopped : the turned probe as :class:`sfop.ranking.Stopped` when it stopped after
         the schedule's first stage (it could no longer be a doubt), else empty.
-    confidence : :class:`sfop.contest.Confidence` of the returned map, with the scores
+    confidence : :class:`sfop.ranking.Confidence` of the returned map, with the scores
         that produced it (None when no contest ran).
+    coverage : :class:`sfop.partial.Coverage`: whether a side looks like a part of the
+        other (then a doubt too).
     """
 
     p2p: np.ndarray
@@ -73,16 +75,18 @@ class MatchResult:
     merged: list = dataclasses.field(default_factory=list)
     stopped: list = dataclasses.field(default_factory=list)
     confidence: object = None
+    coverage: object = None
 
     @property
     def winner(self):
-        """The :class:`sfop.contest.Hypothesis` whose map was returned (None when no contest ran)."""
+        """The :class:`sfop.ranking.Hypothesis` whose map was returned (None when no contest ran)."""
         return None if self.chosen is None else self.hypotheses[self.chosen]
 
     def report(self):
         """A JSON-ready dict: ``unsure``, ``confidence`` (None when no contest ran), the
         ``hypotheses`` with their scores (the returned one marked ``chosen``), the
-        ``merged`` candidates, the ``stopped`` probe and the ``timings`` in seconds."""
+        ``merged`` candidates, the ``stopped`` probe, the ``coverage`` (part or whole) and the
+        ``timings`` in seconds."""
         return {
             "unsure": list(self.unsure),
             "confidence": None if self.confidence is None else self.confidence.report(),
@@ -106,5 +110,6 @@ class MatchResult:
             ],
             "merged": [dataclasses.asdict(m) for m in self.merged],
             "stopped": [dataclasses.asdict(m) for m in self.stopped],
+            "coverage": None if self.coverage is None else self.coverage.report(),
             "timings": {name: round(sec, 3) for name, sec in self.timings.items()},
         }

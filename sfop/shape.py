@@ -53,6 +53,7 @@ class Shape:
         size asked for so far (see :func:`sfop.init.fmap_operators`).
     cache_entry : (folder, key) of the shape's entry in a cache (None: not cached);
         what is computed later for the shape (its self-symmetry) is kept beside it.
+    cloud : a point cloud (its ``spectrum.faces`` are tangent fans, not a surface).
     """
 
     spectrum: Spectrum
@@ -64,6 +65,7 @@ class Shape:
     turn: np.ndarray = None
     operators: dict = None
     cache_entry: tuple = None
+    cloud: bool = False
 
     def __post_init__(self):
         if self.repair is None:
@@ -340,7 +342,7 @@ def _working(surface, k, n_energies, k_default, k_min, cache_dir, laplacian):
     hit = cache.load(cache_dir, work.key, Shape.from_arrays)
     if hit is not None:
         log.info("%s: spectrum from cache %s", name, work.key)
-        hit.name, hit.cache_entry = name, (cache_dir, work.key)
+        hit.name, hit.cache_entry, hit.cloud = name, (cache_dir, work.key), surface.is_cloud
     return work, hit
 
 
@@ -362,6 +364,7 @@ def _build(work):
         name=name,
         repair=work.repair,
         samples=farthest_point_sampling(spec.vertices, n_fps),
+        cloud=surface.is_cloud,
     )
     # the initial map's per-shape operators, at the largest default candidate size
     init = InitSettings()

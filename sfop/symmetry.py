@@ -104,7 +104,7 @@ def turn_map(spec):
     A body matched front to back (turned about its vertical axis) scores like the
     right map: the turn is nearly an isometry that keeps orientation, so neither the
     orientation term nor the map scores see it. The contest composes its best map
-    with this turn of a and refines it as a probe (:func:`sfop.contest.contest`): when
+    with this turn of a and refines it as a probe (:func:`sfop.starts.turned`): when
     it scores as well, the match is doubted. The turn is extrinsic (rigid-motion
     equivariant); a shape with no such near-symmetry gives a poor probe, which scores badly.
     """

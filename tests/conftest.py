@@ -61,8 +61,8 @@ def example_error(example_paths, example_gt):
 
 @pytest.fixture(scope="session")
 def make_hypothesis():
-    """A :class:`sfop.contest.Hypothesis` with given scores, for tests of the ranking rules."""
-    from sfop.contest import Hypothesis
+    """A :class:`sfop.ranking.Hypothesis` with given scores, for tests of the ranking rules."""
+    from sfop.ranking import Hypothesis
     from sfop.score import MapScore
 
     def make(p2p, dirichlet, coverage, flipped=False, direction="a->b", descriptor=0.0, turned=False):

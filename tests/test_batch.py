@@ -309,3 +309,21 @@ def test_the_batch_log_filter_drops_unsure_lines_and_repeated_warnings():
     assert [f.filter(rec("clipped")), f.filter(rec("clipped")), f.filter(rec("other"))] == [True, False, True]
     assert f.filter(rec("progress", logging.INFO)) and f.filter(rec("progress", logging.INFO))
     assert all(f.filter(rec(f"w{i}")) for i in range(3000)) and len(f.said) <= 1000  # bounded
+
+
+def test_the_shape_memo_never_evicts_a_shape_of_the_pair_it_serves(monkeypatch):
+    # the soak's four "valid" failures: with the memo full, preparing a pair's new target
+    # evicted its source, prepared moments before (KeyError on the source's path)
+    loads = []
+    monkeypatch.setattr(batch, "load_surface", lambda p: loads.append(p) or p)
+    monkeypatch.setattr(batch, "prepare_arrays", lambda mesh, **kw: f"prepared {mesh}")
+    monkeypatch.setattr(batch, "_WORKER", {})  # this process's own worker state stays as it was
+    batch._init_worker(
+        {"options": batch.MatchOptions(), "sizes": (30, 10), "cache_dir": None, "log_level": None}
+    )
+    assert batch._prepared(["a", "b"], keep=2) == ["prepared a", "prepared b"]
+    assert batch._prepared(["a", "c"], keep=2) == ["prepared a", "prepared c"]  # b goes, a stays
+    assert list(batch._WORKER["shapes"]) == ["a", "c"]
+    assert batch._prepared(["c", "b"], keep=2) == ["prepared c", "prepared b"]  # the least recent, a
+    assert loads == ["a", "b", "c", "b"]
+    assert batch._prepared(["d", "e", "f"], keep=2) == ["prepared d", "prepared e", "prepared f"]

@@ -28,7 +28,17 @@ CASES = {
         TET_F,
         dict(fit=True, euler_characteristic=2, boundary_loops=0, components=1),
     ),
-    "open (one face removed)": (TET_V, TET_F[1:], dict(fit=True, boundary_loops=1, boundary_edges=3)),
+    "open (one face removed)": (
+        TET_V,
+        TET_F[1:],
+        # its rim (1 + 1 + sqrt 2) over the root of the area left (1/2 + 1/2 + sqrt(3)/2)
+        dict(
+            fit=True,
+            boundary_loops=1,
+            boundary_edges=3,
+            boundary_ratio=round((2 + 2**0.5) / (1 + 3**0.5 / 2) ** 0.5, 4),
+        ),
+    ),
     "two components": (*two_tets(), dict(fit=True, components=2, euler_characteristic=4)),
     "bow-tie vertex": (*two_tets(True), dict(fit=True, non_manifold_vertices=1, non_manifold_edges=0)),
     "fin (three faces on an edge)": (
@@ -102,3 +112,12 @@ def test_zero_area_face_is_a_warning():
     r = mesh_report(V, F)
     assert r["problems"] == [] and r["repairs"] == []
     assert r["warnings"][0] == "1 zero-area faces (robust Laplacian)"
+
+
+def test_a_long_boundary_is_noted_as_a_part():
+    r = mesh_report(TET_V, TET_F[1:])
+    assert r["warnings"][-1] == (
+        f"a boundary of {r['boundary_ratio']:.2f} sqrt(area), above 0.5: a part of a shape (sfop matches "
+        "whole shapes and says so when one side is a part)"
+    )
+    assert not any("part" in w for w in mesh_report(TET_V, TET_F)["warnings"])

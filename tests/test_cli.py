@@ -321,13 +321,13 @@ def test_no_unflip_skips_the_flip_check(runner, tmp_path, example_paths, monkeyp
 
 def test_directions_option(runner, tmp_path, example_paths, monkeypatch):
     calls = []
-    real = sfop.contest.rank_initial_maps
+    real = sfop.starts.rank_initial_maps
 
     def spy(X, Y, *args, **kwargs):
         calls.append(X.name)
         return real(X, Y, *args, **kwargs)
 
-    monkeypatch.setattr(sfop.contest, "rank_initial_maps", spy)
+    monkeypatch.setattr(sfop.starts, "rank_initial_maps", spy)
     r = run(runner, "match", *example_paths, "-o", tmp_path / "m1.txt", "--directions", "both")
     assert r.exit_code == 0, r.output
     assert calls == [example_paths[0], example_paths[1]]  # a -> b, then b -> a

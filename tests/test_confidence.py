@@ -7,7 +7,7 @@ import pytest
 from click.testing import CliRunner
 
 import sfop
-from sfop.contest import Confidence, ContestSettings, Ranking
+from sfop.ranking import Confidence, ContestSettings, Ranking
 from sfop_cli.main import main
 
 

@@ -48,7 +48,7 @@ def test_example_pair_accuracy(example_paths, example_error):
     # the contest: the two best candidates refined a -> b (the best-scored one scores
     # alike), then the best of them turned about a's longest axis (a poor map on this
     # blob, which has no such near-symmetry); the winner is the Ranking's
-    from sfop.contest import Ranking
+    from sfop.ranking import Ranking
 
     assert [(h.direction, h.turned) for h in res.hypotheses] == [("a->b", False)] * 2 + [("a->b", True)]
     assert not res.winner.turned and res.hypotheses[2].quality.value > res.winner.quality.value + 0.1
@@ -154,12 +154,13 @@ def torn(mesh_a):
 
 @pytest.mark.parametrize("directions", ["both", "auto", "forward"])
 def test_the_smoother_direction_wins(torn, monkeypatch, directions):
-    from sfop import contest
+    from sfop import settle, starts
+    from sfop.ranking import ContestSettings
     from sfop.score import map_score
 
     A, B, truth, truth_ba, bad = torn
     q_bad, q_truth = map_score(A.spectrum, B.spectrum, bad), map_score(A.spectrum, B.spectrum, truth)
-    limits = contest.ContestSettings()
+    limits = ContestSettings()
     assert q_bad.dirichlet > limits.suspect_dirichlet or q_bad.coverage > limits.suspect_coverage
     assert q_truth.dirichlet < limits.suspect_dirichlet and q_truth.coverage < limits.suspect_coverage
     calls = []
@@ -172,11 +173,11 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
         q = bad if len(calls) == 1 else p2p
         return q, fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
 
-    monkeypatch.setattr(contest, "refine_map", fake_refine)
+    monkeypatch.setattr(settle, "refine_map", fake_refine)
     ranks = []
-    real_rank = contest.rank_initial_maps
+    real_rank = starts.rank_initial_maps
     monkeypatch.setattr(
-        contest,
+        starts,
         "rank_initial_maps",
         lambda X, Y, *a, **k: ranks.append("a" if X is A else "b") or real_rank(X, Y, *a, **k),
     )
@@ -194,7 +195,7 @@ def test_the_smoother_direction_wins(torn, monkeypatch, directions):
 def test_part_recombination_mends_a_winner_torn_on_a_part(torn, monkeypatch):
     # the only hypothesis lands on the map torn at the top of a; the candidates are right
     # there, and the winner with a candidate's map on that part is the composite that wins
-    from sfop import contest
+    from sfop import settle
 
     A, B, truth, _, bad = torn
     calls = []
@@ -204,7 +205,7 @@ def test_part_recombination_mends_a_winner_torn_on_a_part(torn, monkeypatch):
         q = bad if len(calls) == 1 else p2p  # the composite is returned as it starts
         return q, fmap_from_pointmap(q, X.spectrum.evecs, X.spectrum.mass, Y.spectrum.evecs)
 
-    monkeypatch.setattr(contest, "refine_map", fake_refine)
+    monkeypatch.setattr(settle, "refine_map", fake_refine)
     init = {"directions": "forward", "refined": 1, "turned": False, "scored": False}
     res = sfop.match(A, B, init=init)
     assert calls == [0, 1] and len(res.hypotheses) == 2 and res.chosen == 1
@@ -246,7 +247,7 @@ def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, exam
     # best first, until one is not suspect: as accurate as the contest at full
     # resolution; the winner is one of those refined again and its map is returned;
     # its start, given back as p2p_init, reruns that refinement exactly
-    from sfop.contest import ContestSettings
+    from sfop.ranking import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     full = sfop.match(A, B, contest_samples=0, init=NO_PROBE)
@@ -267,15 +268,19 @@ def test_contest_on_samples_then_the_best_at_full_resolution(example_paths, exam
     assert np.array_equal(again.p2p, cheap.p2p)
 
 
-def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_paths, monkeypatch):
+@pytest.mark.parametrize("rivals", [False, True])
+def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_paths, monkeypatch, rivals):
     # every map scored as torn: each hypothesis is refined again at full resolution,
     # coarse to fine (on the contest's samples below the largest size), then, the
-    # best still torn, densely throughout
-    from sfop import contest
-    from sfop.contest import ContestSettings
+    # best still torn, the winner and its rivals densely throughout (the example's two
+    # candidates are one map, no rivals; with share -1 and a wide margin, rivals)
+    from sfop import contest, settle
+    from sfop.ranking import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     torn_and_apart = ContestSettings(suspect_dirichlet=0.0, same_share=-1.0)  # no candidate merged
+    if rivals:
+        torn_and_apart = dataclasses.replace(torn_and_apart, share=-1.0, margin=1.0, descriptor_margin=10.0)
     calls, real = [], contest.refine
 
     def spy(*args, pairs=None, coarse=None, resume=None, stop_after=None, **kw):
@@ -283,12 +288,14 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
         calls.append(kind + (" resumed" if resume is not None else "") + (" stage 1" if stop_after else ""))
         return real(*args, pairs=pairs, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
 
-    monkeypatch.setattr(contest, "refine", spy)
+    monkeypatch.setattr(contest, "refine", spy)  # a start's first stage
+    monkeypatch.setattr(settle, "refine", spy)  # the rest
     res = sfop.match(A, B, contest_samples=400, directions="forward", contest=torn_and_apart, init=NO_PROBE)
     # each candidate's first stage, then the rest of its contest refinement from there;
     # coarse to fine goes on from the contest's refinement on the same samples
     warm = ["sampled stage 1", "sampled resumed"]
-    assert calls == warm + warm + ["coarse resumed", "coarse resumed", "dense", "dense"]
+    dense = ["dense", "dense"] if rivals else ["dense"]
+    assert calls == warm + warm + ["coarse resumed", "coarse resumed"] + dense
     assert [h.n_samples for h in res.hypotheses] == [0, 0]
     assert any("torn or folded" in u for u in res.unsure)
 
@@ -298,19 +305,20 @@ def test_refined_throughout_only_replaces_a_worse_scored_refinement(make_hypothe
     # hypothesis's better scored refinement: 0's new one is worse, 1's better
     import types
 
-    from sfop import contest
+    from sfop import settle
+    from sfop.ranking import ContestSettings
 
     old = [make_hypothesis(np.array([i]), d, 0.02) for i, d in enumerate((1.30, 1.35))]
     new = {0: make_hypothesis(np.array([0]), 1.40, 0.02), 1: make_hypothesis(np.array([1]), 1.05, 0.02)}
-    monkeypatch.setattr(contest, "hypothesis", lambda sa, sb, start, *a, **kw: new[int(start[0])])
+    monkeypatch.setattr(settle, "hypothesis", lambda sa, sb, start, *a, **kw: new[int(start[0])])
     # one vertex on a, mapped by the two to vertices of b a unit apart: two different maps
     spectrum = types.SimpleNamespace(mass=np.ones(1), vertices=np.array([[0.0, 0, 0], [1.0, 0, 0]]))
     shape = types.SimpleNamespace(spectrum=spectrum)
-    run = types.SimpleNamespace(coarse=None, settings=contest.ContestSettings())
+    run = types.SimpleNamespace(coarse=None, settings=ContestSettings())
 
     def second_pass(better):
         out, done = list(old), [0, 1]
-        best = contest._refine_again(shape, shape, out, done, [0, 1], 0, run, None, None, better=better)
+        best = settle._refine_again(shape, shape, out, done, [0, 1], 0, run, None, None, better=better)
         return out, best
 
     out, best = second_pass(better=True)
@@ -326,7 +334,7 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
     # accurate as with both
     from scipy.spatial import cKDTree
 
-    from sfop.contest import ContestSettings, Merged
+    from sfop.ranking import ContestSettings, Merged
 
     limits = ContestSettings()
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
@@ -585,10 +593,11 @@ def test_the_best_scored_candidate_is_refined_too():
 def test_the_contest_refines_the_best_scored_candidate(example_start, monkeypatch):
     # the candidates ranked so that the best-scored comes last: the contest refines the
     # best-ranked and it; with "scored": false, the best-ranked alone
-    from sfop import contest
+    from sfop import starts
+    from sfop.ranking import ContestSettings
 
     A, B = example_start[:2]
-    real = contest.rank_initial_maps
+    real = starts.rank_initial_maps
     order = {}
 
     def last_best(X, Y, *a, **k):
@@ -599,8 +608,8 @@ def test_the_contest_refines_the_best_scored_candidate(example_start, monkeypatc
         order["gap"] = out[0].score.value - best.score.value
         return out
 
-    monkeypatch.setattr(contest, "rank_initial_maps", last_best)
-    apart = contest.ContestSettings(same_share=-1.0, margin=0.0)  # no candidate merged
+    monkeypatch.setattr(starts, "rank_initial_maps", last_best)
+    apart = ContestSettings(same_share=-1.0, margin=0.0)  # no candidate merged
     init = {"refined": 1, "directions": "forward", "turned": False}
     res = sfop.match(A, B, init=init, contest=apart, contest_samples=0)
     assert [(h.k0, h.orientation) for h in res.hypotheses][1:] == [order["best"]]
@@ -625,7 +634,8 @@ def test_a_pass_refines_one_map_once(make_hypothesis, monkeypatch):
     # refines 0 and 2 and leaves 1 as it was; with same_share -1 nothing is one map
     import types
 
-    from sfop import contest
+    from sfop import settle
+    from sfop.ranking import ContestSettings
 
     spectrum = types.SimpleNamespace(mass=np.ones(1), vertices=np.array([[0.0, 0, 0], [1.0, 0, 0]]))
     shape = types.SimpleNamespace(spectrum=spectrum)
@@ -636,10 +646,10 @@ def test_a_pass_refines_one_map_once(make_hypothesis, monkeypatch):
         refined.append(next(i for i, h in enumerate(torn) if h.start is start))
         return make_hypothesis(start, 1.3, 0.02)
 
-    monkeypatch.setattr(contest, "hypothesis", fake)
-    for same_share, expected in ((contest.ContestSettings().same_share, [0, 2]), (-1.0, [0, 1, 2])):
-        run = types.SimpleNamespace(coarse=None, settings=contest.ContestSettings(same_share=same_share))
+    monkeypatch.setattr(settle, "hypothesis", fake)
+    for same_share, expected in ((ContestSettings().same_share, [0, 2]), (-1.0, [0, 1, 2])):
+        run = types.SimpleNamespace(coarse=None, settings=ContestSettings(same_share=same_share))
         out, done, refined[:] = list(torn), [0, 1, 2], []
-        contest._refine_again(shape, shape, out, done, [0, 1, 2], 0, run, None, None)
+        settle._refine_again(shape, shape, out, done, [0, 1, 2], 0, run, None, None)
         assert refined == expected
         assert (out[1] is torn[1]) == (1 not in expected)

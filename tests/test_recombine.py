@@ -5,12 +5,16 @@ import pytest
 from test_turned import bumped
 
 import sfop
-from sfop.contest import ContestSettings, Hypothesis, Run
+from sfop.contest import extend
 from sfop.geometry import icosphere
 from sfop.init import InitSettings
-from sfop.recombine import apart_parts, best_composite, recombine
+from sfop.ranking import ContestSettings, Hypothesis
+from sfop.recombine import apart_parts, best_composite
 from sfop.result import Timings
 from sfop.score import map_score
+from sfop.settle import Run
+from sfop.starts import Seen, donors
+from sfop.starts import torn as torn_start
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +99,7 @@ def test_a_winner_torn_on_parts_loses_to_its_composite_with_a_map_right_there(pa
     # the donor is right on the caps only: everywhere else another (wrong) map
     donor = np.where(top | bottom, right, hyps[1].p2p)
     hyps[1] = hypothesis_of(A, B, donor)
-    out, chosen = recombine(A, B, hyps, 0, run_for(), InitSettings())
+    out, chosen = extend(A, B, hyps, 0, run_for(), InitSettings())
     assert len(out) == 3 and chosen == 2
     h = out[2]
     assert h.parts == pytest.approx(share(A, top) + share(A, bottom), abs=0.02)
@@ -108,28 +112,28 @@ def test_recombination_is_searched_only_for_a_torn_winner_and_when_asked(pair):
     A, B, right, torn, top, bottom = pair
     hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
     above = ContestSettings(recombine_dirichlet=hyps[0].quality.dirichlet + 0.01)
-    assert recombine(A, B, hyps, 0, run_for(above), InitSettings()) == (hyps, 0)
-    assert recombine(A, B, hyps, 0, run_for(), InitSettings(recombine=False)) == (hyps, 0)
+    assert extend(A, B, hyps, 0, run_for(above), InitSettings()) == (hyps, 0)
+    assert extend(A, B, hyps, 0, run_for(), InitSettings(recombine=False)) == (hyps, 0)
     # a winner that no composite beats by more than the margin stays
-    out, chosen = recombine(
+    out, chosen = extend(
         A, B, [hyps[1], hyps[0]], 0, run_for(ContestSettings(recombine_dirichlet=0.0)), InitSettings()
     )
     assert chosen == 0 and len(out) == 2
 
 
 def test_the_donors_are_the_other_hypotheses_and_both_directions_candidates(pair):
-    from sfop.recombine import donors
-
     A, B, right, torn, top, bottom = pair
     hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
     run = run_for()
-    out = donors(A, B, hyps, 0, run, InitSettings())
+    out = donors(Seen(A, B, InitSettings(), run, hyps, chosen=0))
     labels, turned = [d[0] for d in out], [d[3] for d in out]
     n = len(InitSettings().candidates)
     assert labels[:2] == ["hypothesis 1", "the winner turned"] and len(labels) == 2 + 2 * n
     assert turned[:3] == [False, True, False] and sum(turned) == 1  # its parts: cut_parts
     assert sum("candidate b->a" in x for x in labels) == n and set(run.ranked) == {"a->b", "b->a"}
-    forward = [d[0] for d in donors(A, B, hyps, 0, run_for(), InitSettings(directions="forward"))]
+    forward = [
+        d[0] for d in donors(Seen(A, B, InitSettings(directions="forward"), run_for(), hyps, chosen=0))
+    ]
     assert forward == labels[: 2 + n]  # "forward": never the reverse direction
 
 
@@ -137,7 +141,7 @@ def test_a_composite_that_still_looks_torn_does_not_win(pair):
     A, B, right, torn, top, bottom = pair
     hyps = [hypothesis_of(A, B, torn), hypothesis_of(A, B, right)]
     every_map_torn = ContestSettings(suspect_dirichlet=0.5)
-    out, chosen = recombine(A, B, hyps, 0, run_for(every_map_torn), InitSettings())
+    out, chosen = extend(A, B, hyps, 0, run_for(every_map_torn), InitSettings())
     # the composite, then the winner with its torn parts placed again: each refined and
     # kept among the hypotheses, neither chosen
     assert len(out) == 4 and chosen == 0
@@ -216,7 +220,8 @@ def test_torn_parts_placed_again_from_their_distances_to_the_rest_are_right(pair
 
 
 def test_a_winner_torn_where_no_map_is_right_is_mended_by_its_parts_placed_again(pair):
-    from sfop.recombine import replace_torn
+    def replace_torn(*args):
+        return extend(*args, generators=(torn_start,))
 
     A, B, right, torn, top, bottom = pair
     hyps = [hypothesis_of(A, B, torn)]

@@ -89,7 +89,7 @@ def test_a_map_scores_the_same_on_a_coarse_and_a_fine_target(pair, example_paths
 
 
 def test_doubts_say_when_two_different_maps_score_alike(pair, make_hypothesis):
-    from sfop.contest import Ranking
+    from sfop.ranking import Ranking
 
     A, B, truth = pair
     sa, sb = A.spectrum, B.spectrum

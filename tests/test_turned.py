@@ -74,7 +74,7 @@ def test_a_turned_probe_far_off_the_descriptors_stops_after_the_first_stage(exam
     map returned is the same either way (the probe never wins)."""
     import dataclasses
 
-    from sfop.contest import ContestSettings
+    from sfop.ranking import ContestSettings
     from sfop.score import descriptor_residual
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
@@ -114,7 +114,7 @@ def test_the_turned_probe_wins_a_tie_that_two_starts_decide(make_hypothesis):
     """The best map and its turned probe score alike; another start reached the turned
     map, none reached the best's: the turned map wins, and the pair stays unsure, naming
     the map it was turned from. One start more on the best's side, and it is a tie again."""
-    from sfop.contest import ContestSettings, Ranking
+    from sfop.ranking import ContestSettings, Ranking
 
     right, turned_map = np.array([0, 1, 2, 3]), np.array([1, 0, 3, 2])
     best = make_hypothesis(turned_map, 1.012, 0.07, descriptor=0.038)
@@ -154,7 +154,7 @@ def test_a_turned_probe_that_scores_better_is_a_doubt_not_the_winner(make_hypoth
     """The probe scores better than the best map, even by more than the margin: it is a
     doubt when it keeps the descriptors better than the best (``turned_descriptor``), and
     nothing when it moves them more; it never wins on scores."""
-    from sfop.contest import ContestSettings, Ranking
+    from sfop.ranking import ContestSettings, Ranking
 
     right, turned_map = np.array([0, 1, 2, 3]), np.array([1, 0, 3, 2])
     best = make_hypothesis(turned_map, 1.10, 0.05, descriptor=0.100)  # scores 1.15
