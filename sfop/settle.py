@@ -214,9 +214,13 @@ def settle(sa, sb, hypotheses, run, init):
         # is refined again at full resolution throughout (FAUST_r 080 -> 094: 16.1
         # coarse to fine, 1.70 dense, from the same start), and each hypothesis keeps the
         # better scored of its two refinements (088 -> 094: coarse to fine 5.15, value
-        # 1.321; throughout 16.22, value 1.438)
+        # 1.321; throughout 16.22, value 1.438). Only the winner and its rivals: the
+        # others are left to the starts made from a torn winner (sfop.starts), which
+        # mend it more cheaply (FAUST_r 080 -> 097: the others refined throughout cost
+        # 5.6 s of 13.2 and none won, the same map; 080 -> 094 1.71 -> 1.23)
         dense = dataclasses.replace(run, coarse_to_fine=False)
-        best = _refine_again(sa, sb, out, done, order, len(close), dense, Qa, Qb, better=True)
+        first = order[: len(close) + 1]
+        best = _refine_again(sa, sb, out, done, first, len(close), dense, Qa, Qb, better=True)
     return out, next(j for j in done if out[j] is best)
 
 
