@@ -55,7 +55,8 @@ def mesh_report(V, F):
         r["boundary_edges"] = int((counts == 1).sum())
         r["non_manifold_edges"] = int((counts > 2).sum())
         bnd = edges[counts == 1]
-        r["boundary_ratio"] = round(boundary_ratio(Vs, good), 4) if area.sum() > 0 else 0.0
+        total = float(area.sum())  # a face repeating a vertex has no area
+        r["boundary_ratio"] = round(boundary_ratio(Vs, good, bnd, total), 4) if total > 0 else 0.0
         if len(bnd):
             comp = pair_components(n, bnd)
             r["boundary_loops"] = int(len(np.unique(comp[np.unique(bnd.ravel())])))

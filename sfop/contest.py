@@ -16,7 +16,7 @@ import logging
 
 from .init import point_map
 from .ranking import Confidence, Merged, Ranking, SameMap, Stopped
-from .refine import Checkpoint, refine
+from .refine import Checkpoint
 from .sampling import sample_area
 from .score import descriptor_residual
 from .settle import Resolution, hypothesis, judge_probes, orientation_operators, settle
@@ -70,19 +70,7 @@ def contest(sa, sb, init, run, generators=CONTEST_STARTS):
         if same_map is not None:
             # the schedule's first stage, then on only for a map not yet in the contest
             warm = Checkpoint()
-            with run.timings.stage("refine"):
-                refine(
-                    p2p,
-                    sa.spectrum,
-                    sb.spectrum,
-                    run.schedule,
-                    nn_method=run.nn_method,
-                    pairs=on,
-                    checkpoint=warm,
-                    masks=run.masks,
-                    stop_after=1,
-                    anchors=run.landmarks,
-                )
+            run.refine(sa, sb, p2p, on, checkpoint=warm, stop_after=1)
             twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
             if twin is None and fields.get("turned") and turned_stops(warm.cur, fields):
                 return

@@ -17,14 +17,16 @@ from .constants import PART_BOUNDARY
 from .geometry import edge_table, face_areas
 
 
-def boundary_ratio(V, F):
+def boundary_ratio(V, F, boundary=None, area=None):
     """The length of the boundary of the mesh (V, F) (its edges in one face only) over the
-    square root of its area; 0 for a closed mesh."""
+    square root of its area; 0 for a closed mesh. ``boundary`` ((e, 2) those edges) and
+    ``area`` (the total) where the caller has them already."""
     F = np.asarray(F, dtype=np.int64)
-    edges, _, count = edge_table(F)
-    b = edges[count == 1]
-    length = float(np.linalg.norm(V[b[:, 0]] - V[b[:, 1]], axis=1).sum())
-    return length / math.sqrt(float(face_areas(V, F).sum()))
+    if boundary is None:
+        edges, _, count = edge_table(F)
+        boundary = edges[count == 1]
+    length = float(np.linalg.norm(V[boundary[:, 0]] - V[boundary[:, 1]], axis=1).sum())
+    return length / math.sqrt(float(face_areas(V, F).sum() if area is None else area))
 
 
 @dataclasses.dataclass(frozen=True)

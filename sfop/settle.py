@@ -73,6 +73,22 @@ class Run:
         """The :class:`sfop.sampling.SamplePairs` of a resolution (None: every vertex)."""
         return self.contest_pairs if self.level(res) is Resolution.CONTEST else self.pairs
 
+    def refine(self, sa, sb, p2p, pairs, **kwargs):
+        """:func:`sfop.refine.refine` of ``p2p`` on ``pairs`` with the run's schedule,
+        search, masks and landmarks (``anchors``), timed as "refine"; ``kwargs``: its others."""
+        with self.timings.stage("refine"):
+            return refine(
+                p2p,
+                sa.spectrum,
+                sb.spectrum,
+                self.schedule,
+                nn_method=self.nn_method,
+                pairs=pairs,
+                masks=self.masks,
+                anchors=self.landmarks,
+                **kwargs,
+            )
+
     @property
     def coarse(self):
         """The coarse part of a refinement at the match's resolution (None: none)."""
@@ -88,20 +104,7 @@ def refine_map(sa, sb, p2p, run, res=Resolution.MATCH, flips=True, checkpoint=No
     res = run.level(res)
     pairs = run.pairs_at(res)
     coarse = run.coarse if res is Resolution.MATCH else None
-    with run.timings.stage("refine"):
-        p2p, C = refine(
-            p2p,
-            sa.spectrum,
-            sb.spectrum,
-            run.schedule,
-            nn_method=run.nn_method,
-            pairs=pairs,
-            coarse=coarse,
-            checkpoint=checkpoint,
-            resume=resume,
-            masks=run.masks,
-            anchors=run.landmarks,
-        )
+    p2p, C = run.refine(sa, sb, p2p, pairs, coarse=coarse, checkpoint=checkpoint, resume=resume)
     if run.unflip and flips:
         # at every vertex, the flip candidates are refined and measured on the contest's
         # samples; only the kept one at every vertex

@@ -77,6 +77,11 @@ class Seen:
         self.starts.append(start)
 
 
+def origin(h, **more):
+    """The fields of a start made from ``h`` (its direction, k0 and orientation) and ``more``."""
+    return dict(direction=h.direction, k0=h.k0, orientation=h.orientation, **more)
+
+
 def ranked_candidates(sa, sb, init, run, reverse=False):
     """The candidates of :func:`sfop.init.rank_initial_maps` for a -> b (b -> a with
     ``reverse``, the landmarks swapped), best first; ranked once per match and kept in
@@ -143,7 +148,7 @@ def turned(seen):
         p2p = best.p2p[shape_turn(sa)]
         k0 = best.C_start.shape[0]
         C = fmap_from_pointmap(p2p, sa.spectrum.evecs, sa.spectrum.mass, sb.spectrum.evecs, k0, k0)
-    fields = dict(direction=best.direction, k0=best.k0, orientation=best.orientation, turned=True)
+    fields = origin(best, turned=True)
     return [Start(fields, C0=best.C0, C=C)]
 
 
@@ -159,12 +164,10 @@ def donors(seen):
     out = []
     for i, h in enumerate(seen.hypotheses):
         if i != seen.chosen:
-            fields = dict(direction=h.direction, k0=h.k0, orientation=h.orientation)
-            out.append((f"hypothesis {i}" + (" (turned)" if h.turned else ""), fields, h.p2p, h.turned))
+            out.append((f"hypothesis {i}" + (" (turned)" if h.turned else ""), origin(h), h.p2p, h.turned))
     w = seen.winner
     if not w.turned:
-        fields = dict(direction=w.direction, k0=w.k0, orientation=w.orientation)
-        out.append(("the winner turned", fields, w.p2p[shape_turn(sa)], True))
+        out.append(("the winner turned", origin(w), w.p2p[shape_turn(sa)], True))
     for rev, direction in enumerate(("a->b", "b->a")):
         if rev and init.directions == "forward":
             break
@@ -217,8 +220,8 @@ def composite_turned(seen):
     if start is None or not start.donor_turned:
         return []
     w = seen.winner
-    fields = dict(direction=w.direction, k0=w.k0, orientation=w.orientation, turned=True)
-    return [Start(fields, C0=start.C0, p2p=w.p2p[shape_turn(seen.sa)], label="the composite turned")]
+    p2p = w.p2p[shape_turn(seen.sa)]
+    return [Start(origin(w, turned=True), C0=start.C0, p2p=p2p, label="the composite turned")]
 
 
 def torn(seen):
@@ -236,7 +239,7 @@ def torn(seen):
     mask = np.logical_or.reduce([x.mask for x in parts])
     share = sum(x.share for x in parts)
     p2p = replaced(sa.spectrum, sb.spectrum, winner.p2p, main, mask)
-    fields = dict(direction=winner.direction, k0=winner.k0, orientation=winner.orientation, parts=share)
+    fields = origin(winner, parts=share)
     label = (
         f"torn parts: the winner with {len(parts)} part(s), {100 * share:.0f}% of the source's area, "
         "placed again from the rest"

@@ -274,22 +274,21 @@ def test_contest_on_samples_refines_again_while_the_best_is_suspect(example_path
     # coarse to fine (on the contest's samples below the largest size), then, the
     # best still torn, the winner and its rivals densely throughout (the example's two
     # candidates are one map, no rivals; with share -1 and a wide margin, rivals)
-    from sfop import contest, settle
+    from sfop import settle
     from sfop.ranking import ContestSettings
 
     A, B = sfop.prepare(example_paths[0]), sfop.prepare(example_paths[1])
     torn_and_apart = ContestSettings(suspect_dirichlet=0.0, same_share=-1.0)  # no candidate merged
     if rivals:
         torn_and_apart = dataclasses.replace(torn_and_apart, share=-1.0, margin=1.0, descriptor_margin=10.0)
-    calls, real = [], contest.refine
+    calls, real = [], settle.refine
 
     def spy(*args, pairs=None, coarse=None, resume=None, stop_after=None, **kw):
         kind = "sampled" if pairs is not None else "coarse" if coarse is not None else "dense"
         calls.append(kind + (" resumed" if resume is not None else "") + (" stage 1" if stop_after else ""))
         return real(*args, pairs=pairs, coarse=coarse, resume=resume, stop_after=stop_after, **kw)
 
-    monkeypatch.setattr(contest, "refine", spy)  # a start's first stage
-    monkeypatch.setattr(settle, "refine", spy)  # the rest
+    monkeypatch.setattr(settle, "refine", spy)  # every refinement of the run (settle.Run.refine)
     res = sfop.match(A, B, contest_samples=400, directions="forward", contest=torn_and_apart, init=NO_PROBE)
     # each candidate's first stage, then the rest of its contest refinement from there;
     # coarse to fine goes on from the contest's refinement on the same samples
