@@ -10,6 +10,7 @@ import click
 
 from .collections import batch_cmd, prepare_cmd
 from .evaluate import eval_cmd, show_cmd
+from .fit import fit_cmd
 from .info import check_cmd, filters_group, presets_cmd
 from .match import match_cmd
 
@@ -25,11 +26,22 @@ def main():
       sfop match a.off b.off -o map.txt --preset zoomout --one-based
       sfop match a.off b.off -o map.txt --filters examples/custom_bank.json
       sfop eval a.off b.off map.txt --gt-a a.vts --gt-b b.vts
+      sfop fit train_pairs.txt --gt-dir corres/ -o bank.json --jobs 2
       sfop presets
     """
 
 
-for command in (match_cmd, eval_cmd, prepare_cmd, batch_cmd, check_cmd, show_cmd, filters_group, presets_cmd):
+for command in (
+    match_cmd,
+    eval_cmd,
+    prepare_cmd,
+    batch_cmd,
+    fit_cmd,
+    check_cmd,
+    show_cmd,
+    filters_group,
+    presets_cmd,
+):
     main.add_command(command)
 
 

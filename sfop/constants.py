@@ -158,3 +158,18 @@ LANDMARK_WEIGHT = 1.0  # the landmark distances together weigh as much as the WK
 LANDMARK_SEARCH = 3.0  # and in the refinement's point-map search, 3 times the spectral embedding
 #                        (both as A-norms: k for the first k eigenfunctions); chosen on TOSCA_r
 #                        nonIsometric with 3 and 5 landmarks among 1, 3 and 10 (docs/method.md)
+
+# --- fitted schedules (sfop.fit, sfop fit) -------------------------------------------
+FIT_ORDER = 20  # Jacobi degree of a fitted bank: the Meyer bank of 6 filters is then fitted to
+#                 0.028 (root mean square on [0, lam_max]; degree 8, the jacobi preset's: 0.094; 12: 0.061)
+FIT_ROWS = 300  # ground-truth points per pair where the fit measures a map (the mean over 300 of
+#                 FAUST_r's 5,000 points is within 2% of the mean over all of them)
+FIT_SAMPLES = CONTEST_SAMPLES  # the fit's search refines on the contest's samples, as the contest does
+FIT_TOLERANCE = 0.005  # a design replaces the best so far when it lowers the objective by 0.5%
+#                        (the spread of one design's objective over two sample sets is ~0.2%)
+FIT_ROUNDS = 8  # rounds of the coordinate search at most (each tries every neighbour of the best)
+FIT_COST = 1.1  # a design costs at most 1.1 times the base's nominal nearest-neighbour work
+#                 (the sum of its steps' sizes): a fitted schedule runs within 10% of its base
+FIT_SCORE_SLACK = 0.02  # fitted on landmarks, a design whose maps' mean score (Dirichlet ratio plus
+#                         coverage defect) is 2% above the base's is refused: one held-out landmark
+#                         per pair cannot tell a torn map by itself

@@ -482,7 +482,11 @@ def parse_stage(d, path):
 
 def parse_schedule(d, name="schedule"):
     """Validate a schedule object (as loaded from JSON); returns a :class:`Schedule`."""
-    _keys(d, "", {"name", "description", "stages", "init", "comment"}, {"stages"})
+    _keys(d, "", {"name", "description", "stages", "init", "comment", "fit"}, {"stages"})
+    if "fit" in d and not isinstance(d["fit"], dict):
+        raise _err(
+            "fit", f"expected an object (what sfop fit fitted the schedule on), got {type(d['fit']).__name__}"
+        )
     stages = d["stages"]
     if not isinstance(stages, list) or not stages:
         raise _err("stages", "expected a non-empty list of stages")
