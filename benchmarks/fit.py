@@ -40,6 +40,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import harness  # noqa: E402
 
+from sfop.design import Design  # noqa: E402
 from sfop.io import read_mesh  # noqa: E402
 from sfop.sampling import farthest_point_sampling  # noqa: E402
 
@@ -157,9 +158,9 @@ def run(args):
     cache = ["--cache", args.cache] if args.cache else []
     fitted_on = "faust_r" if args.set == "faust_a" else args.set
     bank = os.path.join(args.out, f"fit_{fitted_on}.json")
-    fit_seconds = peak = None
+    timing = bank + ".time.json"  # the fit command's seconds and peak memory
     if not os.path.exists(bank):
-        fit_seconds, peak = sfop_cmd(
+        seconds, peak = sfop_cmd(
             "fit",
             os.path.join(args.out, train),
             *fix(fit_args),
@@ -171,6 +172,8 @@ def run(args):
             str(args.jobs),
             *cache,
         )
+        with open(timing, "w") as fh:
+            json.dump({"seconds": round(seconds, 1), "peak_mb": round(peak)}, fh)
     record = json.load(open(bank))["fit"]
     runs = [("base", ["-p", base])]
     if record["fitted"]:  # else the file holds the base's own stages and init: the same maps
@@ -193,18 +196,30 @@ def run(args):
         )
         out[name] = batch_summary(folder)
         print(f"{args.set} {name}: {out[name]}")
-    payload = {
-        "meta": harness.stamp("python benchmarks/fit.py " + " ".join(sys.argv[1:])),
-        "fit": {
-            "design": record["design"],
-            "fitted": record["fitted"],
-            "train": {k: v for k, v in record["train"].items() if k != "pairs"},
-            "train_pairs": len(record["train"]["pairs"]),
-            "seconds": fit_seconds if fit_seconds is not None else record["seconds"],
-            "peak_mb": peak,
-        },
-        "test": out,
-    }
+    cost = json.load(open(timing)) if os.path.exists(timing) else {}
+    label = Design(**record["design"]).label()
+    table = harness.Table(
+        ["set", "schedule", "train error", "test pairs", "mean", "median", "max", "> 10", "s / pair"]
+    )
+    for name, summary in out.items():
+        train_error = record["train"]["error" if name == "fitted" else "base_error"]
+        table.add(
+            args.set,
+            base if name == "base" else f"fitted: {label}",
+            train_error,
+            summary["pairs"],
+            summary["mean"],
+            summary["median"],
+            summary["max"],
+            summary["over_10"],
+            summary["seconds_per_pair"],
+        )
+    if not record["fitted"]:
+        best = record["train"]["best_tried"]
+        kept = f"fitted: the base kept (the best tried: {best['design']})"
+        table.add(args.set, kept, best["error"], "", "", "", "", "", "")
+    meta = harness.stamp("python benchmarks/fit.py " + " ".join(sys.argv[1:]))
+    payload = {"meta": meta, "columns": table.columns, "rows": table.rows, "fit": record | cost, "test": out}
     print(f"wrote {harness.write_json('fit_' + args.set, payload)}")
 
 

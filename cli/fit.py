@@ -171,10 +171,14 @@ def fit_cmd(
         "design": dataclasses.asdict(design),
         "train": {
             "pairs": [p.name for p in pairs],
-            "error": round(res.final.error, 4),
+            "error": round((res.final if res.fitted else res.base_final).error, 4),
             "base_error": round(res.base_final.error, 4),
-            "on_samples": round(res.best_score.error, 4),
             "base_on_samples": round(res.base_score.error, 4),
+            "best_tried": {
+                "design": res.best.label(),
+                "error": round(res.final.error, 4),
+                "on_samples": round(res.best_score.error, 4),
+            },
         },
         "designs_tried": len(res.trials),
         "trials": [
@@ -208,9 +212,11 @@ def fit_cmd(
     unit = "geodesic error" if data.objective == "truth" else "held-out landmark error"
     lines = [
         f"{what}: {design.label()}",
-        f"training {unit} {res.final.error:.3f} (base {res.base_final.error:.3f}) over {len(pairs)} pairs, "
-        f"{len(res.trials)} designs tried in {res.seconds:.0f} s",
+        f"training {unit} {record['train']['error']:.3f} (base {res.base_final.error:.3f}) over "
+        f"{len(pairs)} pairs, {len(res.trials)} designs tried in {res.seconds:.0f} s",
     ]
+    if not res.fitted and res.best != res.base:
+        lines.append(f"the best design tried, {res.best.label()}: {res.final.error:.3f} at every vertex")
     if test_data is not None:
         t = record["test"]
         note = f", {len(t['sharing_a_shape_with_training'])} sharing a shape with training" if shared else ""

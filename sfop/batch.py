@@ -74,8 +74,9 @@ class BatchLog(logging.Filter):
 
 
 @contextlib.contextmanager
-def _batch_log():
-    """:class:`BatchLog` on the ``sfop`` logger of this process for the batch's duration."""
+def batch_log():
+    """:class:`BatchLog` on the ``sfop`` logger of this process while many pairs are matched
+    (a batch, the pairs of ``sfop fit``)."""
     f = BatchLog()
     log.addFilter(f)
     try:
@@ -388,7 +389,7 @@ def run_batch(
         "landmarks": landmarks,
         "token": token,
     }
-    with _batch_log():
+    with batch_log():
         records, failures, t0 = [], 0, time.perf_counter()
         summary = os.path.join(out_dir, SUMMARY)
         # a worker process logs at this process's level

@@ -170,6 +170,6 @@ FIT_TOLERANCE = 0.005  # a design replaces the best so far when it lowers the ob
 FIT_ROUNDS = 8  # rounds of the coordinate search at most (each tries every neighbour of the best)
 FIT_COST = 1.1  # a design costs at most 1.1 times the base's nominal nearest-neighbour work
 #                 (the sum of its steps' sizes): a fitted schedule runs within 10% of its base
-FIT_SCORE_SLACK = 0.02  # fitted on landmarks, a design whose maps' mean score (Dirichlet ratio plus
-#                         coverage defect) is 2% above the base's is refused: one held-out landmark
-#                         per pair cannot tell a torn map by itself
+FIT_SIGNIFICANCE = 0.05  # fitted on landmarks, a design whose maps cover the targets less evenly
+#                          than the base's on more pairs than a fair coin explains at this level is
+#                          refused (a one-sided sign test: a convention, not a constant of one set)

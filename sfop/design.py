@@ -135,24 +135,26 @@ class Design:
         move = max(step, step * round(0.2 * self.warm_stop / step))
         out = [self.with_warm(self.warm_stop + s) for s in (-move, move)]
         if self.bank == "none":
-            # a bank just above the warm-up, or up to twice its size
+            # a bank just above the warm-up, or up to twice its size; a Jacobi bank undamped
+            # and damped at once: a smooth bank adds little of the penalty a sharp one adds
             for size in (self.warm_stop + self.size_step, 2 * self.warm_stop):
-                grow = max(0, (min(k, size) - self.warm_stop) // self.size_step - 1)
-                out += [
-                    Design(
-                        self.warm_start,
-                        self.warm_stop,
-                        step,
-                        b,
-                        6,
-                        1.0,
-                        min(k, size),
-                        grow,
-                        self.size_step,
-                        2,
+                size = min(k, size)
+                grow = max(0, (size - self.warm_stop) // self.size_step - 1)
+                for bank, damping in (("meyer", 1.0), ("jacobi", 1.0), ("jacobi", 0.5)):
+                    out.append(
+                        Design(
+                            self.warm_start,
+                            self.warm_stop,
+                            step,
+                            bank,
+                            6,
+                            damping,
+                            size,
+                            grow,
+                            self.size_step,
+                            2,
+                        )
                     )
-                    for b in ("meyer", "jacobi")
-                ]
         else:
             smove = max(self.size_step, self.size_step * round(0.2 * self.size / self.size_step))
             out += [dataclasses.replace(self, bank=b) for b in BANKS if b not in ("none", self.bank)]

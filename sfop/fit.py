@@ -9,8 +9,11 @@ the winning hypothesis of a match with the base schedule (the contest is not run
 square root of area) at :data:`sfop.constants.FIT_ROWS` ground-truth points; with
 landmarks only, pair i holds its landmark i mod L out, is started and refined with the
 others, and the error is the held-out landmark's geodesic distance from its partner (the
-same unit), while a design whose maps score worse than the base's
-(:data:`sfop.constants.FIT_SCORE_SLACK`) is refused.
+same unit), while a design whose maps cover the targets less evenly than the base's
+(coverage defect, :mod:`sfop.score`) on significantly more pairs than not
+(:meth:`Score.covers_worse`) is refused: a few landmarks are placed better by a bank
+that piles the map up (TOSCA_r gorilla -> man: the held-out landmark error 12.9 -> 9.4,
+the geodesic error 6.54 -> 6.88, the coverage defect 0.308 -> 0.338).
 
 The search (:func:`fit`) is a coordinate descent from the base schedule's own design:
 each round refines the training pairs with every neighbour of the best design so far
@@ -23,21 +26,23 @@ base is kept when the fitted design does not beat it there. :func:`test` measure
 schedules on test pairs as a user runs them, contest included.
 """
 
+import contextlib
 import dataclasses
 import logging
 import os
 import time
 
 import numpy as np
+from scipy.stats import binom
 from threadpoolctl import threadpool_limits
 
-from .batch import Pair
+from .batch import Pair, batch_log
 from .constants import (
     FIT_COST,
     FIT_ROUNDS,
     FIT_ROWS,
     FIT_SAMPLES,
-    FIT_SCORE_SLACK,
+    FIT_SIGNIFICANCE,
     FIT_TOLERANCE,
 )
 from .design import Design, design_of, schedule_json
@@ -221,20 +226,15 @@ def _each(fn, pairs, jobs, progress, what, put):
     """``put(fp, fn(fp))`` for every pair, ``jobs`` at once (forked, one BLAS thread each)."""
     for i in range(0, len(pairs), max(1, jobs)):
         chunk = pairs[i : i + max(1, jobs)]
-        with threadpool_limits(limits=1, user_api="blas") if jobs > 1 else _nothing():
+        with (
+            threadpool_limits(limits=1, user_api="blas") if jobs > 1 else contextlib.nullcontext(),
+            batch_log(),
+        ):
             got = fork_map(fn, chunk, jobs)
         for fp, g in zip(chunk, got, strict=True):
             put(fp, g)
         if progress:
             progress(what, min(i + len(chunk), len(pairs)), len(pairs))
-
-
-class _nothing:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def _dense_start(fp, res, C, nn_method):
@@ -260,12 +260,21 @@ def _truth(shape_b, rows_a, rows_b):
 # ----------------------------------------------------------------------------- the objective
 @dataclasses.dataclass
 class Score:
-    """The objective of one design on the training pairs: ``error`` (mean), ``value`` (the
-    maps' mean score, Dirichlet ratio plus coverage defect), ``errors`` per pair."""
+    """The objective of one design on the training pairs: ``error`` (the mean), and per
+    pair its ``errors`` and the ``coverage`` defects of its maps (:mod:`sfop.score`)."""
 
     error: float
-    value: float
     errors: list
+    coverage: list
+
+    def covers_worse(self, base):
+        """Why the maps cover the targets less evenly than ``base``'s (a paired sign test
+        over the pairs, one-sided at :data:`sfop.constants.FIT_SIGNIFICANCE`), or ""."""
+        worse = int(np.sum(np.asarray(self.coverage) > np.asarray(base.coverage)))
+        n = len(self.coverage)
+        if binom.sf(worse - 1, n, 0.5) < FIT_SIGNIFICANCE:
+            return f"its maps cover the target less evenly than the base's on {worse} of {n} pairs"
+        return ""
 
 
 def evaluate(schedule, pairs, jobs=1, dense=False):
@@ -288,17 +297,17 @@ def evaluate(schedule, pairs, jobs=1, dense=False):
             p2p = refine(fp.start, sa.spectrum, sb.spectrum, schedule, pairs=pairs_, anchors=fp.anchors)[0]
         rows = sa.repair.nearest[fp.truth.rows_a]
         err = 100.0 * float(fp.truth.dist[np.arange(len(rows)), np.asarray(p2p)[rows]].mean())
-        return err, map_score(sa.spectrum, sb.spectrum, p2p).value
+        return err, map_score(sa.spectrum, sb.spectrum, p2p).coverage
 
-    with threadpool_limits(limits=1, user_api="blas") if jobs > 1 else _nothing():
+    with threadpool_limits(limits=1, user_api="blas") if jobs > 1 else contextlib.nullcontext(), batch_log():
         got = fork_map(one, pairs, jobs)
     return _score(got)
 
 
 def _score(got):
-    """:class:`Score` of (error, value) pairs."""
+    """:class:`Score` of (error, coverage defect) pairs."""
     errors = [e for e, _ in got]
-    return Score(float(np.mean(errors)), float(np.mean([v for _, v in got])), errors)
+    return Score(float(np.mean(errors)), errors, [c for _, c in got])
 
 
 def _input_map(fp, start):
@@ -369,7 +378,7 @@ def fit(pairs, base_schedule, objective="truth", jobs=1, progress=None, rounds=F
     best = trials[0]
     if best.score is None:
         raise InputError(f"{base_schedule.name}: the base schedule cannot refine these pairs")
-    tried, value = {base}, best.score.value
+    tried = {base}
     log.info("fit: the base, %s: %.3f on samples", base.label(), best.score.error)
     for r in range(1, rounds + 1):
         round_best = None
@@ -383,8 +392,8 @@ def fit(pairs, base_schedule, objective="truth", jobs=1, progress=None, rounds=F
                 t.score = score(d)
                 if t.score is None:
                     t.refused = "its bank vanishes at an eigenvalue"
-                elif objective == "landmarks" and t.score.value > (1 + FIT_SCORE_SLACK) * value:
-                    t.refused = f"its maps score {t.score.value:.3f} against the base's {value:.3f}"
+                elif objective == "landmarks":
+                    t.refused = t.score.covers_worse(trials[0].score)
             trials.append(t)
             if not t.refused and (round_best is None or t.score.error < round_best.score.error):
                 round_best = t
@@ -432,7 +441,7 @@ def test(pairs, schedules, options, jobs=1, progress=None):
             p2p = sb.repair.nearest[res.p2p[sa.repair.original]]
             rows = sa.repair.nearest[fp.truth.rows_a]
             err = 100.0 * float(fp.truth.dist[np.arange(len(rows)), p2p[rows]].mean())
-            return err, map_score(sa.spectrum, sb.spectrum, p2p).value
+            return err, map_score(sa.spectrum, sb.spectrum, p2p).coverage
 
         _each(one, pairs, jobs, progress, f"test {name}", lambda fp, g, got=got: got.__setitem__(id(fp), g))
         vals = [got[id(fp)] for fp in pairs]
