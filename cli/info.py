@@ -65,18 +65,27 @@ def filters_show(bank):
 @filters_group.command("plot")
 @click.argument("bank")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="PNG file to write.")
+@click.option(
+    "--against",
+    default=None,
+    metavar="BANK",
+    help="Another schedule (a preset name or a JSON file) drawn beside it, e.g. the default.",
+)
 @force_option
 @user_errors
-def filters_plot(bank, output, force):
-    """Plot each stage's filters h_s(lambda) and its mask sum_s (h_s(l_i) - h_s(l_j))^2.
+def filters_plot(bank, output, against, force):
+    """Plot each stage's filters h_s(lambda), its penalty mask sum_s (h_s(l_i) - h_s(l_j))^2
+    and its refinement mask.
 
     \b
     Examples:
       sfop filters plot meyer -o bank.png
+      sfop filters plot fitted.json --against default -o fitted.png
     """
     sched = sfop.get_schedule(bank)
+    other = None if against is None else sfop.get_schedule(against)
     check_output(output, force)
-    viz.plot_bank(sched, output)
+    viz.plot_bank(sched, output, against=other)
 
 
 @click.command("presets")

@@ -49,6 +49,7 @@ from .design import Design, design_of, schedule_json
 from .errors import FilterBankError, InputError
 from .evaluate import Geodesics
 from .filters import parse_schedule
+from .init import point_map
 from .io import read_ground_truth
 from .landmarks import Landmarks, pair_landmarks, read_landmark_dir
 from .parallel import fork_map, jobs_count
@@ -197,10 +198,10 @@ def load_pairs(data, options, cache_dir=None, jobs=1, progress=None, held_out=Tr
                     f"{len(gb)} on the target"
                 )
             rows = farthest_point_sampling(sa.spectrum.vertices[ga], min(FIT_ROWS, len(ga)))
-            fp.truth = _truth(sb, ga[rows], gb[rows])
+            fp.truth = _truth(sa, sb, ga[rows], gb[rows])
         elif held_out:
             keep = np.arange(len(fp.landmarks)) != i % len(fp.landmarks)
-            fp.truth = _truth(sb, fp.landmarks.a[~keep], fp.landmarks.b[~keep])
+            fp.truth = _truth(sa, sb, fp.landmarks.a[~keep], fp.landmarks.b[~keep])
             fp.landmarks = Landmarks(fp.landmarks.a[keep], fp.landmarks.b[keep])
         if fp.landmarks is not None:
             fp.anchors = fp.landmarks.on_working(sa, sb)
@@ -238,8 +239,6 @@ def _each(fn, pairs, jobs, progress, what, put):
 
 
 def _dense_start(fp, res, C, nn_method):
-    from .init import point_map
-
     if C is not None:
         return point_map(C, fp.shape_a, fp.shape_b, None, nn_method)
     if res.p2p_init is not None:  # no contest: the start read from the initial map
@@ -247,14 +246,15 @@ def _dense_start(fp, res, C, nn_method):
     raise InputError(f"{fp.pair.source} -> {fp.pair.target}: the base schedule gave no start to refine")
 
 
-def _truth(shape_b, rows_a, rows_b):
-    """:class:`Truth` of input vertices ``rows_a`` of a and their partners ``rows_b`` on b
-    (working vertices: kept, or those nearest to the input's)."""
+def _truth(shape_a, shape_b, rows_a, rows_b):
+    """:class:`Truth` of input vertices ``rows_a`` of a and their partners ``rows_b`` on b,
+    both on the working meshes (the vertices kept, or those nearest to the input's)."""
+    ra = shape_a.repair.nearest[np.asarray(rows_a, dtype=np.int64)]
     rb = shape_b.repair.nearest[np.asarray(rows_b, dtype=np.int64)]
     geo = Geodesics(shape_b.spectrum.vertices, shape_b.spectrum.faces)
     d = geo.distances(rb) / np.sqrt(geo.area)
     d[~np.isfinite(d)] = np.nanmax(np.where(np.isfinite(d), d, np.nan))
-    return Truth(np.asarray(rows_a, dtype=np.int64), d.astype(np.float32))
+    return Truth(ra, d.astype(np.float32))
 
 
 # ----------------------------------------------------------------------------- the objective
@@ -295,9 +295,7 @@ def evaluate(schedule, pairs, jobs=1, dense=False):
                 ib = np.concatenate([ib, fp.anchors.b[~np.isin(fp.anchors.b, ib)]])
             pairs_ = None if len(ia) >= sa.spectrum.n_vertices else SamplePairs(ia, ib)
             p2p = refine(fp.start, sa.spectrum, sb.spectrum, schedule, pairs=pairs_, anchors=fp.anchors)[0]
-        rows = sa.repair.nearest[fp.truth.rows_a]
-        err = 100.0 * float(fp.truth.dist[np.arange(len(rows)), np.asarray(p2p)[rows]].mean())
-        return err, map_score(sa.spectrum, sb.spectrum, p2p).coverage
+        return fp.truth.error(p2p), map_score(sa.spectrum, sb.spectrum, p2p).coverage
 
     with threadpool_limits(limits=1, user_api="blas") if jobs > 1 else contextlib.nullcontext(), batch_log():
         got = fork_map(one, pairs, jobs)
@@ -439,9 +437,7 @@ def test(pairs, schedules, options, jobs=1, progress=None):
             sa, sb = fp.shape_a, fp.shape_b
             res = match(sa, sb, options=opts, landmarks=fp.landmarks)
             p2p = sb.repair.nearest[res.p2p[sa.repair.original]]
-            rows = sa.repair.nearest[fp.truth.rows_a]
-            err = 100.0 * float(fp.truth.dist[np.arange(len(rows)), p2p[rows]].mean())
-            return err, map_score(sa.spectrum, sb.spectrum, p2p).coverage
+            return fp.truth.error(p2p), map_score(sa.spectrum, sb.spectrum, p2p).coverage
 
         _each(one, pairs, jobs, progress, f"test {name}", lambda fp, g, got=got: got.__setitem__(id(fp), g))
         vals = [got[id(fp)] for fp in pairs]

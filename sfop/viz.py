@@ -172,35 +172,40 @@ def refinement_mask(H):
         return np.where(G[None, :] > 0, (H.T @ H) / G[None, :], np.nan)
 
 
-def plot_bank(schedule, path, lam_max=1.0, samples=400):
+def plot_bank(schedule, path, lam_max=1.0, samples=400, against=None):
     """PNG of each stage's filters h_s(lambda) over [0, 1.2 lam_max], its
-    :func:`penalty_mask` and its :func:`refinement_mask` on that grid; returns
-    ``(lam, values)``, the grid and each stage's (S, samples) filter values."""
+    :func:`penalty_mask` and its :func:`refinement_mask` on that grid, with ``against``
+    (another schedule) the columns of its stages after them; returns ``(lam, values)``,
+    the grid and each stage's (S, samples) filter values, in the columns' order."""
     plt = _pyplot()
     lam = np.linspace(0.0, 1.2 * lam_max, samples)
-    stages = schedule.stages
+    shown = [schedule] + ([] if against is None else [against])
+    stages = [
+        (sch.name if against is not None else "", i, st) for sch in shown for i, st in enumerate(sch.stages)
+    ]
     fig, axes = plt.subplots(3, len(stages), figsize=(4 * len(stages), 10.5), squeeze=False)
     values = []
-    for i, st in enumerate(stages):
+    for col, (name, i, st) in enumerate(stages):
         H = st.bank(lam, lam_max)
         values.append(H)
-        ax = axes[0, i]
+        ax = axes[0, col]
         for s, h in enumerate(H):
             ax.plot(lam / lam_max, h, label=f"h{s + 1}")
         ax.plot(lam / lam_max, (H**2).sum(axis=0), "k--", lw=1, label="G = sum h^2")
         ax.set_xlabel("lambda / lambda_max")
-        ax.set_title(f"stages[{i}]: {st.family}")
+        ax.set_title(f"{name + ': ' if name else ''}stages[{i}]: {st.family}")
         if len(H) <= 10:
             ax.legend(fontsize=7)
         for row, M, title in (
             (1, penalty_mask(H), "penalty sum_s (h_s(l_i) - h_s(l_j))^2"),
             (2, refinement_mask(H), "refinement mask sum_s h_s(l_i) h_s(l_j) / G(l_j)"),
         ):
-            im = axes[row, i].imshow(M, origin="lower", extent=[0, 1.2, 0, 1.2], cmap="viridis")
-            axes[row, i].set_title(title, fontsize=8)
-            axes[row, i].set_xlabel("lambda_j / lambda_max (target)")
-            axes[row, i].set_ylabel("lambda_i / lambda_max (source)")
-            fig.colorbar(im, ax=axes[row, i], fraction=0.046)
+            ax = axes[row, col]
+            im = ax.imshow(M, origin="lower", extent=[0, 1.2, 0, 1.2], cmap="viridis")
+            ax.set_title(title, fontsize=8)
+            ax.set_xlabel("lambda_j / lambda_max (target)")
+            ax.set_ylabel("lambda_i / lambda_max (source)")
+            fig.colorbar(im, ax=ax, fraction=0.046)
     fig.tight_layout()
     _save(fig, path)
     return lam, values

@@ -187,7 +187,9 @@ def test_a_fit_record_must_be_an_object(tmp_path):
 def test_a_design_that_covers_worse_on_most_pairs_is_refused():
     base = fit.Score(1.0, [1.0] * 10, [0.3] * 10)
     worse = fit.Score(0.5, [0.5] * 10, [0.31] * 10)
-    assert worse.covers_worse(base) == "its maps cover the target less evenly than the base's on 10 of 10 pairs"
+    assert (
+        worse.covers_worse(base) == "its maps cover the target less evenly than the base's on 10 of 10 pairs"
+    )
     # 6 of 10 is what a fair coin gives: no evidence
     mixed = fit.Score(0.5, [0.5] * 10, [0.31] * 6 + [0.29] * 4)
     assert mixed.covers_worse(base) == ""

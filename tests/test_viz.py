@@ -153,3 +153,26 @@ def test_eval_plot_several_maps(tmp_path, example_paths):
     lines = r.output.strip().splitlines()
     assert lines[0].startswith(f"{gt}: mean geodesic error 0.000") and len(lines) == 2
     assert mpimg.imread(str(out)).shape[:2] == (400, 500)
+
+
+def test_filters_plot_against_another_schedule(tmp_path):
+    import matplotlib.image as mpimg
+
+    import sfop
+    from sfop.viz import plot_bank
+
+    fitted, default = sfop.load_preset("meyer"), sfop.load_preset("default")
+    lam, values = plot_bank(fitted, str(tmp_path / "one.png"), against=default)
+    stages = fitted.stages + default.stages
+    assert len(values) == len(stages)
+    for st, H in zip(stages, values, strict=True):
+        np.testing.assert_array_equal(H, st.bank(lam, 1.0))
+    out = tmp_path / "two.png"
+    r = CliRunner().invoke(main, ["filters", "plot", "meyer", "--against", "default", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    # one column per stage of either schedule
+    assert mpimg.imread(str(out)).shape[1] == 4 * len(stages) * 100
+    r = CliRunner().invoke(
+        main, ["filters", "plot", "meyer", "--against", "nosuch", "-o", str(tmp_path / "x.png")]
+    )
+    assert r.exit_code == 1 and "unknown preset 'nosuch'" in r.output and not (tmp_path / "x.png").exists()
