@@ -7,6 +7,7 @@ its own, for those who compose the steps themselves::
     -> init.rank_initial_maps (fmap, pointmap) -> refine.refine (filters.Schedule)
     -> symmetry.correct_flips -> pipeline.match (the hypothesis contest) -> io.write_map
     -> collection.check_collection (a batch's maps checked against each other)
+    fit.fit (design.Design): a schedule fitted to training pairs (``sfop fit``)
 
 ``sfop.match`` runs it all for one pair.
 """

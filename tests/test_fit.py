@@ -121,6 +121,8 @@ def test_the_cli_writes_a_schedule_that_reads_back(tmp_path, example_paths, gt_d
     a, b = example_paths
     pairs = tmp_path / "pairs.txt"
     pairs.write_text(f"{a} {b}\n")
+    test = tmp_path / "test.txt"
+    test.write_text(f"{b} {a}\n")
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(BAD))
     out = tmp_path / "fitted.json"
@@ -137,6 +139,10 @@ def test_the_cli_writes_a_schedule_that_reads_back(tmp_path, example_paths, gt_d
         "60",
         "--rounds",
         "1",
+        "--max-cost",
+        "10",
+        "--test",
+        str(test),
     ]
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 0, r.output
@@ -144,8 +150,16 @@ def test_the_cli_writes_a_schedule_that_reads_back(tmp_path, example_paths, gt_d
     s = sfop.load_schedule(str(out))
     rec = json.loads(out.read_text())["fit"]
     assert rec["base"] == "bad" and rec["objective"] == "truth" and rec["train"]["pairs"] == ["a__b"]
-    assert rec["train"]["error"] <= rec["train"]["base_error"]
-    assert s.name == "fitted"
+    assert rec["fitted"] and rec["train"]["error"] < rec["train"]["base_error"]
+    assert s.name == "fitted" and [st.family for st in s.stages][0] == "zoomout"
+    t = rec["test"]
+    assert t["pairs"] == ["b__a"] and t["sharing_a_shape_with_training"] == ["b__a"]
+    assert t["measured_by"] == "truth"
+    line = (
+        f"test geodesic error {t['error']:.3f} (base {t['base_error']:.3f}) over 1 pairs, "
+        "1 sharing a shape with training"
+    )
+    assert line in r.output.splitlines()
     # a second run refuses to overwrite it
     r = CliRunner().invoke(main, args)
     assert r.exit_code == 1 and "output exists" in r.output
