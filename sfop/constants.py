@@ -162,11 +162,13 @@ LANDMARK_SEARCH = 3.0  # and in the refinement's point-map search, 3 times the s
 # --- fitted schedules (sfop.fit, sfop fit) -------------------------------------------
 FIT_ORDER = 20  # Jacobi degree of a fitted bank: the Meyer bank of 6 filters is then fitted to
 #                 0.028 (root mean square on [0, lam_max]; degree 8, the jacobi preset's: 0.094; 12: 0.061)
-FIT_ROWS = 300  # ground-truth points per pair where the fit measures a map (the mean over 300 of
-#                 FAUST_r's 5,000 points is within 2% of the mean over all of them)
+FIT_ROWS = 300  # ground-truth points per pair (a seeded random choice) where the fit measures a map:
+#                 19 FAUST_r maps, the mean over them 5% above the mean over all 5,000 points, single
+#                 pairs 1-33% off; designs are compared on the same points. 300 rows of distances
+#                 hold 1.2 kB per target vertex (6 MB for a 5,000-vertex target)
 FIT_SAMPLES = CONTEST_SAMPLES  # the fit's search refines on the contest's samples, as the contest does
-FIT_TOLERANCE = 0.005  # a design replaces the best so far when it lowers the objective by 0.5%
-#                        (the spread of one design's objective over two sample sets is ~0.2%)
+FIT_TOLERANCE = 0.005  # a design replaces the best so far when it lowers the objective by 0.5%: on
+#                        50 FAUST_r pairs a design 0.8% better on samples was 0.6% worse at every vertex
 FIT_ROUNDS = 8  # rounds of the coordinate search at most (each tries every neighbour of the best)
 FIT_COST = 1.1  # a design costs at most 1.1 times the base's nominal nearest-neighbour work
 #                 (the sum of its steps' sizes): a fitted schedule runs within 10% of its base

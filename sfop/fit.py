@@ -55,7 +55,7 @@ from .landmarks import Landmarks, pair_landmarks, read_landmark_dir
 from .parallel import fork_map, jobs_count
 from .pipeline import match, spectral_sizes
 from .refine import refine
-from .sampling import SamplePairs, farthest_point_sampling
+from .sampling import SamplePairs
 from .score import map_score
 from .shape import load_surface, prepare_timed
 
@@ -197,7 +197,8 @@ def load_pairs(data, options, cache_dir=None, jobs=1, progress=None, held_out=Tr
                     f"{pr.source} -> {pr.target}: {len(ga)} ground-truth points on the source, "
                     f"{len(gb)} on the target"
                 )
-            rows = farthest_point_sampling(sa.spectrum.vertices[ga], min(FIT_ROWS, len(ga)))
+            # a seeded random choice: an unbiased estimate of the error over every point
+            rows = np.sort(np.random.default_rng(0).choice(len(ga), min(FIT_ROWS, len(ga)), replace=False))
             fp.truth = _truth(sa, sb, ga[rows], gb[rows])
         elif held_out:
             keep = np.arange(len(fp.landmarks)) != i % len(fp.landmarks)
