@@ -1,6 +1,5 @@
 """``sfop fit``: a refinement schedule fitted to training pairs (sfop.fit)."""
 
-import dataclasses
 import datetime
 import json
 import logging
@@ -164,38 +163,13 @@ def fit_cmd(
     )
     name = os.path.splitext(os.path.basename(output))[0]
     design = res.design
-    record = {
-        "base": base.name,
-        "objective": data.objective,
-        "fitted": res.fitted,
-        "design": dataclasses.asdict(design),
-        "train": {
-            "pairs": [p.name for p in pairs],
-            "error": round((res.final if res.fitted else res.base_final).error, 4),
-            "base_error": round(res.base_final.error, 4),
-            "base_on_samples": round(res.base_score.error, 4),
-            "best_tried": {
-                "design": res.best.label(),
-                "error": round(res.final.error, 4),
-                "on_samples": round(res.best_score.error, 4),
-            },
-        },
-        "designs_tried": len(res.trials),
-        "trials": [
-            {"round": t.round, "design": t.design.label()}
-            | ({"error": round(t.score.error, 4)} if t.score is not None else {})
-            | ({"refused": t.refused} if t.refused else {})
-            for t in res.trials
-        ],
-        "seconds": round(res.seconds, 1),
-        "sfop": sfop.__version__,
-        "date": datetime.date.today().isoformat(),
-    }
+    record = res.record(base.name, [p.name for p in pairs])
+    record |= {"sfop": sfop.__version__, "date": datetime.date.today().isoformat()}
     if test_data is not None:
         shapes = {p for pr in pairs for p in (os.path.abspath(pr.source), os.path.abspath(pr.target))}
         shared = [p.name for p in tests if {os.path.abspath(p.source), os.path.abspath(p.target)} & shapes]
         test_pairs = fitting.load_pairs(test_data, options, cache_dir=cache_dir, jobs=jobs, progress=progress)
-        fitted = sfop.filters.parse_schedule(designs.schedule_json(design, base, name, design.label()), name)
+        fitted = designs.schedule_of(design, base, name, design.label())
         scores = fitting.test(test_pairs, {"base": base, "fitted": fitted}, options, jobs, progress)
         record["test"] = {
             "pairs": [p.name for p in tests],

@@ -17,7 +17,7 @@ import functools
 import numpy as np
 
 from .constants import FIT_ORDER
-from .filters import jacobi_basis, meyer
+from .filters import jacobi_basis, meyer, parse_schedule
 
 BANKS = ("none", "meyer", "jacobi")
 MAX_FILTERS = 12
@@ -158,7 +158,7 @@ class Design:
         else:
             smove = max(self.size_step, self.size_step * round(0.2 * self.size / self.size_step))
             out += [dataclasses.replace(self, bank=b) for b in BANKS if b not in ("none", self.bank)]
-            out += [dataclasses.replace(self, warm_stop=self.warm_stop, bank="none")]
+            out += [dataclasses.replace(self, bank="none")]
             out += [dataclasses.replace(self, filters=self.filters + s) for s in (-1, 1)]
             out += [dataclasses.replace(self, iterations=self.iterations + s) for s in (-1, 1)]
             out += [dataclasses.replace(self, grow=g) for g in {0, max(0, self.grow - 2), self.grow + 2}]
@@ -237,3 +237,8 @@ def schedule_json(design, base, name, description, record=None):
     if record is not None:
         out["fit"] = record
     return out
+
+
+def schedule_of(design, base, name, description=""):
+    """The :class:`sfop.filters.Schedule` of :func:`schedule_json` (no record)."""
+    return parse_schedule(schedule_json(design, base, name, description), name)

@@ -45,17 +45,16 @@ from .constants import (
     FIT_SIGNIFICANCE,
     FIT_TOLERANCE,
 )
-from .design import Design, design_of, schedule_json
+from .design import Design, design_of, schedule_of
 from .errors import FilterBankError, InputError
 from .evaluate import Geodesics
-from .filters import parse_schedule
 from .init import point_map
 from .io import read_ground_truth
 from .landmarks import Landmarks, pair_landmarks, read_landmark_dir
 from .parallel import fork_map, jobs_count
 from .pipeline import match, spectral_sizes
 from .refine import refine
-from .sampling import SamplePairs
+from .sampling import sample_pairs
 from .score import map_score
 from .shape import load_surface, prepare_timed
 
@@ -104,6 +103,7 @@ class Data:
     landmarks_dir: str = None
     objective: str = None
     one_based: bool = False
+    lists: dict = dataclasses.field(init=False, default_factory=dict)  # stem -> LandmarkList
 
     def __post_init__(self):
         if not self.pairs:
@@ -124,7 +124,6 @@ class Data:
             for s in dict.fromkeys(stems):
                 if not os.path.exists(os.path.join(self.gt_dir, s + ".vts")):
                     raise InputError(f"{os.path.join(self.gt_dir, s + '.vts')}: no ground truth for {s}")
-        self.lists = {}
         if self.landmarks_dir:
             self.lists = read_landmark_dir(self.landmarks_dir, stems, self.one_based)
             if self.objective == "landmarks":
@@ -220,30 +219,39 @@ def prepare_pairs(data, options, cache_dir=None, jobs=1, progress=None):
         h = res.winner
         return _dense_start(fp, res, None if h is None else h.C_start, options.nn_method)
 
-    _each(start, out, jobs, progress, "starts", lambda fp, s: setattr(fp, "start", s))
+    for fp, s in zip(out, _each(start, out, jobs, progress, "starts"), strict=True):
+        fp.start = s
     return out
 
 
-def _each(fn, pairs, jobs, progress, what, put):
-    """``put(fp, fn(fp))`` for every pair, ``jobs`` at once (forked, one BLAS thread each)."""
+def _forked(fn, pairs, jobs):
+    """``[fn(fp) for fp in pairs]``, ``jobs`` processes at once (:func:`sfop.parallel.fork_map`,
+    one BLAS thread each), the pairs' unsure lines left out (:class:`sfop.batch.BatchLog`)."""
+    limits = threadpool_limits(limits=1, user_api="blas") if jobs > 1 else contextlib.nullcontext()
+    with limits, batch_log():
+        return fork_map(fn, pairs, jobs)
+
+
+def _each(fn, pairs, jobs, progress, what):
+    """:func:`_forked` ``jobs`` pairs at a time, with ``progress(what, done, total)`` after each."""
+    out = []
     for i in range(0, len(pairs), max(1, jobs)):
-        chunk = pairs[i : i + max(1, jobs)]
-        with (
-            threadpool_limits(limits=1, user_api="blas") if jobs > 1 else contextlib.nullcontext(),
-            batch_log(),
-        ):
-            got = fork_map(fn, chunk, jobs)
-        for fp, g in zip(chunk, got, strict=True):
-            put(fp, g)
+        out += _forked(fn, pairs[i : i + max(1, jobs)], jobs)
         if progress:
-            progress(what, min(i + len(chunk), len(pairs)), len(pairs))
+            progress(what, len(out), len(pairs))
+    return out
+
+
+def _working_map(fp, p2p):
+    """A map of input vertices (as :func:`sfop.match` returns it) on the working meshes."""
+    return fp.shape_b.repair.nearest[np.asarray(p2p)[fp.shape_a.repair.original]]
 
 
 def _dense_start(fp, res, C, nn_method):
     if C is not None:
         return point_map(C, fp.shape_a, fp.shape_b, None, nn_method)
     if res.p2p_init is not None:  # no contest: the start read from the initial map
-        return fp.shape_b.repair.nearest[res.p2p_init[fp.shape_a.repair.original]]
+        return _working_map(fp, res.p2p_init)
     raise InputError(f"{fp.pair.source} -> {fp.pair.target}: the base schedule gave no start to refine")
 
 
@@ -286,32 +294,27 @@ def evaluate(schedule, pairs, jobs=1, dense=False):
     def one(fp):
         sa, sb = fp.shape_a, fp.shape_b
         if dense:
-            res = match(sa, sb, schedule, p2p_init=_input_map(fp, fp.start), landmarks=fp.landmarks)
-            p2p = sb.repair.nearest[res.p2p[sa.repair.original]]
+            start = sa.repair.pull_map(fp.start, sb.repair)  # as sfop.match takes it
+            res = match(sa, sb, schedule, p2p_init=start, landmarks=fp.landmarks)
+            p2p = _working_map(fp, res.p2p)
         else:
-            n = FIT_SAMPLES
-            ia, ib = sa.fps(n), sb.fps(n)
-            if fp.anchors is not None:
-                ia = np.concatenate([ia, fp.anchors.a[~np.isin(fp.anchors.a, ia)]])
-                ib = np.concatenate([ib, fp.anchors.b[~np.isin(fp.anchors.b, ib)]])
-            pairs_ = None if len(ia) >= sa.spectrum.n_vertices else SamplePairs(ia, ib)
-            p2p = refine(fp.start, sa.spectrum, sb.spectrum, schedule, pairs=pairs_, anchors=fp.anchors)[0]
-        return fp.truth.error(p2p), map_score(sa.spectrum, sb.spectrum, p2p).coverage
+            samples = sample_pairs(sa, sb, FIT_SAMPLES, fp.anchors)
+            on = None if len(samples[0]) >= sa.spectrum.n_vertices else samples
+            p2p = refine(fp.start, sa.spectrum, sb.spectrum, schedule, pairs=on, anchors=fp.anchors)[0]
+        return _measured(fp, p2p)
 
-    with threadpool_limits(limits=1, user_api="blas") if jobs > 1 else contextlib.nullcontext(), batch_log():
-        got = fork_map(one, pairs, jobs)
-    return _score(got)
+    return _score(_forked(one, pairs, jobs))
+
+
+def _measured(fp, p2p):
+    """(error, coverage defect) of a working map of a pair."""
+    return fp.truth.error(p2p), map_score(fp.shape_a.spectrum, fp.shape_b.spectrum, p2p).coverage
 
 
 def _score(got):
     """:class:`Score` of (error, coverage defect) pairs."""
     errors = [e for e, _ in got]
     return Score(float(np.mean(errors)), errors, [c for _, c in got])
-
-
-def _input_map(fp, start):
-    """A working start as :func:`sfop.match` takes it (input vertices)."""
-    return fp.shape_a.repair.pull_map(start, fp.shape_b.repair)
 
 
 @dataclasses.dataclass
@@ -344,7 +347,41 @@ class FitResult:
 
     @property
     def design(self):
+        """The design kept: the best, when it replaced the base, else the base."""
         return self.best if self.fitted else self.base
+
+    @property
+    def kept(self):
+        """The kept design's :class:`Score` at the match's resolution."""
+        return self.final if self.fitted else self.base_final
+
+    def record(self, base_name, pair_names):
+        """What a fitted schedule's ``"fit"`` block says of this fit (docs/schedules.md)."""
+        return {
+            "base": base_name,
+            "objective": self.objective,
+            "fitted": self.fitted,
+            "design": dataclasses.asdict(self.design),
+            "train": {
+                "pairs": list(pair_names),
+                "error": round(self.kept.error, 4),
+                "base_error": round(self.base_final.error, 4),
+                "base_on_samples": round(self.base_score.error, 4),
+                "best_tried": {
+                    "design": self.best.label(),
+                    "error": round(self.final.error, 4),
+                    "on_samples": round(self.best_score.error, 4),
+                },
+            },
+            "designs_tried": len(self.trials),
+            "trials": [
+                {"round": t.round, "design": t.design.label()}
+                | ({"error": round(t.score.error, 4)} if t.score is not None else {})
+                | ({"refused": t.refused} if t.refused else {})
+                for t in self.trials
+            ],
+            "seconds": round(self.seconds, 1),
+        }
 
 
 def fit(pairs, base_schedule, objective="truth", jobs=1, progress=None, rounds=FIT_ROUNDS, max_cost=FIT_COST):
@@ -364,7 +401,7 @@ def fit(pairs, base_schedule, objective="truth", jobs=1, progress=None, rounds=F
     limit = max_cost * base.cost()
 
     def schedule(d):
-        return parse_schedule(schedule_json(d, base_schedule, "fit", d.label()), "fit")
+        return schedule_of(d, base_schedule, "fit", d.label())
 
     def score(d):
         try:
@@ -432,15 +469,10 @@ def test(pairs, schedules, options, jobs=1, progress=None):
     out = {}
     for name, sch in schedules.items():
         opts = dataclasses.replace(options, filters=sch)
-        got = {}
 
         def one(fp, opts=opts):
-            sa, sb = fp.shape_a, fp.shape_b
-            res = match(sa, sb, options=opts, landmarks=fp.landmarks)
-            p2p = sb.repair.nearest[res.p2p[sa.repair.original]]
-            return fp.truth.error(p2p), map_score(sa.spectrum, sb.spectrum, p2p).coverage
+            res = match(fp.shape_a, fp.shape_b, options=opts, landmarks=fp.landmarks)
+            return _measured(fp, _working_map(fp, res.p2p))
 
-        _each(one, pairs, jobs, progress, f"test {name}", lambda fp, g, got=got: got.__setitem__(id(fp), g))
-        vals = [got[id(fp)] for fp in pairs]
-        out[name] = _score(vals)
+        out[name] = _score(_each(one, pairs, jobs, progress, f"test {name}"))
     return out

@@ -23,7 +23,7 @@ from .options import MatchOptions, contest_count, options_doc, sample_count
 from .parallel import jobs_count
 from .partial import coverage
 from .result import MatchResult, Timings
-from .sampling import SamplePairs
+from .sampling import sample_pairs
 from .settle import Run, refine_map
 from .shape import Shape, Surface, load_surface, prepare_timed
 
@@ -218,20 +218,12 @@ def _deciders(landmarks):
     )
 
 
-def _with_landmarks(idx, vertices):
-    """Samples ``idx`` and then the landmark ``vertices`` not among them."""
-    return np.concatenate([idx, vertices[~np.isin(vertices, idx)]])
-
-
 def _run(sa, sb, opts, timings, contested, landmarks=None):
     """The :class:`sfop.settle.Run` of a match: its samples, and the contest's own (each
     with the landmarks among them)."""
 
     def pairs(n):
-        ia, ib = sa.fps(n), sb.fps(n)
-        if landmarks is not None:
-            ia, ib = _with_landmarks(ia, landmarks.a), _with_landmarks(ib, landmarks.b)
-        return SamplePairs(ia, ib)
+        return sample_pairs(sa, sb, n, landmarks)
 
     with timings.stage("sampling"):
         n_samples = sample_count(opts.samples, sa.spectrum.n_vertices, sb.spectrum.n_vertices)

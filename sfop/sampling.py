@@ -64,3 +64,18 @@ def sample_area(spectrum, samples):
     V = spectrum.vertices
     cells = nearest_neighbors(V, V[samples], "kdtree")
     return np.bincount(cells, weights=spectrum.mass, minlength=len(samples))
+
+
+def sample_pairs(shape_a, shape_b, n, landmarks=None):
+    """:class:`SamplePairs` of the first ``n`` farthest-point samples of two
+    :class:`sfop.Shape` (working meshes), each followed by the ``landmarks``' vertices
+    (:class:`sfop.landmarks.Landmarks` on the working meshes) not among them."""
+    ia, ib = shape_a.fps(n), shape_b.fps(n)
+    if landmarks is not None:
+        ia, ib = _with(ia, landmarks.a), _with(ib, landmarks.b)
+    return SamplePairs(ia, ib)
+
+
+def _with(idx, vertices):
+    """Samples ``idx`` and then the ``vertices`` not among them."""
+    return np.concatenate([idx, vertices[~np.isin(vertices, idx)]])
