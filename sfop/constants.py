@@ -175,3 +175,17 @@ FIT_COST = 1.1  # a design costs at most 1.1 times the base's nominal nearest-ne
 FIT_SIGNIFICANCE = 0.05  # fitted on landmarks, a design whose maps cover the targets less evenly
 #                          than the base's on more pairs than a fair coin explains at this level is
 #                          refused (a one-sided sign test: a convention, not a constant of one set)
+
+# --- sparse starts (sfop.sparse, sfop.starts.sparse) --------------------------------
+EXTREMITY_RADIUS = 0.15  # a tip is the highest average geodesic distance within this (sqrt-area units:
+#                          a hand or a foot of a body of unit area, a finger far below it)
+EXTREMITY_PROMINENCE = 0.5  # and stands above the lowest within it by half the radius: walking the
+#                             radius from a tip towards the rest brings it that much nearer to most
+#                             of the surface; on a flat AGD (a sphere) no vertex does
+EXTREMITY_SOURCES = 32  # farthest-point sources of the average geodesic distance (a Dijkstra each)
+EXTREMITY_MAX = 8  # tips per shape at most, the highest first (a body's five, an animal's tail and ears)
+SPARSE_MIN = 3  # fewer tips on either shape: no sparse start (three fix a map up to its symmetries)
+SPARSE_SETS = 8  # consistent assignments kept at most: the 2 x 2 x 2 left/right swaps of a body's
+#                  hands, feet and head tie on geodesic distances; the ranking decides
+SPARSE_TIE = 0.1  # an assignment is kept within (1 + this) x the best's distortion
+SPARSE_FLOOR = 0.01  # plus this: an isometric copy's symmetric twins differ by mesh noise

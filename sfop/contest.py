@@ -70,12 +70,12 @@ def contest(sa, sb, init, run, generators=CONTEST_STARTS):
         if same_map is not None:
             # the schedule's first stage, then on only for a map not yet in the contest
             warm = Checkpoint()
-            run.refine(sa, sb, p2p, on, checkpoint=warm, stop_after=1)
+            run.anchored(fields.get("anchors")).refine(sa, sb, p2p, on, checkpoint=warm, stop_after=1)
             twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
             if twin is None and fields.get("turned") and turned_stops(warm.cur, fields):
                 return
             if twin is not None:
-                run.merged.append(Merged(**fields, same_as=twin))
+                run.merged.append(Merged.of(fields, twin))
                 log.info(
                     "candidate %s k0=%d orientation=%g%s: the same map as hypothesis %d after the "
                     "first stage",

@@ -278,6 +278,7 @@ INIT_KEYS = {
     "scored",
     "turned",
     "recombine",
+    "sparse",
 }
 DIRECTIONS = ("auto", "both", "forward")
 WEIGHT_KEYS = {"descriptor", "laplacian", "commutativity", "orientation"}
@@ -305,7 +306,7 @@ def parse_init(d, path="init"):
         out["directions"] = d["directions"]
     if "refined" in d:
         out["refined"] = _integer(d["refined"], f"{path}.refined", 1)
-    for key in ("scored", "turned", "recombine"):
+    for key in ("scored", "turned", "recombine", "sparse"):
         if key in d:
             if not isinstance(d[key], bool):
                 raise _err(f"{path}.{key}", f"expected true or false, got {json.dumps(d[key])[:40]}")

@@ -62,6 +62,8 @@ class InitSettings:
         that tie (:meth:`sfop.ranking.Ranking.supported_turn`).
     recombine : where the winner looks torn, it with another map on some parts of a
         competes too (:func:`sfop.starts.composite`, :func:`sfop.starts.torn`).
+    sparse : where the descriptor starts look torn or tie, consistent sets of the
+        shapes' tips start maps too (:func:`sfop.starts.sparse`).
     """
 
     k: int = 30
@@ -73,6 +75,7 @@ class InitSettings:
     scored: bool = True
     turned: bool = True
     recombine: bool = True
+    sparse: bool = True
     candidates: tuple = tuple(CandidateSpec(k, o) for k in (20, 30, 40, 50) for o in (0.3, 3.0))
 
     @classmethod

@@ -118,6 +118,11 @@ class Hypothesis:
     parts : the share of a's area on which its start took another map's images
         (:mod:`sfop.recombine`; direction, k0 and orientation are then that map's);
         0 for a refined candidate.
+    source : the kind of start it came from: "descriptors" (a candidate of the
+        descriptor energy) or "sparse" (a consistent set of the shapes' tips,
+        :func:`sfop.starts.sparse`); a start made from another hypothesis keeps its source.
+    anchors : the :class:`sfop.landmarks.Landmarks` every refinement of it keeps (a
+        sparse start's set of tips, as given landmarks are kept); None for the others.
     """
 
     direction: str
@@ -139,6 +144,8 @@ class Hypothesis:
     turned: bool = False
     misses: int = 0
     parts: float = 0.0
+    source: str = "descriptors"
+    anchors: object = None
 
 
 @dataclasses.dataclass
@@ -151,6 +158,13 @@ class Merged:
     orientation: float
     same_as: int
     turned: bool = False
+    source: str = "descriptors"
+
+    @classmethod
+    def of(cls, fields, same_as):
+        """The record of a start's ``fields`` (those of :class:`Hypothesis`) merged into ``same_as``."""
+        names = ("direction", "k0", "orientation", "turned", "source")
+        return cls(same_as=same_as, **{f: fields[f] for f in names if f in fields})
 
 
 @dataclasses.dataclass

@@ -102,6 +102,7 @@ class MatchResult:
                     "descriptor": round(h.descriptor, 4),
                     "turned": bool(h.turned),
                     "parts": round(h.parts, 4),
+                    "source": h.source,
                     "landmarks_missed": h.misses,
                     "samples": h.n_samples,
                     "chosen": i == self.chosen,

@@ -89,6 +89,11 @@ class Run:
                 **kwargs,
             )
 
+    def anchored(self, anchors):
+        """The run whose refinements keep ``anchors`` (:class:`sfop.landmarks.Landmarks`,
+        a sparse start's set) as they keep given landmarks; the run itself for None."""
+        return self if anchors is None else dataclasses.replace(self, landmarks=anchors)
+
     @property
     def coarse(self):
         """The coarse part of a refinement at the match's resolution (None: none)."""
@@ -155,7 +160,9 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, settled=False, **fi
     keep = Checkpoint() if run.coarse is not None and res is Resolution.CONTEST else None
     # the turned probe is scored as it lands: a flip correction would only cost time
     flips = res is Resolution.MATCH and (settled or not fields.get("turned"))
-    p2p, C = refine_map(sa, sb, start, run, res, flips=flips, checkpoint=keep, resume=resume)
+    p2p, C = refine_map(
+        sa, sb, start, run.anchored(fields.get("anchors")), res, flips=flips, checkpoint=keep, resume=resume
+    )
     # reversed by its functional map and on most of a's area: a map right but for a
     # mirrored hand or head can reverse the low frequencies of C (FAUST_r 087 -> 094)
     mirrored = flip_region(orientation_field(sa.spectrum, sb.spectrum, p2p), sa.spectrum.mass)[1]
@@ -191,7 +198,7 @@ def hypothesis(sa, sb, start, run, res, Qa, Qb, resume=None, settled=False, **fi
 
 
 # what a hypothesis refined again keeps of the one it replaces
-AGAIN_FIELDS = ("direction", "k0", "orientation", "C0", "C_start", "warm", "turned")
+AGAIN_FIELDS = ("direction", "k0", "orientation", "C0", "C_start", "warm", "turned", "source", "anchors")
 
 
 def settle(sa, sb, hypotheses, run, init):

@@ -9,8 +9,10 @@ asks the next. The generators, registered here and nowhere else:
 
 - ``CONTEST_STARTS``, refined on the contest's samples first (coarse to fine):
   :func:`descriptor` (the a -> b candidates), :func:`reverse` (the b -> a ones, when
-  a -> b's best looks torn), :func:`turned` (the best so far turned front to back:
-  the probe a doubt needs).
+  a -> b's best looks torn), :func:`sparse` (consistent sets of the shapes' tips
+  through the landmark path, when the descriptor starts look poor or tie: the second,
+  independent source), :func:`turned` (the best so far turned front to back: the
+  probe a doubt needs).
 - ``MATCH_STARTS``, refined at the match's resolution once the contest is settled:
   :func:`composite` (the winner with other maps on its torn parts),
   :func:`composite_turned` (such a composite's own turned probe), :func:`torn` (the
@@ -22,10 +24,12 @@ import logging
 
 import numpy as np
 
-from .init import point_map, rank_initial_maps, to_refine
+from .init import initial_fmap, point_map, rank_initial_maps, to_refine
+from .landmarks import Landmarks, landmark_distances
 from .pointmap import fmap_from_pointmap
 from .ranking import Ranking
 from .recombine import best_composite, replaced, torn_parts
+from .sparse import consistent_sets, extremities
 from .symmetry import shape_turn
 
 log = logging.getLogger("sfop")
@@ -78,8 +82,9 @@ class Seen:
 
 
 def origin(h, **more):
-    """The fields of a start made from ``h`` (its direction, k0 and orientation) and ``more``."""
-    return dict(direction=h.direction, k0=h.k0, orientation=h.orientation, **more)
+    """The fields of a start made from ``h`` (its direction, k0, orientation and
+    source) and ``more``."""
+    return dict(direction=h.direction, k0=h.k0, orientation=h.orientation, source=h.source, **more)
 
 
 def ranked_candidates(sa, sb, init, run, reverse=False):
@@ -131,6 +136,47 @@ def reverse(seen):
     if d == "forward" or (d == "auto" and not s.suspect(seen.winner)):
         return []
     return descriptor(seen, reverse=True)
+
+
+def sparse(seen):
+    """With ``init.sparse`` and no landmarks given, where the best map so far looks torn
+    or a different map scores as well (:meth:`sfop.ranking.Ranking.rivals`): one start
+    per consistent set of the shapes' tips (:func:`sfop.sparse.consistent_sets`), the
+    initial functional map of size ``init.k`` with the distances to the set's tips
+    joined to the descriptors, refined keeping the set as landmarks are kept (the
+    landmark path: ``anchors``). Symmetric sets (a body's left and
+    right swapped) are separate starts; the ranking decides. None for shapes without
+    tips. TOSCA_r gorilla -> man: every descriptor start lands on a torn map."""
+    init, run = seen.init, seen.run
+    if not init.sparse or run.landmarks is not None or not seen.hypotheses:
+        return []
+    best = seen.winner
+    ranking = Ranking(seen.hypotheses, seen.sa.spectrum, seen.sb.spectrum, run.settings)
+    if not (run.settings.suspect(best) or ranking.rivals(best)):
+        return []
+    spec_a, spec_b = seen.sa.spectrum, seen.sb.spectrum
+    with run.timings.stage("init"):
+        sets = consistent_sets(extremities(spec_a), extremities(spec_b))
+        out = []
+        for i, found in enumerate(sets):
+            lm = found.landmarks
+            lm = Landmarks(lm.a, lm.b, landmark_distances(spec_a, lm.a), landmark_distances(spec_b, lm.b))
+            C0 = initial_fmap(
+                seen.sa,
+                seen.sb,
+                k0=init.k,
+                descriptor_step=init.descriptor_step,
+                weights=init.weights,
+                orientation=init.orientation,
+                landmarks=lm,
+            )
+            fields = dict(
+                direction="a->b", k0=C0.shape[0], orientation=init.orientation, source="sparse", anchors=lm
+            )
+            label = f"sparse set {i}: {len(found.landmarks)} tips, distortion {found.distortion:.3f}"
+            out.append(Start(fields, C0=C0, C=C0, label=label))
+    log.info("sparse starts: %d consistent set(s) of tips", len(out))
+    return out
 
 
 def turned(seen):
@@ -247,5 +293,5 @@ def torn(seen):
     return [Start(fields, C0=winner.C0, p2p=p2p, label=label)]
 
 
-CONTEST_STARTS = (descriptor, reverse, turned)
+CONTEST_STARTS = (descriptor, reverse, sparse, turned)
 MATCH_STARTS = (composite, composite_turned, torn)

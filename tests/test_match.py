@@ -346,7 +346,14 @@ def test_contest_candidates_that_become_one_map_are_refined_once(example_paths, 
     assert len(one.hypotheses) == 1
     assert one.merged == [Merged(h1.direction, h1.k0, h1.orientation, 0)]
     assert one.report()["merged"] == [
-        {"direction": h1.direction, "k0": h1.k0, "orientation": h1.orientation, "same_as": 0, "turned": False}
+        {
+            "direction": h1.direction,
+            "k0": h1.k0,
+            "orientation": h1.orientation,
+            "same_as": 0,
+            "turned": False,
+            "source": "descriptors",
+        }
     ]
     # what made them one map: apart on at most SAME_SHARE of a's area after the first stage
     ia = h0.warm.pairs[0]
