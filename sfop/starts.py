@@ -140,7 +140,8 @@ def reverse(seen):
 
 def sparse(seen):
     """With ``init.sparse`` and no landmarks given, where the best map so far looks torn
-    or a different map scores as well (:meth:`sfop.ranking.Ranking.rivals`): one start
+    (:meth:`sfop.ranking.ContestSettings.suspect`; a tie between maps that look right is a
+    symmetry the tips share, and their sets would tie too): one start
     per consistent set of the shapes' tips (:func:`sfop.sparse.consistent_sets`), the
     initial functional map of size ``init.k`` with the distances to the set's tips
     joined to the descriptors, refined keeping the set as landmarks are kept (the
@@ -150,9 +151,7 @@ def sparse(seen):
     init, run = seen.init, seen.run
     if not init.sparse or run.landmarks is not None or not seen.hypotheses:
         return []
-    best = seen.winner
-    ranking = Ranking(seen.hypotheses, seen.sa.spectrum, seen.sb.spectrum, run.settings)
-    if not (run.settings.suspect(best) or ranking.rivals(best)):
+    if not run.settings.suspect(seen.winner):
         return []
     spec_a, spec_b = seen.sa.spectrum, seen.sb.spectrum
     with run.timings.stage("init"):

@@ -84,9 +84,8 @@ def test_sphere_has_no_tips_and_no_sparse_start():
     s = sfop.prepare((V, F))
     assert len(extremities(s.spectrum)) == 0
     assert consistent_sets(extremities(s.spectrum), extremities(s.spectrum)) == []
-    # the sphere's matches tie (every rotation scores alike), so the contest asks for
-    # sparse starts: none, and no error
-    res = sfop.match(s, s, filters="fast")
+    # every winner made suspect, the contest asks for sparse starts: none, and no error
+    res = sfop.match(s, s, contest=ContestSettings(suspect_dirichlet=0.0))
     assert all(h.source == "descriptors" for h in res.hypotheses)
     assert len(res.p2p) == len(V)
 
