@@ -184,3 +184,22 @@ def icosphere(level):
             ]
         )
     return V, F
+
+
+def edge_graph(V, F):
+    """(n, n) sparse matrix of the edge lengths of faces F (m, 3) over vertices V (n, 3),
+    for shortest paths along the surface (a zero length is kept as 1e-12: no edge lost)."""
+    n = len(V)
+    i, j = edge_table(np.asarray(F))[0].T
+    length = np.maximum(np.linalg.norm(V[i] - V[j], axis=1), 1e-12)
+    return sp.coo_matrix((length, (i, j)), (n, n)).tocsr()
+
+
+def finite_distances(D):
+    """Shortest-path distances D (n, m) with the unreachable entries (other components)
+    set to their column's largest distance."""
+    far = ~np.isfinite(D)
+    if far.any():
+        top = np.where(far, 0.0, D).max(axis=0)
+        D = np.where(far, top[None, :], D)
+    return D

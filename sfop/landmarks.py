@@ -22,12 +22,11 @@ import dataclasses
 import os
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .constants import LANDMARK_WEIGHT
 from .errors import InputError
-from .geometry import edge_table
+from .geometry import edge_graph, finite_distances
 from .io import read_index_table
 from .pointmap import pointmap_from_fmap
 
@@ -215,16 +214,8 @@ def landmark_distances(spectrum, idx):
     it changes little when a body part is longer or thicker than its partner's. A
     vertex that no path reaches takes the column's largest distance.
     """
-    V, F = spectrum.vertices, np.asarray(spectrum.faces)
-    n = len(V)
-    i, j = edge_table(F)[0].T
-    length = np.maximum(np.linalg.norm(V[i] - V[j], axis=1), 1e-12)  # a zero would be no edge
-    graph = sp.coo_matrix((length, (i, j)), (n, n)).tocsr()
-    D = dijkstra(graph, directed=False, indices=np.asarray(idx, dtype=np.int64)).T
-    far = ~np.isfinite(D)
-    if far.any():
-        top = np.where(far, 0.0, D).max(axis=0)
-        D = np.where(far, top[None, :], D)
+    graph = edge_graph(spectrum.vertices, spectrum.faces)
+    D = finite_distances(dijkstra(graph, directed=False, indices=np.asarray(idx, dtype=np.int64)).T)
     return D / np.sqrt(spectrum.mass @ D**2)[None, :]
 
 

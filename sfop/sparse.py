@@ -26,7 +26,6 @@ import dataclasses
 import itertools
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
 from .constants import (
@@ -39,7 +38,7 @@ from .constants import (
     SPARSE_SETS,
     SPARSE_TIE,
 )
-from .geometry import edge_table
+from .geometry import edge_graph, finite_distances
 from .landmarks import Landmarks
 from .sampling import farthest_point_sampling
 
@@ -67,23 +66,6 @@ class SparseSet:
     distortion: float
 
 
-def edge_graph(V, F):
-    """(n, n) sparse matrix of edge lengths of the faces F (m, 3) over vertices V (n, 3)."""
-    n = len(V)
-    i, j = edge_table(np.asarray(F))[0].T
-    length = np.maximum(np.linalg.norm(V[i] - V[j], axis=1), 1e-12)  # a zero would be no edge
-    return sp.coo_matrix((length, (i, j)), (n, n)).tocsr()
-
-
-def _finite(D):
-    """D with unreachable entries (other components) set to their column's largest distance."""
-    far = ~np.isfinite(D)
-    if far.any():
-        top = np.where(far, 0.0, D).max(axis=0)
-        D = np.where(far, top[None, :], D)
-    return D
-
-
 def extremities(
     spectrum,
     radius=EXTREMITY_RADIUS,
@@ -102,7 +84,7 @@ def extremities(
     V, F = spectrum.vertices, spectrum.faces
     G = edge_graph(V, F)
     sources = farthest_point_sampling(V, min(n_sources, len(V)))
-    agd = _finite(dijkstra(G, directed=False, indices=sources).T).mean(axis=1)
+    agd = finite_distances(dijkstra(G, directed=False, indices=sources).T).mean(axis=1)
     # the vertices no edge neighbour of which is higher, then the test within the radius
     C = G.tocoo()
     top = np.full(len(V), -np.inf)
@@ -119,7 +101,9 @@ def extremities(
             if len(keep) == max_points:
                 break
     keep = np.asarray(keep, dtype=np.int64)
-    D = _finite(dijkstra(G, directed=False, indices=keep)[:, keep]) if len(keep) else np.zeros((0, 0))
+    D = np.zeros((0, 0))
+    if len(keep):
+        D = finite_distances(dijkstra(G, directed=False, indices=keep)[:, keep])
     return Extremities(keep, agd[keep], D)
 
 
