@@ -10,7 +10,7 @@ asks the next. The generators, registered here and nowhere else:
 - ``CONTEST_STARTS``, refined on the contest's samples first (coarse to fine):
   :func:`descriptor` (the a -> b candidates), :func:`reverse` (the b -> a ones, when
   a -> b's best looks torn), :func:`sparse` (consistent sets of the shapes' tips
-  through the landmark path, when the descriptor starts look poor or tie: the second,
+  through the landmark path, when the best descriptor start looks torn: the second,
   independent source), :func:`turned` (the best so far turned front to back: the
   probe a doubt needs).
 - ``MATCH_STARTS``, refined at the match's resolution once the contest is settled:
@@ -151,7 +151,7 @@ def sparse(seen):
     init, run = seen.init, seen.run
     if not init.sparse or run.landmarks is not None or not seen.hypotheses:
         return []
-    if not run.settings.suspect(seen.winner):
+    if not run.settings.suspect(seen.winner):  # the descriptor starts reached a map that looks right
         return []
     spec_a, spec_b = seen.sa.spectrum, seen.sb.spectrum
     with run.timings.stage("init"):
