@@ -189,3 +189,5 @@ SPARSE_SETS = 8  # consistent assignments kept at most: the 2 x 2 x 2 left/right
 #                  hands, feet and head tie on geodesic distances; the ranking decides
 SPARSE_TIE = 0.1  # an assignment is kept within (1 + this) x the best's distortion
 SPARSE_FLOOR = 0.01  # plus this: an isometric copy's symmetric twins differ by mesh noise
+REANCHOR_POINTS = 5  # a sparse map is refined again keeping this many farthest-point samples of a on
+#                     their images (the 5 spread landmarks that fix a body's map in the landmark benchmark)

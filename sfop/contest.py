@@ -71,7 +71,10 @@ def contest(sa, sb, init, run, generators=CONTEST_STARTS):
             # the schedule's first stage, then on only for a map not yet in the contest
             warm = Checkpoint()
             run.anchored(fields.get("anchors")).refine(sa, sb, p2p, on, checkpoint=warm, stop_after=1)
-            twin = next((i for i, g in enumerate(hypotheses) if same_map(g.warm.cur, warm.cur)), None)
+            twin = next(
+                (i for i, g in enumerate(hypotheses) if i != start.parent and same_map(g.warm.cur, warm.cur)),
+                None,
+            )
             if twin is None and fields.get("turned") and turned_stops(warm.cur, fields):
                 return
             if twin is not None:

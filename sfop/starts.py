@@ -11,7 +11,8 @@ asks the next. The generators, registered here and nowhere else:
   :func:`descriptor` (the a -> b candidates), :func:`reverse` (the b -> a ones, when
   a -> b's best looks torn), :func:`sparse` (consistent sets of the shapes' tips
   through the landmark path, when the best descriptor start looks torn: the second,
-  independent source), :func:`turned` (the best so far turned front to back: the
+  independent source), :func:`reanchored` (each such map again, keeping spread points
+  of its own), :func:`turned` (the best so far turned front to back: the
   probe a doubt needs).
 - ``MATCH_STARTS``, refined at the match's resolution once the contest is settled:
   :func:`composite` (the winner with other maps on its torn parts),
@@ -24,6 +25,7 @@ import logging
 
 import numpy as np
 
+from .constants import REANCHOR_POINTS
 from .init import initial_fmap, point_map, rank_initial_maps, to_refine
 from .landmarks import Landmarks, landmark_distances
 from .pointmap import fmap_from_pointmap
@@ -42,7 +44,9 @@ class Start:
     it. C : a contest start's functional map a -> b (the point map is read from it on
     the contest's samples); p2p : a match start's point map (n_a,) of a's working mesh.
     scored : the best-scored candidate (:func:`sfop.init.to_refine`), which leaves the
-    contest when its map is not near-isometric. donor_turned : a composite that took a
+    contest when its map is not near-isometric. parent : the index of the hypothesis
+    it was made from to be refined again (:func:`reanchored`), never merged into it.
+    donor_turned : a composite that took a
     part from a turned map. label : what the log says of it."""
 
     fields: dict
@@ -52,6 +56,7 @@ class Start:
     scored: bool = False
     donor_turned: bool = False
     label: str = ""
+    parent: int = None
 
 
 @dataclasses.dataclass
@@ -178,6 +183,31 @@ def sparse(seen):
     return out
 
 
+def reanchored(seen):
+    """Each sparse hypothesis refined from its tips, again from its own map keeping
+    ``REANCHOR_POINTS`` well-spread points of a (farthest-point samples) on their images:
+    the tips of two bodies are not the same points (a gorilla's fist, a man's
+    fingertips), and pinning them tears the map near them; spread points of a map already
+    in the right basin do not. TOSCA_r nonIsometric, the four pairs whose tips' winner
+    was the body turned front to back: re-anchored, the right map scores best on each."""
+    sa, sb, run = seen.sa, seen.sb, seen.run
+    out = []
+    for i, (h, start) in enumerate(zip(seen.hypotheses, seen.starts, strict=True)):
+        if h.source != "sparse" or h.turned or start is None or start.parent is not None:
+            continue
+        with run.timings.stage("init"):
+            ia = sa.fps(REANCHOR_POINTS)
+            ib = h.p2p[ia]
+            if len(np.unique(ib)) < len(ib):  # two points onto one: not a set of landmarks
+                continue
+            lm = Landmarks(ia, ib, landmark_distances(sa.spectrum, ia), landmark_distances(sb.spectrum, ib))
+            k0 = h.C_start.shape[0]
+            C = fmap_from_pointmap(h.p2p, sa.spectrum.evecs, sa.spectrum.mass, sb.spectrum.evecs, k0, k0)
+        label = f"hypothesis {i} re-anchored at {REANCHOR_POINTS} spread points"
+        out.append(Start(origin(h, anchors=lm), C0=h.C0, C=C, label=label, parent=i))
+    return out
+
+
 def turned(seen):
     """With ``init.turned``, the best map so far composed with a's half turn about its
     longest axis (:func:`sfop.symmetry.turn_map`), read as a functional map of the
@@ -292,5 +322,5 @@ def torn(seen):
     return [Start(fields, C0=winner.C0, p2p=p2p, label=label)]
 
 
-CONTEST_STARTS = (descriptor, reverse, sparse, turned)
+CONTEST_STARTS = (descriptor, reverse, sparse, reanchored, turned)
 MATCH_STARTS = (composite, composite_turned, torn)
