@@ -184,6 +184,9 @@ EXTREMITY_PROMINENCE = 0.5  # and stands above the lowest within it by half the 
 #                             of the surface; on a flat AGD (a sphere) no vertex does
 EXTREMITY_SOURCES = 32  # farthest-point sources of the average geodesic distance (a Dijkstra each)
 EXTREMITY_MAX = 8  # tips per shape at most, the highest first (a body's five, an animal's tail and ears)
+SPARSE_DIRICHLET = 2.0  # sparse starts where the best descriptor map's Dirichlet ratio is above this: torn
+#                        everywhere (TOSCA_r gorilla -> man 4-7), not at a limb (FAUST_r torn 1.3-1.6, mended
+#                        by the composites; asked for there, they moved FAUST_r 080 -> 097 2.88 -> 53.6)
 SPARSE_MIN = 3  # fewer tips on either shape: no sparse start (three fix a map up to its symmetries)
 SPARSE_SETS = 8  # consistent assignments kept at most: the 2 x 2 x 2 left/right swaps of a body's
 #                  hands, feet and head tie on geodesic distances; the ranking decides

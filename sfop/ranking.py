@@ -186,6 +186,7 @@ class Ranking:
 
     The order (:meth:`key`): fewest landmarks missed first (with landmarks), then
     orientation kept, then the lowest score value.
+    Sparse hypotheses that tie with a different one (:meth:`undecided`) do not compete.
     The winner is the first in that order, except that among the hypotheses of its
     orientation alike in score (within ``settings.margin``), where the scores cannot
     tell them apart, the one with the shortest image edges (``stretch``) wins: the
@@ -228,9 +229,30 @@ class Ranking:
         """The winning :class:`Hypothesis` (see the class docstring); a turned one
         (a probe for doubt: :meth:`contender`) wins only as :meth:`supported_turn`."""
         pool = [h for h in self.hypotheses if not h.turned] or self.hypotheses
+        pool = [h for h in pool if not self.undecided(h)] or pool
         best = min(pool, key=self.key)  # the first of equal keys
         best = min((h for h in pool if self.alike(h, best)), key=lambda h: h.stretch)
         return self.supported_turn(best) or best
+
+    def undecided(self, h):
+        """h is a sparse hypothesis (:func:`sfop.starts.sparse`) that another, different
+        sparse hypothesis keeping orientation scores as well as or better than (within
+        the margin): the sets of a body's tips tie on distances left against right and
+        front against back, and where their maps tie on scores too, the tips gave no
+        evidence. Such a hypothesis does not win (FAUST_r 080 -> 097: the right map 1.205
+        and its front/back turn 1.204, error 53.6; the descriptor starts, mended, 2.88)."""
+        if h.source != "sparse":
+            return False
+        return any(
+            g is not h
+            and g.source == "sparse"
+            and not g.turned
+            and not g.flipped
+            and g.misses <= h.misses
+            and g.quality.value <= h.quality.value + self.settings.margin
+            and self.different(g, h)
+            for g in self.hypotheses
+        )
 
     def supported_turn(self, best):
         """The turned probe, when it wins over ``best``: it is a :meth:`contender` of

@@ -25,7 +25,7 @@ import logging
 
 import numpy as np
 
-from .constants import REANCHOR_POINTS
+from .constants import REANCHOR_POINTS, SPARSE_DIRICHLET
 from .init import initial_fmap, point_map, rank_initial_maps, to_refine
 from .landmarks import Landmarks, landmark_distances
 from .pointmap import fmap_from_pointmap
@@ -144,9 +144,10 @@ def reverse(seen):
 
 
 def sparse(seen):
-    """With ``init.sparse`` and no landmarks given, where the best map so far looks torn
-    (:meth:`sfop.ranking.ContestSettings.suspect`; a tie between maps that look right is a
-    symmetry the tips share, and their sets would tie too): one start
+    """With ``init.sparse`` and no landmarks given, where the best map so far is torn
+    everywhere (Dirichlet ratio above :data:`sfop.constants.SPARSE_DIRICHLET`; a map torn
+    at a limb is left to the starts made from a torn winner, and a tie between maps that
+    look right is a symmetry the tips share): one start
     per consistent set of the shapes' tips (:func:`sfop.sparse.consistent_sets`), the
     initial functional map of size ``init.k`` with the distances to the set's tips
     joined to the descriptors, refined keeping the set as landmarks are kept (the
@@ -156,7 +157,7 @@ def sparse(seen):
     init, run = seen.init, seen.run
     if not init.sparse or run.landmarks is not None or not seen.hypotheses:
         return []
-    if not run.settings.suspect(seen.winner):  # the descriptor starts reached a map that looks right
+    if seen.winner.quality.dirichlet <= SPARSE_DIRICHLET:  # torn at a limb at most: mended (composite, torn)
         return []
     spec_a, spec_b = seen.sa.spectrum, seen.sb.spectrum
     with run.timings.stage("init"):
