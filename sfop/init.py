@@ -62,7 +62,7 @@ class InitSettings:
         that tie (:meth:`sfop.ranking.Ranking.supported_turn`).
     recombine : where the winner looks torn, it with another map on some parts of a
         competes too (:func:`sfop.starts.composite`, :func:`sfop.starts.torn`).
-    sparse : where the best descriptor start looks torn, consistent sets of the
+    sparse : where the best descriptor start is torn everywhere, consistent sets of the
         shapes' tips start maps too (:func:`sfop.starts.sparse`).
     """
 

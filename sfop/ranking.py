@@ -18,6 +18,7 @@ from .constants import (
     RECOMBINE_DIRICHLET,
     SAME_SHARE,
     SCORED_DIRICHLET,
+    SPARSE_DIRICHLET,
     SUSPECT_COVERAGE,
     SUSPECT_DIRICHLET,
     TURNED_DESCRIPTOR,
@@ -55,6 +56,8 @@ class ContestSettings:
         is above this: picked against the ranking, it must be near-isometric.
     recombine_dirichlet : part recombination (:func:`sfop.recombine.recombine`) is
         searched when the winner's Dirichlet ratio is above this.
+    sparse_dirichlet : the sparse starts (:func:`sfop.starts.sparse`) are asked for when
+        the best map so far has a Dirichlet ratio above this (torn everywhere).
     """
 
     margin: float = UNSURE_MARGIN
@@ -68,6 +71,7 @@ class ContestSettings:
     turned_stop: float = TURNED_STOP
     scored_dirichlet: float = SCORED_DIRICHLET
     recombine_dirichlet: float = RECOMBINE_DIRICHLET
+    sparse_dirichlet: float = SPARSE_DIRICHLET
 
     def suspect(self, h):
         """Hypothesis h is flipped, torn or does not cover b: worth matching in the other

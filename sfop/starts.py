@@ -25,7 +25,7 @@ import logging
 
 import numpy as np
 
-from .constants import REANCHOR_POINTS, SPARSE_DIRICHLET
+from .constants import REANCHOR_POINTS
 from .init import initial_fmap, point_map, rank_initial_maps, to_refine
 from .landmarks import Landmarks, landmark_distances
 from .pointmap import fmap_from_pointmap
@@ -145,7 +145,7 @@ def reverse(seen):
 
 def sparse(seen):
     """With ``init.sparse`` and no landmarks given, where the best map so far is torn
-    everywhere (Dirichlet ratio above :data:`sfop.constants.SPARSE_DIRICHLET`; a map torn
+    everywhere (Dirichlet ratio above ``settings.sparse_dirichlet``; a map torn
     at a limb is left to the starts made from a torn winner, and a tie between maps that
     look right is a symmetry the tips share): one start
     per consistent set of the shapes' tips (:func:`sfop.sparse.consistent_sets`), the
@@ -157,7 +157,7 @@ def sparse(seen):
     init, run = seen.init, seen.run
     if not init.sparse or run.landmarks is not None or not seen.hypotheses:
         return []
-    if seen.winner.quality.dirichlet <= SPARSE_DIRICHLET:  # torn at a limb at most: mended (composite, torn)
+    if seen.winner.quality.dirichlet <= run.settings.sparse_dirichlet:  # torn at a limb at most: mended
         return []
     spec_a, spec_b = seen.sa.spectrum, seen.sb.spectrum
     with run.timings.stage("init"):

@@ -84,8 +84,8 @@ def test_sphere_has_no_tips_and_no_sparse_start():
     s = sfop.prepare((V, F))
     assert len(extremities(s.spectrum)) == 0
     assert consistent_sets(extremities(s.spectrum), extremities(s.spectrum)) == []
-    # every winner made suspect, the contest asks for sparse starts: none, and no error
-    res = sfop.match(s, s, contest=ContestSettings(suspect_dirichlet=0.0))
+    # every winner torn enough, the contest asks for sparse starts: none, and no error
+    res = sfop.match(s, s, contest=ContestSettings(sparse_dirichlet=0.0))
     assert all(h.source == "descriptors" for h in res.hypotheses)
     assert len(res.p2p) == len(V)
 
@@ -97,11 +97,11 @@ def test_too_few_tips_give_no_set():
 
 
 def test_sparse_starts_join_the_contest_and_the_report_names_them(star_pair):
-    # every winner made suspect (no Dirichlet ratio is below 0): the contest asks for
+    # every winner torn enough (no Dirichlet ratio is below 0): the contest asks for
     # sparse starts; on the star and its moved, shuffled copy the map is the copy's own
     # whichever kind wins, and the report says which kind each hypothesis came from
     sa, sb, perm = star_pair
-    res = sfop.match(sa, sb, contest=ContestSettings(suspect_dirichlet=0.0))
+    res = sfop.match(sa, sb, contest=ContestSettings(sparse_dirichlet=0.0))
     sources = [h.source for h in res.hypotheses] + [m.source for m in res.merged]
     assert "sparse" in sources
     assert all(h.anchors is not None for h in res.hypotheses if h.source == "sparse")
@@ -109,5 +109,72 @@ def test_sparse_starts_join_the_contest_and_the_report_names_them(star_pair):
     report = res.report()
     assert [h["source"] for h in report["hypotheses"]] == [h.source for h in res.hypotheses]
     # with the sparse starts off, none
-    off = sfop.match(sa, sb, contest=ContestSettings(suspect_dirichlet=0.0), init={"sparse": False})
+    off = sfop.match(sa, sb, contest=ContestSettings(sparse_dirichlet=0.0), init={"sparse": False})
     assert all(h.source == "descriptors" for h in off.hypotheses)
+
+
+def _hypothesis(p2p, value, source="sparse"):
+    from sfop.ranking import Hypothesis
+    from sfop.score import MapScore
+
+    return Hypothesis(
+        direction="a->b",
+        k0=30,
+        orientation=1.0,
+        flipped=False,
+        quality=MapScore(value, 0.0),
+        stretch=1.0,
+        p2p=np.asarray(p2p),
+        C=None,
+        C0=None,
+        start=None,
+        source=source,
+    )
+
+
+def test_sparse_maps_that_tie_do_not_win():
+    from types import SimpleNamespace
+
+    from sfop.ranking import Ranking
+
+    n = 10
+    spec_a = SimpleNamespace(mass=np.full(n, 1.0 / n))
+    spec_b = SimpleNamespace(vertices=np.arange(n, dtype=float)[:, None] * np.array([[1.0, 0, 0]]))
+    right, turn = np.arange(n), np.arange(n)[::-1]
+    torn = _hypothesis(right, 1.5, source="descriptors")
+    # a sparse map and its turn, alike in score: neither wins, the descriptor map does
+    tie = [_hypothesis(right, 1.21), _hypothesis(turn, 1.20)]
+    ranking = Ranking([torn] + tie, spec_a, spec_b)
+    assert ranking.undecided(tie[0]) and ranking.undecided(tie[1]) and not ranking.undecided(torn)
+    assert ranking.winner is torn
+    # clearly better than its turn: it wins
+    clear = [_hypothesis(right, 1.10), _hypothesis(turn, 1.20)]
+    ranking = Ranking([torn] + clear, spec_a, spec_b)
+    assert not ranking.undecided(clear[0]) and ranking.undecided(clear[1])
+    assert ranking.winner is clear[0]
+    # the same map twice is no tie
+    same = [_hypothesis(right, 1.21), _hypothesis(right, 1.20)]
+    assert not Ranking([torn] + same, spec_a, spec_b).undecided(same[0])
+
+
+def test_reanchored_starts_keep_spread_points_of_the_map(star_pair):
+    import contextlib
+    from types import SimpleNamespace
+
+    from sfop.constants import REANCHOR_POINTS
+    from sfop.starts import Seen, Start, reanchored
+
+    sa, sb, perm = star_pair
+    inv = np.argsort(perm)
+    h = _hypothesis(inv, 1.0)
+    h.C_start = np.eye(20)
+    run = SimpleNamespace(timings=SimpleNamespace(stage=lambda name: contextlib.nullcontext()))
+    seen = Seen(sa, sb, None, run, [h], [Start({}, C=np.eye(20))])
+    (start,) = reanchored(seen)
+    lm = start.fields["anchors"]
+    assert np.array_equal(lm.a, sa.fps(REANCHOR_POINTS)) and np.array_equal(lm.b, inv[lm.a])
+    assert start.parent == 0 and start.fields["source"] == "sparse" and start.C.shape == (20, 20)
+    # a start made this way is not re-anchored again, nor is a descriptor hypothesis
+    assert reanchored(Seen(sa, sb, None, run, [h], [start])) == []
+    d = _hypothesis(inv, 1.0, source="descriptors")
+    assert reanchored(Seen(sa, sb, None, run, [d], [Start({})])) == []
